@@ -1,0 +1,235 @@
+"""Distances between the robot's links and the obstacles, with gradients in q.
+
+:class:`CollisionWorld` holds two Coal geometry sets for the same pairs:
+
+* *optimiser geometry*: robot meshes replaced by their convex hulls (GJK/EPA
+  gives a signed distance, negative in penetration, in about a microsecond a
+  pair); primitives stay exact;
+* *exact geometry*: meshes as meshes (BVH of triangles), used to verify paths.
+
+The gradient of a pair's distance ``d = n . (p2 - p1)`` (``n`` the unit normal
+from body 1 to body 2, ``p1``, ``p2`` the witness points) is
+``dd/dq = n^T (J_p2 - J_p1)``, with ``J_p`` the Jacobian of the witness point
+fixed on its body, from Pinocchio's joint Jacobians.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+from .scene import Obstacle
+
+
+@dataclass(frozen=True)
+class PairInfo:
+    """One checked pair: geometry names and whether it is a self-collision pair."""
+
+    name_a: str
+    name_b: str
+    self_collision: bool
+
+
+class CollisionWorld:
+    """The robot's links against obstacles and against each other.
+
+    Args:
+        robot: The robot (its collision geometry and disabled pairs).
+        obstacles: Fixed obstacles (attached to the world).
+        convex_hulls: Use convex hulls of robot meshes in the optimiser
+            geometry (exact geometry is never convexified).
+    """
+
+    def __init__(self, robot: Robot, obstacles: list[Obstacle], convex_hulls: bool = True):
+        self.robot = robot
+        self.model = robot.model
+        self.data = self.model.createData()
+        self.exact_model = pin.GeometryModel()
+        self.opt_model = pin.GeometryModel()
+        self.num_robot_geometries = 0
+        for geom in robot.collision_model.geometryObjects:
+            exact = pin.GeometryObject(geom)
+            self.exact_model.addGeometryObject(exact)
+            opt = pin.GeometryObject(geom)
+            if convex_hulls and isinstance(geom.geometry, coal.BVHModelBase):
+                hull_source = geom.geometry.clone()
+                hull_source.buildConvexHull(True, "Qt")
+                opt.geometry = hull_source.convex
+            self.opt_model.addGeometryObject(opt)
+            self.num_robot_geometries += 1
+        for obstacle in obstacles:
+            for target in (self.exact_model, self.opt_model):
+                target.addGeometryObject(
+                    pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement, obstacle.geometry())
+                )
+        names = [g.name for g in self.exact_model.geometryObjects]
+        pairs: list[tuple[int, int]] = []
+        infos: list[PairInfo] = []
+        nr = self.num_robot_geometries
+        for a in range(nr):
+            for b in range(a + 1, len(names)):
+                self_pair = b < nr
+                if self_pair:
+                    key = (names[a], names[b]) if names[a] <= names[b] else (names[b], names[a])
+                    if key in robot.disabled_pairs:
+                        continue
+                pairs.append((a, b))
+                infos.append(PairInfo(names[a], names[b], self_pair))
+        for target in (self.exact_model, self.opt_model):
+            for a, b in pairs:
+                target.addCollisionPair(pin.CollisionPair(a, b))
+        self.pairs = np.array(pairs, dtype=int).reshape(-1, 2)
+        self.pair_info = infos
+        self.exact_data = pin.GeometryData(self.exact_model)
+        self.opt_data = pin.GeometryData(self.opt_model)
+        for req in self.opt_data.distanceRequests:
+            req.enable_signed_distance = True
+            # The default 1e-6 makes distances noisy at the scale of a
+            # finite-difference step and stalls the line search.
+            req.gjk_tolerance = 1e-9
+            req.epa_tolerance = 1e-9
+        self.parent_joint = np.array([g.parentJoint for g in self.opt_model.geometryObjects])
+        # Joint-support masks: column c moves a body on joint j iff c supports j.
+        nv = self.model.nv
+        masks = np.zeros((self.model.njoints, nv))
+        for j in range(1, self.model.njoints):
+            for c in self.model.supports[j][1:]:
+                joint = self.model.joints[c]
+                masks[j, joint.idx_v : joint.idx_v + joint.nv] = 1.0
+        self.support_mask = masks
+        # Bounding spheres in each geometry's frame, for culling far pairs.
+        centres, radii = [], []
+        for geom in self.opt_model.geometryObjects:
+            shape = geom.geometry
+            shape.computeLocalAABB()
+            lo, hi = np.asarray(shape.aabb_local.min_), np.asarray(shape.aabb_local.max_)
+            centres.append(0.5 * (lo + hi))
+            radii.append(0.5 * float(np.linalg.norm(hi - lo)))
+        self.local_centres = np.array(centres)
+        self.radii = np.array(radii)
+        self.pair_radius = self.radii[self.pairs[:, 0]] + self.radii[self.pairs[:, 1]]
+        self.num_evaluations = 0
+
+    @property
+    def num_pairs(self) -> int:
+        return len(self.pairs)
+
+    # ------------------------------------------------------------- distances
+    def _sphere_lower_bounds(self) -> np.ndarray:
+        oMg = self.opt_data.oMg
+        centres = np.array([oMg[i].act(c) for i, c in enumerate(self.local_centres)])
+        diff = centres[self.pairs[:, 0]] - centres[self.pairs[:, 1]]
+        return np.linalg.norm(diff, axis=1) - self.pair_radius
+
+    def distances(
+        self,
+        qs: np.ndarray,
+        activation_distance: float = np.inf,
+        gradient: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Signed distances of every pair at configurations ``qs`` (optimiser geometry).
+
+        Args:
+            qs: Configurations, shape (S, N).
+            activation_distance: Distances above it are reported as exactly
+                this value with zero gradient [m]; pairs whose bounding
+                spheres are farther apart are not evaluated at all.
+            gradient: Also return ``dd/dq``.
+
+        Returns:
+            ``(D, G)``: ``D`` of shape (S, P) [m], ``G`` of shape (S, P, N)
+            (or None).
+        """
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        num_samples, nv = qs.shape
+        values = np.full((num_samples, self.num_pairs), float(activation_distance))
+        model, data, gm, gd = self.model, self.data, self.opt_model, self.opt_data
+        cull = np.isfinite(activation_distance)
+        # Witness data of the evaluated pairs, turned into gradients in one go.
+        rec_s, rec_k, rec_n, rec_p1, rec_p2 = [], [], [], [], []
+        jacobians = np.zeros((num_samples, 6, nv)) if gradient else None
+        for s, q in enumerate(qs):
+            if gradient:
+                pin.computeJointJacobians(model, data, q)
+                jacobians[s] = data.J
+            else:
+                pin.forwardKinematics(model, data, q)
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            if cull:
+                active = np.flatnonzero(self._sphere_lower_bounds() < activation_distance)
+            else:
+                active = range(self.num_pairs)
+            for k in active:
+                res = pin.computeDistance(gm, gd, int(k))
+                d = res.min_distance
+                if d >= activation_distance:
+                    continue
+                values[s, k] = d
+                if gradient:
+                    rec_s.append(s)
+                    rec_k.append(k)
+                    # Copies: the result objects are reused for the next sample.
+                    rec_n.append(np.array(res.normal))
+                    rec_p1.append(np.array(res.getNearestPoint1()))
+                    rec_p2.append(np.array(res.getNearestPoint2()))
+        self.num_evaluations += num_samples
+        if not gradient:
+            return values, None
+        grads = np.zeros((num_samples, self.num_pairs, nv))
+        if rec_s:
+            s_idx, k_idx = np.array(rec_s), np.array(rec_k)
+            normals = np.array(rec_n)
+            jac = jacobians[s_idx]  # (K, 6, N)
+            rows = np.zeros((len(s_idx), nv))
+            for points, geoms, sign in (
+                (np.array(rec_p2), self.pairs[k_idx, 1], 1.0),
+                (np.array(rec_p1), self.pairs[k_idx, 0], -1.0),
+            ):
+                # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang.
+                lever = np.cross(points, normals)
+                row = np.einsum("ki,kin->kn", normals, jac[:, :3]) + np.einsum(
+                    "ki,kin->kn", lever, jac[:, 3:]
+                )
+                rows += sign * row * self.support_mask[self.parent_joint[geoms]]
+            grads[s_idx, k_idx] = rows
+        return values, grads
+
+    # ---------------------------------------------------------- verification
+    def in_collision(self, q: np.ndarray) -> bool:
+        """True if any pair collides on the exact geometry (meshes as meshes)."""
+        return bool(
+            pin.computeCollisions(
+                self.model, self.data, self.exact_model, self.exact_data, np.asarray(q, float), True
+            )
+        )
+
+    def exact_min_distance(self, q: np.ndarray) -> tuple[float, int]:
+        """Smallest pair distance on the exact geometry [m] and that pair's index.
+
+        In collision the distance is <= 0 (0 for mesh-mesh contacts, whose
+        penetration depth Coal does not compute).
+        """
+        pin.computeDistances(
+            self.model, self.data, self.exact_model, self.exact_data, np.asarray(q, float)
+        )
+        dists = np.array([r.min_distance for r in self.exact_data.distanceResults])
+        k = int(np.argmin(dists))
+        # Mesh-mesh contacts have no penetration depth in Coal: report <= 0.
+        if self.in_collision(q):
+            return min(float(dists[k]), 0.0), k
+        return float(dists[k]), k
+
+    def colliding_pairs(self, q: np.ndarray) -> list[PairInfo]:
+        """The pairs in collision at ``q`` on the exact geometry."""
+        pin.computeCollisions(
+            self.model, self.data, self.exact_model, self.exact_data, np.asarray(q, float), False
+        )
+        return [
+            self.pair_info[k]
+            for k, res in enumerate(self.exact_data.collisionResults)
+            if res.isCollision()
+        ]

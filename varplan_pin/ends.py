@@ -1,0 +1,157 @@
+"""End conditions: what is prescribed at ``s = 0`` and ``s = 1``.
+
+The paper prescribes only the tool's Cartesian position at each end (free end
+configurations, Sec. 5.2). A real robot often starts where it is
+(:class:`Configuration`) or must reach a grasp (:class:`Pose`). Each condition
+is an equality ``h(q) = 0`` on the end control point with its Jacobian.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .robot import Robot
+
+
+class EndCondition(ABC):
+    """Equality constraint ``h(q) = 0`` on one end configuration."""
+
+    @property
+    @abstractmethod
+    def size(self) -> int:
+        """Number of equations."""
+
+    @abstractmethod
+    def residual(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        """``h(q)`` (shape (size,)); units [m] or [rad]."""
+
+    @abstractmethod
+    def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        """``dh/dq`` (shape (size, N))."""
+
+    @abstractmethod
+    def to_dict(self) -> dict:
+        """JSON-friendly form, the inverse of :func:`end_from_dict`."""
+
+    def residual_scale(self, length_scale: float) -> np.ndarray:
+        """Factors applied to the residual rows by the problem's scaling."""
+        return np.ones(self.size)
+
+    def position_error(self, robot: Robot, q: np.ndarray) -> float:
+        """Tool position error [m] (for configurations: of the tool point)."""
+        return float(np.linalg.norm(self.target_position(robot) - robot.tool_position(q)))
+
+    @abstractmethod
+    def target_position(self, robot: Robot) -> np.ndarray:
+        """Where the tool point must be [m]."""
+
+
+@dataclass(frozen=True)
+class Position(EndCondition):
+    """The tool point at ``target`` [m]; the configuration is free."""
+
+    target: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "target", np.asarray(self.target, dtype=float).reshape(3))
+
+    @property
+    def size(self) -> int:
+        return 3
+
+    def residual(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return robot.tool_position(q) - self.target
+
+    def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return robot.tool_jacobian(q)[:3]
+
+    def target_position(self, robot: Robot) -> np.ndarray:
+        return self.target
+
+    def residual_scale(self, length_scale: float) -> np.ndarray:
+        return np.full(3, 1.0 / length_scale)
+
+    def to_dict(self) -> dict:
+        return {"position": self.target.tolist()}
+
+
+@dataclass(frozen=True)
+class Pose(EndCondition):
+    """The tool frame at ``target`` (position [m] and orientation).
+
+    The residual is ``log6(target^-1 * oMtool)`` (6 equations, [m] and [rad]).
+    """
+
+    target: pin.SE3
+
+    @property
+    def size(self) -> int:
+        return 6
+
+    def residual(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return pin.log6(self.target.actInv(robot.tool_placement(q))).vector
+
+    def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(robot.model, robot.data, q)
+        pin.updateFramePlacements(robot.model, robot.data)
+        current = robot.data.oMf[robot.tool_frame_id]
+        j_local = pin.getFrameJacobian(robot.model, robot.data, robot.tool_frame_id, pin.LOCAL)
+        return pin.Jlog6(self.target.actInv(current)) @ j_local
+
+    def target_position(self, robot: Robot) -> np.ndarray:
+        return self.target.translation.copy()
+
+    def residual_scale(self, length_scale: float) -> np.ndarray:
+        return np.concatenate([np.full(3, 1.0 / length_scale), np.ones(3)])
+
+    def to_dict(self) -> dict:
+        quat = pin.Quaternion(self.target.rotation)
+        return {
+            "pose": {
+                "xyz": self.target.translation.tolist(),
+                "quat_xyzw": [quat.x, quat.y, quat.z, quat.w],
+            }
+        }
+
+
+@dataclass(frozen=True)
+class Configuration(EndCondition):
+    """A fixed end configuration ``q`` [rad or m]."""
+
+    q: np.ndarray
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q", np.asarray(self.q, dtype=float).ravel())
+
+    @property
+    def size(self) -> int:
+        return self.q.size
+
+    def residual(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return np.asarray(q, dtype=float) - self.q
+
+    def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return np.eye(self.q.size)
+
+    def target_position(self, robot: Robot) -> np.ndarray:
+        return robot.tool_position(self.q)
+
+    def to_dict(self) -> dict:
+        return {"configuration": self.q.tolist()}
+
+
+def end_from_dict(data: dict) -> EndCondition:
+    """Inverse of :meth:`EndCondition.to_dict` (input already validated)."""
+    if "position" in data:
+        return Position(np.asarray(data["position"], dtype=float))
+    if "configuration" in data:
+        return Configuration(np.asarray(data["configuration"], dtype=float))
+    pose = data["pose"]
+    x, y, z, w = pose["quat_xyzw"]
+    rotation = pin.Quaternion(w, x, y, z).normalized().matrix()
+    return Pose(pin.SE3(rotation, np.asarray(pose["xyz"], dtype=float)))

@@ -1,0 +1,36 @@
+"""The project's own exceptions.
+
+Every error caused by the user's input is a :class:`InputError` (a
+``ValueError``) whose message names the file, the field and the value, so the
+CLI can print it on one line and exit with code 2.
+"""
+
+from __future__ import annotations
+
+
+class VarplanError(Exception):
+    """Base class of every exception varplan_pin raises on purpose."""
+
+
+class InputError(VarplanError, ValueError):
+    """Bad input: a file, field or value that cannot be used.
+
+    Args:
+        message: What is wrong and what is expected.
+        source: The file (or object) the value came from, if any.
+        field: Dotted path of the field inside ``source``, if any.
+    """
+
+    def __init__(self, message: str, source: str | None = None, field: str | None = None):
+        self.source = source
+        self.field = field
+        where = ""
+        if source:
+            where += f"{source}: "
+        if field:
+            where += f"{field}: "
+        super().__init__(where + message)
+
+
+class SolverNotFound(VarplanError, ValueError):
+    """The requested solver backend is unknown or not installed."""

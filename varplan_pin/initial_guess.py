@@ -1,0 +1,91 @@
+"""Initial guesses (Sec. 1): IK end configurations, interpolation, perturbation.
+
+The paper's guess is "partly random, infeasible allowed", sweeping roughly the
+Cartesian region between the start and goal points. Here: several IK
+solutions per end are computed once; a guess picks a pair (the first guess
+the pair with the least joint movement among collision-free ones, as a free-end
+planner should), interpolates it linearly in joint space and perturbs the
+inner control points with a seeded random offset that grows with the attempt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .collision import CollisionWorld
+from .ends import EndCondition
+from .ik import ik_solutions, solve_ik
+from .robot import Robot
+
+
+@dataclass
+class EndCandidates:
+    """IK solutions of one end, collision-free first.
+
+    Attributes:
+        configurations: Solutions, collision-free ones first.
+        collision_free: Whether each solution is collision-free.
+        best_error: Smallest residual reached when no solution was found [m].
+    """
+
+    configurations: list[np.ndarray]
+    collision_free: list[bool]
+    best_error: float = 0.0
+
+
+def end_candidates(
+    robot: Robot,
+    world: CollisionWorld,
+    end: EndCondition,
+    rng: np.random.Generator,
+    count: int = 12,
+    attempts: int = 60,
+) -> EndCandidates:
+    """Up to ``count`` IK solutions of ``end``, collision-free ones first."""
+    found = ik_solutions(robot, end, rng, count=count, attempts=attempts)
+    if not found:
+        best = np.inf
+        for _ in range(8):
+            q, _ = solve_ik(robot, end, robot.random_configuration(rng), max_iterations=500)
+            best = min(best, float(np.linalg.norm(end.residual(robot, q))))
+        return EndCandidates([], [], best)
+    free = [not world.in_collision(q) for q in found]
+    order = sorted(range(len(found)), key=lambda i: not free[i])
+    return EndCandidates([found[i] for i in order], [free[i] for i in order])
+
+
+def ranked_pairs(start: EndCandidates, goal: EndCandidates) -> list[tuple[int, int]]:
+    """Index pairs ordered by (both collision-free first, least joint movement)."""
+    pairs = []
+    for i, qs in enumerate(start.configurations):
+        for j, qg in enumerate(goal.configurations):
+            clash = (not start.collision_free[i]) + (not goal.collision_free[j])
+            pairs.append((clash, float(np.abs(qg - qs).sum()), i, j))
+    pairs.sort()
+    return [(i, j) for _, _, i, j in pairs]
+
+
+def interpolate(q_start: np.ndarray, q_goal: np.ndarray, num_control_points: int) -> np.ndarray:
+    """Control points evenly spaced on the joint-space segment (a straight path)."""
+    t = np.linspace(0.0, 1.0, num_control_points)[:, None]
+    return (1.0 - t) * q_start + t * q_goal
+
+
+def perturbed(
+    control_points: np.ndarray,
+    rng: np.random.Generator,
+    scale: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> np.ndarray:
+    """Inner control points offset by seeded Gaussian noise of ``scale`` [rad]."""
+    out = control_points.copy()
+    if scale > 0 and len(out) > 2:
+        # One smooth bump per joint, so the path stays a sweep, not a zigzag.
+        t = np.linspace(0.0, 1.0, len(out))[1:-1, None]
+        bump = np.sin(np.pi * t)
+        out[1:-1] += bump * rng.normal(0.0, scale, size=(1, out.shape[1]))
+        out[1:-1] += rng.normal(0.0, 0.25 * scale, size=out[1:-1].shape)
+    return np.clip(out, lower, upper)

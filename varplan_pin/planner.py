@@ -1,0 +1,349 @@
+"""Plan a path: problem -> solver -> verification -> result.
+
+:func:`plan` builds the transcription once, tries initial guesses (restarts
+with other IK pairs and perturbations on failure, deterministic under the
+seed), solves with the chosen backend, polishes the end configurations onto
+the end conditions, and accepts a path only after the dense check on the exact
+geometry.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bspline import BSplinePath
+from .collision import CollisionWorld
+from .ends import Configuration, EndCondition
+from .errors import InputError
+from .ik import solve_ik
+from .initial_guess import EndCandidates, end_candidates, interpolate, perturbed, ranked_pairs
+from .metrics import (
+    curvature,
+    l2_length,
+    monotonic_optimum,
+    path_length,
+    verify_path,
+)
+from .options import PlannerOptions
+from .problem import Problem
+from .result import Result
+from .sampling import fit_control_points, rrt_connect, shortcut
+from .scene import Scene
+from .solvers import get_solver
+from .solvers.solution import SolverOutput
+
+
+@dataclass
+class Attempt:
+    """One solve from one initial guess, verified."""
+
+    output: SolverOutput
+    control_points: np.ndarray
+    reason: str
+    ok: bool
+    verification: object
+
+
+def _options(scene: Scene, options: PlannerOptions | None, overrides: dict) -> PlannerOptions:
+    base = options or scene.options
+    unknown = set(overrides) - set(base.to_dict())
+    if unknown:
+        raise InputError(f"unknown option(s) {sorted(unknown)}", field="options")
+    values = {k: v for k, v in overrides.items() if v is not None}
+    merged = base.replace(**values) if values else base
+    return merged
+
+
+def make_problem(
+    scene: Scene,
+    options: PlannerOptions,
+    world: CollisionWorld | None = None,
+    start: EndCondition | None = None,
+    goal: EndCondition | None = None,
+) -> Problem:
+    """The transcription of ``scene`` (ends may be replaced, e.g. by Method II)."""
+    world = world or CollisionWorld(scene.robot, scene.obstacles)
+    measure = None
+    if options.measure == "paper":
+        from .infringement import PaperMeasure
+
+        measure = PaperMeasure(world)
+    return Problem(
+        scene.robot,
+        world,
+        start or scene.start,
+        goal or scene.goal,
+        options,
+        measure=measure,
+    )
+
+
+def polish_ends(problem: Problem, control_points: np.ndarray) -> np.ndarray:
+    """Project the end control points onto their end conditions by Newton steps.
+
+    The optimiser stops at a small constraint violation; a few IK iterations
+    from its answer move the ends by far less than the check step.
+    """
+    p = control_points.copy()
+    for index, end in ((0, problem.start), (-1, problem.goal)):
+        q, ok = solve_ik(problem.robot, end, p[index], tolerance=1e-10, max_iterations=50)
+        if ok and np.max(np.abs(q - p[index])) < 0.05:
+            p[index] = q
+    return p
+
+
+def plan(
+    scene: Scene,
+    *,
+    options: PlannerOptions | None = None,
+    start: EndCondition | None = None,
+    goal: EndCondition | None = None,
+    initial_control_points: np.ndarray | None = None,
+    **overrides,
+) -> Result:
+    """Plan a verified path for ``scene``.
+
+    Args:
+        scene: Robot, obstacles, task and default options.
+        options: Options replacing the scene's.
+        start, goal: End conditions replacing the scene's task.
+        initial_control_points: First initial guess (n+1, N), e.g. from a
+            sampling-based planner; later restarts use the IK heuristic.
+        **overrides: Single options (``seed=1``, ``solver="ipopt"``, ...).
+
+    Returns:
+        A :class:`Result`; ``found`` is False (with the reason) when no
+        verified path was found within ``time_limit`` and ``max_restarts``.
+    """
+    t0 = time.perf_counter()
+    options = _options(scene, options, overrides)
+    solve = get_solver(options.solver)
+    deadline = t0 + options.time_limit
+    rng = np.random.default_rng(options.seed)
+    robot = scene.robot
+    world = CollisionWorld(robot, scene.obstacles)
+    problem = make_problem(scene, options, world, start, goal)
+    free_problem = Problem(robot, world, problem.start, problem.goal, options, with_obstacles=False)
+    t_setup = time.perf_counter()
+
+    starts = end_candidates(robot, world, problem.start, rng)
+    goals = end_candidates(robot, world, problem.goal, rng)
+    t_ik = time.perf_counter()
+    timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
+    failure = _unreachable(robot, problem.start, starts, "start") or _unreachable(
+        robot, problem.goal, goals, "goal"
+    )
+    if failure:
+        return _failed(scene, options, robot, failure, timing, t0)
+
+    pairs = ranked_pairs(starts, goals)
+    attempts: list[Attempt] = []
+    solver_time = 0.0
+    for attempt_index in range(options.max_restarts + 1):
+        if time.perf_counter() > deadline:
+            break
+        guess = _initial_guess(
+            attempt_index,
+            initial_control_points,
+            starts,
+            goals,
+            pairs,
+            world,
+            options,
+            rng,
+            deadline,
+        )
+        guess, seeded = guess
+        if not seeded:
+            # Continuation: settle the free ends without obstacles first.
+            free = solve(free_problem, guess.ravel(), deadline, **options.solver_options)
+            solver_time += free.wall_time
+            guess = free_problem.control_points(free.x)
+        attempt_problem = problem
+        for _refinement in range(MAX_REFINEMENTS + 1):
+            output = solve(attempt_problem, guess.ravel(), deadline, **options.solver_options)
+            solver_time += output.wall_time
+            attempt = _verify(attempt_problem, world, output, options)
+            colliding = attempt.verification.colliding_s
+            if attempt.ok or not colliding.size or time.perf_counter() > deadline:
+                break
+            # Collisions between collision samples: add samples there, warm start.
+            attempt_problem = _refined(attempt_problem, colliding)
+            guess = attempt.control_points
+        attempts.append(attempt)
+        if attempt.ok:
+            break
+    timing["solver_s"] = solver_time
+    if not attempts:
+        return _failed(scene, options, robot, "time limit reached before any attempt", timing, t0)
+    best = next((a for a in attempts if a.ok), attempts[-1])
+    return _result(scene, options, problem, world, best, attempts, timing, t0)
+
+
+MAX_REFINEMENTS = 3
+
+
+def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
+    """``problem`` with extra collision samples around each colliding parameter."""
+    params = problem.sample_params
+    spacing = float(np.max(np.diff(params)))
+    offsets = np.linspace(-spacing, spacing, 9)
+    extra = (colliding_s[:, None] + offsets[None, :]).ravel()
+    return Problem(
+        problem.robot,
+        problem.world,
+        problem.start,
+        problem.goal,
+        problem.options,
+        measure=problem.measure,
+        sample_params=np.concatenate([params, extra]),
+    )
+
+
+def _initial_guess(
+    attempt_index: int,
+    initial_control_points: np.ndarray | None,
+    starts: EndCandidates,
+    goals: EndCandidates,
+    pairs: list[tuple[int, int]],
+    world: CollisionWorld,
+    options: PlannerOptions,
+    rng: np.random.Generator,
+    deadline: float,
+) -> tuple[np.ndarray, bool]:
+    """The guess of one attempt, and whether it is a feasible (seeded) one.
+
+    Attempt 0 is the given guess or the straight joint-space line between the
+    best IK pair (least joint movement, collision-free ends). Odd attempts
+    seed from RRT-Connect between an IK pair (a feasible guess for cluttered
+    scenes); even ones perturb the straight line of another pair.
+    """
+    robot = world.robot
+    m = options.num_control_points
+    if attempt_index == 0 and initial_control_points is not None:
+        return np.asarray(initial_control_points, dtype=float), True
+    i, j = pairs[(attempt_index // 2) % min(len(pairs), 4)]
+    q_start, q_goal = starts.configurations[i], goals.configurations[j]
+    if attempt_index % 2 == 1:
+        budget = min(5.0, max(0.0, 0.25 * (deadline - time.perf_counter())))
+        path = rrt_connect(world, q_start, q_goal, robot.lower, robot.upper, rng, time_limit=budget)
+        if path is not None:
+            path = shortcut(world, path, rng)
+            fitted = fit_control_points(path, m, options.order)
+            return np.clip(fitted, robot.lower, robot.upper), True
+    scale = 0.0 if attempt_index == 0 else 0.1 * attempt_index
+    line = interpolate(q_start, q_goal, m)
+    return perturbed(line, rng, scale, robot.lower, robot.upper), False
+
+
+def _unreachable(robot, end: EndCondition, candidates: EndCandidates, label: str) -> str:
+    if candidates.configurations:
+        if not any(candidates.collision_free) and isinstance(end, Configuration):
+            return f"{label} configuration is in collision"
+        return ""
+    return (
+        f"{label} is out of reach: the closest tool position found is "
+        f"{candidates.best_error:.4g} m from the target {end.target_position(robot).tolist()}"
+    )
+
+
+def _verify(
+    problem: Problem, world: CollisionWorld, output: SolverOutput, options: PlannerOptions
+) -> Attempt:
+    p = polish_ends(problem, problem.control_points(output.x))
+    path = BSplinePath(p, options.order)
+    start_err = problem.start.position_error(problem.robot, p[0])
+    goal_err = problem.goal.position_error(problem.robot, p[-1])
+    h0 = np.linalg.norm(problem.start.residual(problem.robot, p[0]))
+    h1 = np.linalg.norm(problem.goal.residual(problem.robot, p[-1]))
+    ver = verify_path(world, path, options.check_step, problem.robot.lower, problem.robot.upper)
+    reasons = []
+    if max(start_err, goal_err, h0, h1) > options.end_tolerance:
+        reasons.append(
+            f"end error {max(start_err, goal_err, h0, h1):.3g} above {options.end_tolerance}"
+        )
+    if not ver.collision_free:
+        s, a, b = ver.first_collision
+        reasons.append(f"collision at s={s:.3f} between {a} and {b}")
+    if not ver.within_limits:
+        reasons.append("joint limits violated")
+    if not reasons and not output.converged:
+        note = f"verified although the solver stopped with: {output.message}"
+    else:
+        note = "; ".join(reasons) + (f" (solver: {output.message})" if reasons else "")
+    return Attempt(output, p, note, not reasons, ver)
+
+
+def _failed(scene, options, robot, reason, timing, t0) -> Result:
+    timing["total_s"] = time.perf_counter() - t0
+    n = robot.num_joints
+    return Result(
+        found=False,
+        reason=reason,
+        scene=scene.name,
+        solver=options.solver,
+        joint_names=robot.joint_names,
+        order=options.order,
+        control_points=np.zeros((0, n)),
+        s=np.zeros(0),
+        samples=np.zeros((0, n)),
+        timing=timing,
+        seed=options.seed,
+        options=options.to_dict(),
+    )
+
+
+def _result(scene, options, problem, world, best: Attempt, attempts, timing, t0) -> Result:
+    robot = problem.robot
+    p = best.control_points
+    path = BSplinePath(p, options.order)
+    ver = best.verification
+    fine = path(np.linspace(0.0, 1.0, 4001))
+    kappa_s = np.linspace(0.0, 1.0, 201)
+    kappa = curvature(path, kappa_s)
+    metrics = {
+        "path_length": path_length(fine),
+        "optimal_length": monotonic_optimum(p[0], p[-1]),
+        "l2_length": l2_length(fine),
+        "curvature_max": float(np.max(kappa)),
+        "curvature_mean": float(np.mean(kappa)),
+        "min_distance": float(np.min(ver.min_distance)),
+        "start_error": problem.start.position_error(robot, p[0]),
+        "goal_error": problem.goal.position_error(robot, p[-1]),
+        "action": problem.action(p.ravel()),
+        "min_distance_profile": {"s": ver.s.tolist(), "d": ver.min_distance.tolist()},
+        "curvature_profile": {"s": kappa_s.tolist(), "kappa": kappa.tolist()},
+    }
+    out = best.output
+    stats = {
+        "attempts": len(attempts),
+        "status": out.status,
+        "message": out.message,
+        "iterations": int(sum(a.output.iterations for a in attempts)),
+        "function_evaluations": int(sum(a.output.function_evaluations for a in attempts)),
+        "primal_residual": out.primal_residual,
+        "dual_residual": out.dual_residual,
+        "checked_configurations": len(ver.s),
+        "collision_pairs": world.num_pairs,
+        "attempt_reasons": [a.reason for a in attempts],
+    }
+    timing["total_s"] = time.perf_counter() - t0
+    return Result(
+        found=best.ok,
+        reason=best.reason,
+        scene=scene.name,
+        solver=options.solver,
+        joint_names=robot.joint_names,
+        order=options.order,
+        control_points=p,
+        s=ver.s,
+        samples=ver.configurations,
+        metrics=metrics,
+        solver_stats=stats,
+        timing=timing,
+        seed=options.seed,
+        options=options.to_dict(),
+    )

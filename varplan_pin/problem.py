@@ -1,0 +1,229 @@
+"""The planning problem as a solver-independent nonlinear program (SPEC 1-4).
+
+Decision vector ``x = [p_0; ...; p_n]`` (control configurations, row-major
+``(n+1, N)``). The program is::
+
+    minimise    f(x) = A(x) + lambda * Phi_s(x)
+    subject to  h(x) = [h_start(p_0); h_goal(p_n)] = 0
+                g(x) <= 0                    (obstacle constraints)
+                lower <= x <= upper          (joint limits on control points)
+
+* ``A = 1/2 int q'^T W q' ds`` is quadratic, ``A = 1/2 tr(P^T H P W)``, with
+  ``H = int B'^T B' ds`` integrated exactly by Gauss-Legendre per knot span.
+* ``Phi_s = sum_j int |q_j'(s) - (q_j(1) - q_j(0))| ds`` is the paper's slope
+  deviation in the limit of a small step ``h``; ``|r|`` is smoothed as
+  ``sqrt(r^2 + eps^2) - eps`` so that it has a gradient everywhere.
+* Obstacles, signed-distance measure: one constraint per collision sample
+  ``s`` and pair ``p``, ``g = P(d_sp - clearance)`` with the paper's penalty
+  ``P(m) = -c1 (1 - exp(-m / c2))`` (linear in penetration, see
+  :func:`penalty`), which is <= 0 exactly when ``d_sp >= clearance``. Paper measure: one constraint per sample, ``g = P(d_s)``.
+
+Scaling: the end conditions' position residuals are divided by the robot's
+reach ``L`` [m] and the obstacle constraints by ``L c1 / c2`` (the slope of
+``P`` at contact), so that both are dimensionless and comparable with the
+objective [rad^2] whatever the units of the scene.
+
+The matrices of the B-spline (sample and quadrature bases) are built once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .bspline import basis_matrix, gauss_legendre_nodes
+from .collision import CollisionWorld
+from .ends import EndCondition
+from .options import PlannerOptions
+from .robot import Robot
+
+SLOPE_EPS = 2e-2  # [rad] smoothing of |r| in the slope deviation (quasi-Newton friendly)
+
+
+@dataclass
+class ConstraintJacobian:
+    """Jacobian of the obstacle constraints, ``dg_{s,c}/dP_i = B[s, i] G[s, c]``.
+
+    Stored in factored form: ``basis`` (S, M) and ``point_grads`` (S, C, N).
+    """
+
+    basis: np.ndarray
+    point_grads: np.ndarray
+
+    def rmatvec(self, v: np.ndarray) -> np.ndarray:
+        """``J^T v`` for ``v`` of shape (S * C,); returns shape (M * N,)."""
+        num_samples, num_cols, _ = self.point_grads.shape
+        weighted = np.einsum("sc,scn->sn", v.reshape(num_samples, num_cols), self.point_grads)
+        return (self.basis.T @ weighted).ravel()
+
+    def to_dense(self) -> np.ndarray:
+        s, c, n = self.point_grads.shape
+        m = self.basis.shape[1]
+        full = self.basis[:, None, :, None] * self.point_grads[:, :, None, :]
+        return full.reshape(s * c, m * n)
+
+    def to_sparse(self) -> sp.csr_matrix:
+        return sp.csr_matrix(self.to_dense())
+
+
+def penalty(m: np.ndarray, c1: float, c2: float) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's ``P(m) = -c1 (1 - exp(-m / c2))`` for ``m >= 0`` and ``dP/dm``.
+
+    In penetration (``m < 0``) the exponential would overflow for the deep
+    overlaps of an infeasible initial guess; there ``P`` continues as its
+    tangent at 0, ``-(c1 / c2) m``, which keeps it C^1 and the sign of ``P``
+    (positive exactly in collision) unchanged.
+    """
+    e = np.exp(-np.maximum(m, 0.0) / c2)
+    value = np.where(m >= 0, -c1 * (1.0 - e), -(c1 / c2) * m)
+    return value, -(c1 / c2) * np.where(m >= 0, e, 1.0)
+
+
+class Problem:
+    """Transcription of one plan: robot, obstacles, end conditions, options.
+
+    Args:
+        robot: The robot.
+        world: Collision world (robot against the scene's obstacles).
+        start: Condition on ``p_0``.
+        goal: Condition on ``p_n``.
+        options: Planner options (sizes, weights, measure, clearance).
+        with_obstacles: If False, the program has no obstacle constraint.
+        measure: Paper measure object (``varplan_pin.infringement``), needed
+            when ``options.measure == "paper"``.
+        sample_params: Collision sample parameters in [0, 1]; by default
+            ``options.collision_samples`` uniform ones. The planner adds
+            samples where the dense check found a collision between them.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        world: CollisionWorld,
+        start: EndCondition,
+        goal: EndCondition,
+        options: PlannerOptions,
+        with_obstacles: bool = True,
+        measure=None,
+        sample_params: np.ndarray | None = None,
+    ):
+        self.robot, self.world, self.start, self.goal = robot, world, start, goal
+        self.options = options
+        self.with_obstacles = with_obstacles
+        self.measure = measure
+        self.num_joints = n = robot.num_joints
+        self.num_control_points = m = options.num_control_points
+        self.order = options.order
+        self.num_variables = n * m
+        nodes, weights = gauss_legendre_nodes(m, self.order)
+        self.quad_basis_d1 = basis_matrix(nodes, m, self.order, 1)
+        self.quad_weights = weights
+        self.hessian_action = self.quad_basis_d1.T @ (weights[:, None] * self.quad_basis_d1)
+        w = options.joint_weights
+        self.joint_weights = np.ones(n) if w is None else np.asarray(w, dtype=float)
+        if self.joint_weights.size != n:
+            raise ValueError(f"joint_weights has {self.joint_weights.size} entries for {n} joints")
+        if sample_params is None:
+            sample_params = np.linspace(0.0, 1.0, options.collision_samples)
+        self.sample_params = np.unique(np.clip(np.asarray(sample_params, dtype=float), 0, 1))
+        self.sample_basis = basis_matrix(self.sample_params, m, self.order)
+        self.lower = np.tile(robot.lower, m)
+        self.upper = np.tile(robot.upper, m)
+        self.num_equalities = start.size + goal.size
+        if not with_obstacles:
+            self.num_inequality_columns = 0
+        elif options.measure == "paper":
+            self.num_inequality_columns = 1
+        else:
+            self.num_inequality_columns = world.num_pairs
+        self.num_inequalities = self.num_inequality_columns * (
+            len(self.sample_params) if with_obstacles else 0
+        )
+        self.length_scale = robot.reach
+        self.counters = {"objective": 0, "equalities": 0, "inequalities": 0}
+
+    # ----------------------------------------------------------------- helpers
+    def control_points(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x, dtype=float).reshape(self.num_control_points, self.num_joints)
+
+    def samples(self, x: np.ndarray) -> np.ndarray:
+        """Configurations at the collision samples, shape (S, N)."""
+        return self.sample_basis @ self.control_points(x)
+
+    # --------------------------------------------------------------- objective
+    def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """``f(x)`` and its gradient."""
+        self.counters["objective"] += 1
+        p = self.control_points(x)
+        w = self.joint_weights
+        hp = self.hessian_action @ p
+        action = 0.5 * float(np.sum(p * hp * w))
+        grad = hp * w
+        lam = self.options.slope_weight
+        if lam > 0:
+            delta = p[-1] - p[0]
+            r = self.quad_basis_d1 @ p - delta
+            root = np.sqrt(r * r + SLOPE_EPS**2)
+            phi = float(self.quad_weights @ (root - SLOPE_EPS).sum(axis=1))
+            dr = self.quad_weights[:, None] * r / root
+            g_phi = self.quad_basis_d1.T @ dr
+            total = dr.sum(axis=0)
+            g_phi[-1] -= total
+            g_phi[0] += total
+            action += lam * phi
+            grad = grad + lam * g_phi
+        return action, grad.ravel()
+
+    def action(self, x: np.ndarray) -> float:
+        p = self.control_points(x)
+        return 0.5 * float(np.sum(p * (self.hessian_action @ p) * self.joint_weights))
+
+    # --------------------------------------------------------------- equalities
+    def equalities(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
+        """Scaled ``h(x)`` and its sparse Jacobian (rows: start then goal).
+
+        Position rows are divided by ``length_scale``; configuration rows [rad]
+        and the rotation rows of a pose are not.
+        """
+        self.counters["equalities"] += 1
+        p = self.control_points(x)
+        n, nx = self.num_joints, self.num_variables
+        h0 = self.start.residual(self.robot, p[0])
+        h1 = self.goal.residual(self.robot, p[-1])
+        j0 = self.start.jacobian(self.robot, p[0])
+        j1 = self.goal.jacobian(self.robot, p[-1])
+        s0 = self.start.residual_scale(self.length_scale)
+        s1 = self.goal.residual_scale(self.length_scale)
+        h0, j0, h1, j1 = h0 * s0, j0 * s0[:, None], h1 * s1, j1 * s1[:, None]
+        jac = sp.lil_matrix((self.num_equalities, nx))
+        jac[: h0.size, :n] = j0
+        jac[h0.size :, nx - n :] = j1
+        return np.concatenate([h0, h1]), jac.tocsr()
+
+    # ------------------------------------------------------------- inequalities
+    def inequalities(
+        self, x: np.ndarray, gradient: bool = True
+    ) -> tuple[np.ndarray, ConstraintJacobian | None]:
+        """Obstacle constraints ``g(x)`` (<= 0 when clear) and their Jacobian."""
+        self.counters["inequalities"] += 1
+        if not self.with_obstacles:
+            return np.zeros(0), ConstraintJacobian(
+                self.sample_basis, np.zeros((len(self.sample_params), 0, self.num_joints))
+            )
+        qs = self.samples(x)
+        o = self.options
+        if o.measure == "paper":
+            values, grads = self.measure.values_and_gradients(qs, gradient=gradient)
+            margin = values[:, None]
+            point_grads = grads[:, None, :] if gradient else None
+        else:
+            dist, point_grads = self.world.distances(qs, o.activation_distance, gradient)
+            margin = dist - o.clearance
+        g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
+        scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
+        g, dg = g * scale, dg * scale
+        if not gradient:
+            return g.ravel(), None
+        return g.ravel(), ConstraintJacobian(self.sample_basis, dg[:, :, None] * point_grads)

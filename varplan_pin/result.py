@@ -1,0 +1,94 @@
+"""The result of a plan, its JSON form and its reconstruction as a path."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .bspline import BSplinePath
+
+
+@dataclass
+class Result:
+    """Outcome of :func:`varplan_pin.plan`.
+
+    A result is ``found`` only if the dense exact-geometry check found no
+    collision, the path respects the joint limits and both end errors are
+    below ``options.end_tolerance``.
+
+    Attributes:
+        found: Whether a verified path was found.
+        reason: Why not (empty when found), or a note on success.
+        scene: Scene name.
+        solver: Backend name.
+        joint_names: Names of the planned joints, in order.
+        order: B-spline order.
+        control_points: (n+1, N) control configurations [rad or m].
+        s: Parameters of the dense check samples.
+        samples: Dense joint configurations (the checked ones), (S, N).
+        metrics: Path measures (``path_length`` [rad], ``optimal_length``
+            [rad], ``l2_length`` [rad], ``curvature_max``, ``curvature_mean``,
+            ``min_distance`` [m], ``start_error``, ``goal_error`` [m], and the
+            profiles ``min_distance_profile`` and ``curvature_profile``).
+        solver_stats: Iterations, evaluations, residuals, attempts.
+        timing: ``total_s`` and its parts [s].
+        seed: Seed used.
+        options: The planner options used.
+    """
+
+    found: bool
+    reason: str
+    scene: str
+    solver: str
+    joint_names: list[str]
+    order: int
+    control_points: np.ndarray
+    s: np.ndarray
+    samples: np.ndarray
+    metrics: dict[str, Any] = field(default_factory=dict)
+    solver_stats: dict[str, Any] = field(default_factory=dict)
+    timing: dict[str, float] = field(default_factory=dict)
+    seed: int = 0
+    options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def path(self) -> BSplinePath:
+        """The planned path ``q(s)``."""
+        return BSplinePath(self.control_points, self.order)
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        return _jsonable(data)
+
+    def to_json(self, path: str | Path | None = None) -> str:
+        text = json.dumps(self.to_dict(), indent=1, allow_nan=True)
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Result:
+        values = dict(data)
+        for key in ("control_points", "s", "samples"):
+            values[key] = np.asarray(values[key], dtype=float)
+        return cls(**values)
+
+    @classmethod
+    def from_json(cls, path: str | Path) -> Result:
+        return cls.from_dict(json.loads(Path(path).read_text()))
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -1,0 +1,136 @@
+"""A small RRT-Connect in joint space, shortcutting, and B-spline fitting.
+
+Used for feasible initial guesses (restarts of Method I) and by the paper's
+Method II baseline. Validity is the exact-geometry collision check; an edge
+is valid when its configurations, spaced at most ``edge_step`` [rad] apart in
+every joint, are all collision-free.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .bspline import basis_matrix
+from .collision import CollisionWorld
+
+
+def _edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: float) -> bool:
+    steps = int(np.ceil(np.max(np.abs(b - a)) / edge_step))
+    for t in np.linspace(0.0, 1.0, steps + 1)[1:]:
+        if world.in_collision(a + t * (b - a)):
+            return False
+    return True
+
+
+def rrt_connect(
+    world: CollisionWorld,
+    q_start: np.ndarray,
+    q_goal: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    max_extension: float = 0.3,
+    edge_step: float = 0.02,
+    time_limit: float = 5.0,
+) -> list[np.ndarray] | None:
+    """A collision-free joint-space polyline from ``q_start`` to ``q_goal``, or None.
+
+    Args:
+        max_extension: Largest step of one extension (infinity norm) [rad].
+        edge_step: Resolution of edge checks [rad].
+        time_limit: Give up after this many seconds.
+    """
+    if world.in_collision(q_start) or world.in_collision(q_goal):
+        return None
+    if _edge_free(world, q_start, q_goal, edge_step):
+        return [q_start, q_goal]
+    deadline = time.perf_counter() + time_limit
+    trees = [([q_start], [-1]), ([q_goal], [-1])]
+
+    def nearest(tree, q):
+        nodes = np.asarray(tree[0])
+        return int(np.argmin(np.abs(nodes - q).max(axis=1)))
+
+    def steer(a, b):
+        d = b - a
+        n = np.max(np.abs(d))
+        return b if n <= max_extension else a + d * (max_extension / n)
+
+    def extend(tree, q):
+        i = nearest(tree, q)
+        new = steer(tree[0][i], q)
+        if _edge_free(world, tree[0][i], new, edge_step):
+            tree[0].append(new)
+            tree[1].append(i)
+            return "reached" if np.allclose(new, q) else "advanced"
+        return "trapped"
+
+    def connect(tree, q):
+        status = "advanced"
+        while status == "advanced":
+            status = extend(tree, q)
+        return status
+
+    def branch(tree, i):
+        out = []
+        while i != -1:
+            out.append(tree[0][i])
+            i = tree[1][i]
+        return out
+
+    while time.perf_counter() < deadline:
+        target = rng.uniform(lower, upper)
+        a, b = trees
+        if extend(a, target) != "trapped":
+            if connect(b, a[0][-1]) == "reached":
+                path_a = branch(a, len(a[0]) - 1)[::-1]
+                path_b = branch(b, len(b[0]) - 1)
+                path = path_a + path_b[1:]
+                if not np.allclose(path[0], q_start):
+                    path = path[::-1]
+                return path
+        trees.reverse()
+    return None
+
+
+def shortcut(
+    world: CollisionWorld,
+    path: list[np.ndarray],
+    rng: np.random.Generator,
+    iterations: int = 100,
+    edge_step: float = 0.02,
+) -> list[np.ndarray]:
+    """Random shortcutting: replace sub-paths by straight collision-free edges."""
+    path = list(path)
+    for _ in range(iterations):
+        if len(path) < 3:
+            break
+        i, j = sorted(rng.choice(len(path), size=2, replace=False))
+        if j - i < 2:
+            continue
+        if _edge_free(world, path[i], path[j], edge_step):
+            path = path[: i + 1] + path[j:]
+    return path
+
+
+def fit_control_points(path: list[np.ndarray], num_control_points: int, order: int) -> np.ndarray:
+    """Least-squares B-spline control points through a polyline, ends interpolated.
+
+    The polyline is parametrised by normalised joint-space arc length.
+    """
+    pts = np.asarray(path, dtype=float)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    total = seg.sum()
+    if total < 1e-12:
+        return np.repeat(pts[:1], num_control_points, axis=0)
+    u = np.concatenate([[0.0], np.cumsum(seg)]) / total
+    s = np.linspace(0.0, 1.0, max(200, 10 * num_control_points))
+    targets = np.column_stack([np.interp(s, u, pts[:, j]) for j in range(pts.shape[1])])
+    basis = basis_matrix(s, num_control_points, order)
+    # Fix the end control points, fit the inner ones.
+    rhs = targets - np.outer(basis[:, 0], pts[0]) - np.outer(basis[:, -1], pts[-1])
+    inner, *_ = np.linalg.lstsq(basis[:, 1:-1], rhs, rcond=None)
+    return np.vstack([pts[0], inner, pts[-1]])

@@ -1,0 +1,342 @@
+"""Scenes: a robot, obstacles, a task and planner options, from one YAML file.
+
+Format (every field checked; unknown fields are errors)::
+
+    name: planar_three_obstacles
+    description: what came from the paper and what was chosen
+    robot:                       # exactly one of dh / urdf / example
+      dh: ../robots/planar8.yaml # DH table, relative to this file
+      # urdf: path.urdf          # with optional srdf:, package_dirs:, locked_joints:
+      # example: panda           # a robot of example-robot-data
+      tool: {frame: tool, offset: [0, 0, 0]}   # optional
+    obstacles:
+      - {name: o1, type: box, size: [2, 2, 2], xyz: [1, 2, 0], rpy: [0, 0, 0]}
+      - {type: sphere, radius: 1.0, xyz: [0, 0, 0]}
+      - {type: cylinder, radius: 0.5, length: 3.0, xyz: [0, 0, 0]}
+      - {type: capsule, radius: 0.5, length: 3.0, xyz: [0, 0, 0]}
+      - {type: mesh, file: part.stl, scale: [1, 1, 1], xyz: [0, 0, 0]}
+    task:
+      start: {position: [40, 30, 0]}  # or {configuration: [...]}
+      goal: {position: [30, 10, 0]}   # or {pose: {xyz: [...], rpy: [...]}}
+    planner: {num_control_points: 12, clearance: 0.2}   # PlannerOptions
+
+Lengths are in metres, angles in radians. Cylinders and capsules lie along
+their local z axis; ``length`` excludes a capsule's caps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import coal
+import numpy as np
+import pinocchio as pin
+import yaml
+
+from .dh import chain_from_dict, chain_to_robot, load_dh_file
+from .ends import Configuration, EndCondition, Pose, Position
+from .errors import InputError
+from .example_robots import load_example_robot
+from .options import PlannerOptions
+from .robot import Robot
+
+SHAPES = {
+    "box": ("size",),
+    "sphere": ("radius",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "mesh": ("file",),
+}
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A fixed obstacle in the world frame.
+
+    Attributes:
+        name: Unique name.
+        type: One of ``box``, ``sphere``, ``cylinder``, ``capsule``, ``mesh``.
+        params: Shape parameters: ``size`` [m] (3), ``radius`` [m], ``length``
+            [m], ``file`` (absolute path) and ``scale`` (3).
+        placement: Pose of the shape's frame in the world.
+    """
+
+    name: str
+    type: str
+    params: dict[str, Any]
+    placement: pin.SE3
+
+    def geometry(self) -> coal.CollisionGeometry:
+        """A new Coal geometry of the exact shape (meshes as BVH of triangles)."""
+        p = self.params
+        if self.type == "box":
+            return coal.Box(*map(float, p["size"]))
+        if self.type == "sphere":
+            return coal.Sphere(float(p["radius"]))
+        if self.type == "cylinder":
+            return coal.Cylinder(float(p["radius"]), float(p["length"]))
+        if self.type == "capsule":
+            return coal.Capsule(float(p["radius"]), float(p["length"]))
+        loader = coal.MeshLoader()
+        return loader.load(str(p["file"]), np.asarray(p.get("scale", [1, 1, 1]), dtype=float))
+
+    def to_dict(self) -> dict:
+        data = {"name": self.name, "type": self.type}
+        for key, value in self.params.items():
+            data[key] = value.tolist() if isinstance(value, np.ndarray) else value
+        data["xyz"] = self.placement.translation.tolist()
+        data["rpy"] = pin.rpy.matrixToRpy(self.placement.rotation).tolist()
+        return data
+
+
+@dataclass
+class Scene:
+    """Everything a plan needs.
+
+    Attributes:
+        name: Scene name.
+        robot: The robot.
+        obstacles: Fixed obstacles.
+        start: Condition at ``s = 0``.
+        goal: Condition at ``s = 1``.
+        options: Planner options.
+        description: Free text (what came from the paper, what was chosen).
+        source: File the scene was read from, if any.
+    """
+
+    name: str
+    robot: Robot
+    obstacles: list[Obstacle]
+    start: EndCondition
+    goal: EndCondition
+    options: PlannerOptions = field(default_factory=PlannerOptions)
+    description: str = ""
+    source: str | None = None
+
+
+# ---------------------------------------------------------------- validation
+class _Reader:
+    """Field access that names the file and the dotted field in every error."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def error(self, field_name: str, message: str) -> InputError:
+        return InputError(message, self.source, field_name)
+
+    def mapping(self, value: Any, where: str, allowed: set[str], required: set[str] = frozenset()):
+        if not isinstance(value, dict):
+            raise self.error(where, f"expected a mapping, got {value!r}")
+        unknown = set(value) - allowed
+        if unknown:
+            raise self.error(
+                where, f"unknown field(s) {sorted(unknown)}; allowed: {sorted(allowed)}"
+            )
+        for key in sorted(required - set(value)):
+            raise self.error(f"{where}.{key}" if where else key, "missing required field")
+        return value
+
+    def number(self, value: Any, where: str, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise self.error(where, f"expected a number, got {value!r}")
+        if not np.isfinite(value):
+            raise self.error(where, f"expected a finite number, got {value!r}")
+        if positive and value <= 0:
+            raise self.error(where, f"expected a number > 0, got {value!r}")
+        return float(value)
+
+    def vector(self, value: Any, where: str, size: int | None, positive: bool = False):
+        if not isinstance(value, list | tuple):
+            raise self.error(where, f"expected a list of numbers, got {value!r}")
+        if size is not None and len(value) != size:
+            raise self.error(where, f"expected {size} numbers, got {len(value)}: {value!r}")
+        return np.array([self.number(v, f"{where}[{i}]", positive) for i, v in enumerate(value)])
+
+    def path(self, value: Any, where: str, base: Path) -> Path:
+        if not isinstance(value, str) or not value:
+            raise self.error(where, f"expected a file path, got {value!r}")
+        path = (base / value).resolve()
+        if not path.is_file():
+            raise self.error(where, f"file {str(path)!r} does not exist")
+        return path
+
+
+def _placement(r: _Reader, data: dict, where: str) -> pin.SE3:
+    xyz = r.vector(data.get("xyz", [0, 0, 0]), f"{where}.xyz", 3)
+    if "quat_xyzw" in data and "rpy" in data:
+        raise r.error(where, "give either rpy or quat_xyzw, not both")
+    if "quat_xyzw" in data:
+        q = r.vector(data["quat_xyzw"], f"{where}.quat_xyzw", 4)
+        if np.linalg.norm(q) < 1e-9:
+            raise r.error(f"{where}.quat_xyzw", f"zero quaternion {q.tolist()}")
+        rotation = pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().matrix()
+    else:
+        rotation = pin.rpy.rpyToMatrix(r.vector(data.get("rpy", [0, 0, 0]), f"{where}.rpy", 3))
+    return pin.SE3(rotation, xyz)
+
+
+def _obstacle(r: _Reader, data: Any, index: int, base: Path) -> Obstacle:
+    where = f"obstacles[{index}]"
+    if not isinstance(data, dict):
+        raise r.error(where, f"expected a mapping, got {data!r}")
+    kind = data.get("type")
+    if kind not in SHAPES:
+        raise r.error(f"{where}.type", f"expected one of {sorted(SHAPES)}, got {kind!r}")
+    allowed = {"name", "type", "xyz", "rpy", "quat_xyzw", "color", *SHAPES[kind]}
+    if kind == "mesh":
+        allowed.add("scale")
+    r.mapping(data, where, allowed, set(SHAPES[kind]))
+    params: dict[str, Any] = {}
+    if kind == "box":
+        params["size"] = r.vector(data["size"], f"{where}.size", 3, positive=True).tolist()
+    if kind in ("sphere", "cylinder", "capsule"):
+        params["radius"] = r.number(data["radius"], f"{where}.radius", positive=True)
+    if kind in ("cylinder", "capsule"):
+        params["length"] = r.number(data["length"], f"{where}.length", positive=True)
+    if kind == "mesh":
+        path = r.path(data["file"], f"{where}.file", base)
+        params["file"] = str(path)
+        params["scale"] = r.vector(data.get("scale", [1, 1, 1]), f"{where}.scale", 3, True).tolist()
+    name = data.get("name", f"obstacle{index}")
+    if not isinstance(name, str) or not name:
+        raise r.error(f"{where}.name", f"expected a non-empty string, got {name!r}")
+    obstacle = Obstacle(name=name, type=kind, params=params, placement=_placement(r, data, where))
+    if kind == "mesh":
+        try:
+            geometry = obstacle.geometry()
+            if geometry.num_tris == 0:
+                raise ValueError("no triangles")
+        except Exception as exc:  # Coal raises bare exceptions on unreadable meshes
+            raise r.error(f"{where}.file", f"cannot load mesh {params['file']!r} ({exc})") from None
+    return obstacle
+
+
+def _end(r: _Reader, data: Any, where: str, robot: Robot) -> EndCondition:
+    r.mapping(data, where, {"position", "pose", "configuration"})
+    if len(data) != 1:
+        raise r.error(where, f"give exactly one of position, pose, configuration; got {data!r}")
+    if "position" in data:
+        return Position(r.vector(data["position"], f"{where}.position", 3))
+    if "configuration" in data:
+        q = r.vector(data["configuration"], f"{where}.configuration", robot.num_joints)
+        lo, hi = robot.lower, robot.upper
+        outside = np.flatnonzero((q < lo - 1e-9) | (q > hi + 1e-9))
+        if outside.size:
+            j = int(outside[0])
+            raise r.error(
+                f"{where}.configuration[{j}]",
+                f"{q[j]} is outside the joint limits [{lo[j]}, {hi[j]}]",
+            )
+        return Configuration(q)
+    pose = r.mapping(data["pose"], f"{where}.pose", {"xyz", "rpy", "quat_xyzw"}, {"xyz"})
+    return Pose(_placement(r, pose, f"{where}.pose"))
+
+
+def _robot(r: _Reader, data: Any, base: Path) -> Robot:
+    allowed = {"dh", "urdf", "srdf", "example", "tool", "package_dirs", "locked_joints"}
+    r.mapping(data, "robot", allowed)
+    kinds = [k for k in ("dh", "urdf", "example") if k in data]
+    if len(kinds) != 1:
+        raise r.error("robot", f"give exactly one of dh, urdf, example; got {sorted(data)}")
+    tool = r.mapping(data.get("tool", {}), "robot.tool", {"frame", "offset"})
+    offset = r.vector(tool["offset"], "robot.tool.offset", 3) if "offset" in tool else None
+    frame = tool.get("frame")
+    if frame is not None and not isinstance(frame, str):
+        raise r.error("robot.tool.frame", f"expected a frame name, got {frame!r}")
+    if "example" in data:
+        name = data["example"]
+        if not isinstance(name, str):
+            raise r.error("robot.example", f"expected a robot name, got {name!r}")
+        try:
+            return load_example_robot(name, frame, offset)
+        except InputError as exc:
+            raise r.error("robot.example", str(exc).split(": ")[-1]) from None
+    if "dh" in data:
+        if isinstance(data["dh"], dict):
+            chain = chain_from_dict(data["dh"], source=f"{r.source}: robot.dh")
+        else:
+            chain = load_dh_file(r.path(data["dh"], "robot.dh", base))
+        robot = chain_to_robot(chain)
+        if frame is None and offset is None:
+            return robot
+        return Robot(
+            name=robot.name,
+            model=robot.model,
+            collision_model=robot.collision_model,
+            visual_model=robot.visual_model,
+            tool_frame=frame or "tool",
+            tool_offset=offset if offset is not None else np.zeros(3),
+            disabled_pairs=robot.disabled_pairs,
+            link_lengths=robot.link_lengths,
+        )
+    urdf = r.path(data["urdf"], "robot.urdf", base)
+    srdf = r.path(data["srdf"], "robot.srdf", base) if "srdf" in data else None
+    dirs = data.get("package_dirs", [])
+    if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
+        raise r.error("robot.package_dirs", f"expected a list of folders, got {dirs!r}")
+    locked_data = data.get("locked_joints", {})
+    if not isinstance(locked_data, dict):
+        raise r.error("robot.locked_joints", f"expected a mapping, got {locked_data!r}")
+    locked = {str(k): r.number(v, f"robot.locked_joints.{k}") for k, v in locked_data.items()}
+    if frame is None:
+        raise r.error("robot.tool.frame", "a URDF robot needs a tool frame")
+    return Robot.from_urdf_file(
+        urdf,
+        tool_frame=frame,
+        tool_offset=offset,
+        package_dirs=[str(urdf.parent), str(urdf.parent.parent)] + [str(base / d) for d in dirs],
+        srdf_path=srdf,
+        locked_joints=locked,
+    )
+
+
+def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None) -> Scene:
+    """Validate a scene mapping (the parsed YAML) into a :class:`Scene`."""
+    r = _Reader(source)
+    base = base or Path.cwd()
+    r.mapping(
+        data,
+        "",
+        {"name", "description", "robot", "obstacles", "task", "planner"},
+        {"robot", "task"},
+    )
+    robot = _robot(r, data["robot"], base)
+    obstacles_data = data.get("obstacles", []) or []
+    if not isinstance(obstacles_data, list):
+        raise r.error("obstacles", f"expected a list, got {obstacles_data!r}")
+    obstacles = [_obstacle(r, o, i, base) for i, o in enumerate(obstacles_data)]
+    names = [o.name for o in obstacles]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise r.error("obstacles", f"duplicate obstacle name(s) {duplicates}")
+    task = r.mapping(data["task"], "task", {"start", "goal"}, {"start", "goal"})
+    options = PlannerOptions.from_dict(data.get("planner", {}) or {}, source)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise r.error("description", f"expected text, got {description!r}")
+    return Scene(
+        name=str(data.get("name", Path(source).stem)),
+        robot=robot,
+        obstacles=obstacles,
+        start=_end(r, task["start"], "task.start", robot),
+        goal=_end(r, task["goal"], "task.goal", robot),
+        options=options,
+        description=description,
+        source=source,
+    )
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene YAML file (see the module docstring)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise InputError(f"cannot read scene ({exc.strerror})", source=str(path)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise InputError(f"malformed YAML ({exc})".replace("\n", " "), source=str(path)) from None
+    return scene_from_dict(data, source=str(path), base=path.parent.resolve())

@@ -1,0 +1,194 @@
+"""The paper's augmented Lagrangian method (Sec. 5.4), with safeguards.
+
+Each outer iteration minimises, over ``x`` within the joint-limit bounds,
+the Powell-Hestenes-Rockafellar augmented Lagrangian::
+
+    F(x) = f + lambda . h + D/2 |h|^2
+           + 1/(2D) sum_l [max(0, mu_l + D g_l)^2 - mu_l^2]
+
+by L-BFGS-B (a bound-constrained quasi-Newton method) with exact gradients,
+then updates the multipliers ``lambda <- lambda + D h``, ``mu <- max(0, mu +
+D g)`` (both safeguarded, as in ALGENCAN) and multiplies the penalty ``D`` by
+``penalty_growth`` when the infeasibility did not shrink by
+``feasibility_ratio``. For inequalities this is the paper's ``max(0, g)^2``
+term in its shifted form, which stays smooth as multipliers grow. Iterates
+may be infeasible; the initial guess need not be feasible.
+
+Stops when ``|h|_inf <= eq_tol``, ``max(g) <= ineq_tol`` and the projected
+gradient of the Lagrangian is below ``dual_tol``; or at ``max_outer``
+iterations, or at the deadline.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ..problem import Problem
+from .solution import SolverOutput
+
+MULTIPLIER_CAP = 1e8
+
+
+class _Deadline(Exception):
+    pass
+
+
+def solve(
+    problem: Problem,
+    x0: np.ndarray,
+    deadline: float | None = None,
+    *,
+    max_outer: int = 40,
+    inner_max_iterations: int = 300,
+    inner_gtol: float = 1e-7,
+    penalty_init: float = 10.0,
+    penalty_growth: float = 10.0,
+    penalty_max: float = 1e7,
+    feasibility_ratio: float = 0.5,
+    eq_tol: float = 1e-7,
+    ineq_tol: float = 1e-6,
+    dual_tol: float = 1e-3,
+    verbose: bool = False,
+) -> SolverOutput:
+    """Minimise ``problem`` from ``x0`` by the augmented Lagrangian method.
+
+    Args:
+        problem: The transcription.
+        x0: Initial control points (row-major); clipped to the bounds.
+        deadline: ``time.perf_counter()`` value at which to stop.
+        max_outer: Outer (multiplier) iterations at most.
+        inner_max_iterations: L-BFGS-B iterations per outer iteration.
+        inner_gtol: L-BFGS-B projected-gradient tolerance.
+        penalty_init: Initial penalty ``D``.
+        penalty_growth: Factor applied to ``D`` on insufficient progress.
+        penalty_max: Upper bound of ``D``.
+        feasibility_ratio: Required shrink of infeasibility per outer step.
+        eq_tol: Equality tolerance [m or rad].
+        ineq_tol: Inequality tolerance (in penalty units).
+        dual_tol: Tolerance on the projected Lagrangian gradient.
+        verbose: Print one line per outer iteration.
+    """
+    t0 = time.perf_counter()
+    lo, hi = problem.lower, problem.upper
+    x = np.clip(np.asarray(x0, dtype=float).copy(), lo, hi)
+    lam = np.zeros(problem.num_equalities)
+    mu = np.zeros(problem.num_inequalities)
+    penalty = penalty_init
+    bounds = list(zip(lo, hi, strict=True))
+    evaluations = 0
+    previous_infeasibility = np.inf
+    status, message = "max_iterations", f"no convergence in {max_outer} outer iterations"
+    history = []
+    iteration = 0
+
+    def augmented(xv: np.ndarray) -> tuple[float, np.ndarray]:
+        nonlocal evaluations
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _Deadline
+        evaluations += 1
+        f, grad = problem.objective(xv)
+        h, jh = problem.equalities(xv)
+        g, jg = problem.inequalities(xv)
+        shifted = np.maximum(0.0, mu + penalty * g)
+        value = (
+            f + lam @ h + 0.5 * penalty * (h @ h) + (shifted @ shifted - mu @ mu) / (2.0 * penalty)
+        )
+        grad = grad + jh.T @ (lam + penalty * h)
+        if g.size:
+            grad = grad + jg.rmatvec(shifted)
+        return float(value), grad
+
+    inner_ok = False
+    stalled = 0
+    for iteration in range(1, max_outer + 1):
+        try:
+            res = minimize(
+                augmented,
+                x,
+                jac=True,
+                method="L-BFGS-B",
+                bounds=bounds,
+                options={
+                    "maxiter": inner_max_iterations,
+                    # Loose early, tight once the multipliers settle.
+                    "gtol": max(inner_gtol, 1e-3 * 0.1 ** (iteration - 1)),
+                    "ftol": 1e-12,
+                },
+            )
+            x = res.x
+            inner_ok = bool(res.success)
+        except _Deadline:
+            status, message = "time_limit", "time limit reached"
+            break
+        h, _ = problem.equalities(x)
+        g, _ = problem.inequalities(x, gradient=False)
+        lam = np.clip(lam + penalty * h, -MULTIPLIER_CAP, MULTIPLIER_CAP)
+        mu = np.clip(mu + penalty * g, 0.0, MULTIPLIER_CAP)
+        eq_violation = float(np.max(np.abs(h), initial=0.0))
+        ineq_violation = float(np.max(g, initial=0.0))
+        infeasibility = max(
+            eq_violation, float(np.max(np.abs(np.maximum(g, -mu / penalty)), initial=0.0))
+        )
+        dual = _projected_lagrangian_gradient(problem, x, lam, mu)
+        history.append(
+            {
+                "iteration": iteration,
+                "penalty": penalty,
+                "eq_violation": eq_violation,
+                "ineq_violation": ineq_violation,
+                "dual": dual,
+                "objective": problem.objective(x)[0],
+                "inner_iterations": int(res.nit),
+            }
+        )
+        if verbose:
+            print(
+                f"AL {iteration:3d} D={penalty:8.1e} |h|={eq_violation:8.2e} "
+                f"g+={ineq_violation:8.2e} dual={dual:8.2e} f={history[-1]['objective']:.4f} "
+                f"nit={res.nit} {res.message}"
+            )
+        if eq_violation <= eq_tol and ineq_violation <= ineq_tol and dual <= dual_tol:
+            status, message = "converged", "primal and dual residuals below tolerance"
+            break
+        stalled = stalled + 1 if res.nit == 0 else 0
+        if stalled >= 3:
+            status, message = "stalled", "the inner minimisation makes no progress"
+            break
+        if (
+            max(eq_violation / eq_tol, ineq_violation / ineq_tol) > 1.0
+            and infeasibility > feasibility_ratio * previous_infeasibility
+        ):
+            penalty = min(penalty * penalty_growth, penalty_max)
+        previous_infeasibility = infeasibility
+    h, _ = problem.equalities(x)
+    g, _ = problem.inequalities(x, gradient=False)
+    primal = max(float(np.max(np.abs(h), initial=0.0)), float(np.max(g, initial=0.0)))
+    return SolverOutput(
+        x=x,
+        converged=status == "converged",
+        status=status,
+        message=message,
+        iterations=iteration,
+        function_evaluations=evaluations,
+        primal_residual=primal,
+        dual_residual=_projected_lagrangian_gradient(problem, x, lam, mu),
+        wall_time=time.perf_counter() - t0,
+        extra={"history": history, "final_penalty": penalty, "inner_converged": inner_ok},
+    )
+
+
+def _projected_lagrangian_gradient(
+    problem: Problem, x: np.ndarray, lam: np.ndarray, mu: np.ndarray
+) -> float:
+    """Infinity norm of the Lagrangian gradient projected on the bounds."""
+    _, grad = problem.objective(x)
+    _, jh = problem.equalities(x)
+    g, jg = problem.inequalities(x)
+    grad = grad + jh.T @ lam
+    if g.size:
+        grad = grad + jg.rmatvec(mu)
+    projected = np.clip(x - grad, problem.lower, problem.upper) - x
+    return float(np.max(np.abs(projected), initial=0.0))
