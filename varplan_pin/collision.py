@@ -155,7 +155,7 @@ class CollisionWorld:
         for s, q in enumerate(qs):
             if gradient:
                 pin.computeJointJacobians(model, data, q)
-                jacobians[s] = data.J
+                jacobians[s] = np.asarray(data.J).reshape(6, nv)
             else:
                 pin.forwardKinematics(model, data, q)
             pin.updateGeometryPlacements(model, data, gm, gd)

@@ -101,6 +101,7 @@ class Pose(EndCondition):
         pin.updateFramePlacements(robot.model, robot.data)
         current = robot.data.oMf[robot.tool_frame_id]
         j_local = pin.getFrameJacobian(robot.model, robot.data, robot.tool_frame_id, pin.LOCAL)
+        j_local = np.asarray(j_local).reshape(6, robot.model.nv)  # (6,) when nv == 1
         return pin.Jlog6(self.target.actInv(current)) @ j_local
 
     def target_position(self, robot: Robot) -> np.ndarray:

@@ -73,6 +73,8 @@ EXAMPLE_ROBOTS: dict[str, ExampleRobot] = {
         urdf="z1_description/urdf/z1.urdf",
         srdf=None,
         tool_frame="link06",
+        # The gripper is not planned (its SRDF arm group is joint1..joint6): locked closed.
+        locked_joints={"jointGripper": 0.0},
     ),
 }
 

@@ -45,7 +45,7 @@ class PlannerOptions:
 
     num_control_points: int = 12
     order: int = 4
-    collision_samples: int = 64
+    collision_samples: int = 32
     slope_weight: float = 0.05
     joint_weights: tuple[float, ...] | None = None
     measure: str = "signed_distance"

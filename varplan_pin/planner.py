@@ -159,7 +159,9 @@ def plan(
         guess, seeded = guess
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
-            free = solve(free_problem, guess.ravel(), deadline, **options.solver_options)
+            # Only a warm start: a few outer iterations are enough.
+            free_options = {**options.solver_options, "max_outer": 8}
+            free = solve(free_problem, guess.ravel(), deadline, **free_options)
             solver_time += free.wall_time
             guess = free_problem.control_points(free.x)
         attempt_problem = problem

@@ -58,6 +58,13 @@ class ConstraintJacobian:
         weighted = np.einsum("sc,scn->sn", v.reshape(num_samples, num_cols), self.point_grads)
         return (self.basis.T @ weighted).ravel()
 
+    def rows(self, indices: np.ndarray) -> np.ndarray:
+        """Dense rows ``indices`` of the Jacobian (rows are ``s * C + c``)."""
+        num_cols = self.point_grads.shape[1]
+        s, c = np.divmod(np.asarray(indices, dtype=int), num_cols)
+        full = self.basis[s][:, :, None] * self.point_grads[s, c][:, None, :]
+        return full.reshape(len(s), -1)
+
     def to_dense(self) -> np.ndarray:
         s, c, n = self.point_grads.shape
         m = self.basis.shape[1]
@@ -176,6 +183,27 @@ class Problem:
             grad = grad + lam * g_phi
         return action, grad.ravel()
 
+    def objective_hessian(self, x: np.ndarray) -> np.ndarray:
+        """Gauss-Newton approximation of the Hessian of ``f`` (exact for ``A``).
+
+        The smoothed absolute values of ``Phi_s`` enter by their iteratively
+        reweighted least-squares majoriser ``r^2 / (2 sqrt(r^2 + eps^2))``.
+        """
+        p = self.control_points(x)
+        m, n = p.shape
+        hess = np.kron(self.hessian_action, np.diag(self.joint_weights))
+        lam = self.options.slope_weight
+        if lam > 0:
+            c = self.quad_basis_d1.copy()
+            c[:, -1] -= 1.0
+            c[:, 0] += 1.0
+            r = c @ p
+            weights = self.quad_weights[:, None] / np.sqrt(r * r + SLOPE_EPS**2)
+            for j in range(n):
+                block = c.T @ (weights[:, j : j + 1] * c)
+                hess[j::n, j::n] += lam * block
+        return hess
+
     def action(self, x: np.ndarray) -> float:
         p = self.control_points(x)
         return 0.5 * float(np.sum(p * (self.hessian_action @ p) * self.joint_weights))
@@ -202,6 +230,32 @@ class Problem:
         jac[h0.size :, nx - n :] = j1
         return np.concatenate([h0, h1]), jac.tocsr()
 
+    def equality_curvature(self, x: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """``sum_m w_m Hess h_m(x)`` (nx x nx), by central differences of the
+        exact end Jacobians; used only as a Newton model term, never as a
+        gradient.
+        """
+        p = self.control_points(x)
+        n, nx = self.num_joints, self.num_variables
+        out = np.zeros((nx, nx))
+        split = self.start.size
+        blocks = (
+            (self.start, p[0], weights[:split], 0),
+            (self.goal, p[-1], weights[split:], nx - n),
+        )
+        step = 1e-6
+        for end, q, w, offset in blocks:
+            scale = end.residual_scale(self.length_scale)
+            hess = np.zeros((n, n))
+            for i in range(n):
+                dq = np.zeros(n)
+                dq[i] = step
+                jp = end.jacobian(self.robot, q + dq) * scale[:, None]
+                jm = end.jacobian(self.robot, q - dq) * scale[:, None]
+                hess[:, i] = (jp - jm).T @ w / (2 * step)
+            out[offset : offset + n, offset : offset + n] = 0.5 * (hess + hess.T)
+        return out
+
     # ------------------------------------------------------------- inequalities
     def inequalities(
         self, x: np.ndarray, gradient: bool = True
@@ -222,7 +276,9 @@ class Problem:
             dist, point_grads = self.world.distances(qs, o.activation_distance, gradient)
             margin = dist - o.clearance
         g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
-        scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
+        # The paper's measure is already dimensionless (distances / lengths).
+        length = 1.0 if o.measure == "paper" else self.length_scale
+        scale = o.penalty_c2 / (o.penalty_c1 * length)
         g, dg = g * scale, dg * scale
         if not gradient:
             return g.ravel(), None

@@ -238,9 +238,11 @@ class Robot:
         q = np.asarray(q, dtype=float)
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
-        return pin.getFrameJacobian(
+        jac = pin.getFrameJacobian(
             self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
-        ).copy()
+        )
+        # Pinocchio returns a 6 x 1 Jacobian as a vector of shape (6,).
+        return np.array(jac).reshape(6, self.model.nv)
 
     def tool_positions(self, qs: np.ndarray) -> np.ndarray:
         """Tool positions [m] for configurations of shape (S, N)."""

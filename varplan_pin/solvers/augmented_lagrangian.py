@@ -6,8 +6,19 @@ the Powell-Hestenes-Rockafellar augmented Lagrangian::
     F(x) = f + lambda . h + D/2 |h|^2
            + 1/(2D) sum_l [max(0, mu_l + D g_l)^2 - mu_l^2]
 
-by L-BFGS-B (a bound-constrained quasi-Newton method) with exact gradients,
-then updates the multipliers ``lambda <- lambda + D h``, ``mu <- max(0, mu +
+with exact gradients, by one of two inner methods:
+
+* ``inner="newton"`` (default): a projected Gauss-Newton method. Its model
+  Hessian is exact for the action, the reweighted least-squares majoriser of
+  the slope penalty, and ``D J^T J`` for the active penalty terms; bounds are
+  handled by freezing variables at an active bound and projecting, with an
+  Armijo backtracking line search and Levenberg damping on failure.
+* ``inner="lbfgsb"``: L-BFGS-B, the bound-constrained quasi-Newton method.
+  Measured on the shipped scenes it needs hundreds of iterations per outer
+  step once ``D`` is large (the subproblems are ill-conditioned), so it is
+  kept as an option, not the default.
+
+Then it updates the multipliers ``lambda <- lambda + D h``, ``mu <- max(0, mu +
 D g)`` (both safeguarded, as in ALGENCAN) and multiplies the penalty ``D`` by
 ``penalty_growth`` when the infeasibility did not shrink by
 ``feasibility_ratio``. For inequalities this is the paper's ``max(0, g)^2``
@@ -42,7 +53,8 @@ def solve(
     deadline: float | None = None,
     *,
     max_outer: int = 40,
-    inner_max_iterations: int = 300,
+    inner: str = "newton",
+    inner_max_iterations: int = 50,
     inner_gtol: float = 1e-7,
     penalty_init: float = 10.0,
     penalty_growth: float = 10.0,
@@ -60,8 +72,9 @@ def solve(
         x0: Initial control points (row-major); clipped to the bounds.
         deadline: ``time.perf_counter()`` value at which to stop.
         max_outer: Outer (multiplier) iterations at most.
-        inner_max_iterations: L-BFGS-B iterations per outer iteration.
-        inner_gtol: L-BFGS-B projected-gradient tolerance.
+        inner: ``"newton"`` (projected Gauss-Newton) or ``"lbfgsb"``.
+        inner_max_iterations: Inner iterations per outer iteration.
+        inner_gtol: Inner projected-gradient tolerance (tightest).
         penalty_init: Initial penalty ``D``.
         penalty_growth: Factor applied to ``D`` on insufficient progress.
         penalty_max: Upper bound of ``D``.
@@ -71,6 +84,8 @@ def solve(
         dual_tol: Tolerance on the projected Lagrangian gradient.
         verbose: Print one line per outer iteration.
     """
+    if inner not in ("newton", "lbfgsb"):
+        raise ValueError(f"inner must be 'newton' or 'lbfgsb', got {inner!r}")
     t0 = time.perf_counter()
     lo, hi = problem.lower, problem.upper
     x = np.clip(np.asarray(x0, dtype=float).copy(), lo, hi)
@@ -84,7 +99,7 @@ def solve(
     history = []
     iteration = 0
 
-    def augmented(xv: np.ndarray) -> tuple[float, np.ndarray]:
+    def augmented(xv: np.ndarray, want_hessian: bool = False):
         nonlocal evaluations
         if deadline is not None and time.perf_counter() > deadline:
             raise _Deadline
@@ -99,27 +114,53 @@ def solve(
         grad = grad + jh.T @ (lam + penalty * h)
         if g.size:
             grad = grad + jg.rmatvec(shifted)
-        return float(value), grad
+        if not want_hessian:
+            return float(value), grad
+        jh_dense = jh.toarray()
+        hess = problem.objective_hessian(xv) + penalty * (jh_dense.T @ jh_dense)
+        # Curvature of the end conditions (forward kinematics) weighted by the
+        # current multiplier estimate: without it Gauss-Newton stalls on the
+        # free-end constraints once the multipliers grow.
+        hess += problem.equality_curvature(xv, lam + penalty * h)
+        active = np.flatnonzero(shifted > 0)
+        if active.size:
+            rows = jg.rows(active)
+            hess += penalty * (rows.T @ rows)
+        return float(value), grad, hess
+
+    def merit(xv: np.ndarray) -> float:
+        nonlocal evaluations
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _Deadline
+        evaluations += 1
+        f, _ = problem.objective(xv)
+        h, _ = problem.equalities(xv)
+        g, _ = problem.inequalities(xv, gradient=False)
+        shifted = np.maximum(0.0, mu + penalty * g)
+        return float(
+            f + lam @ h + 0.5 * penalty * (h @ h) + (shifted @ shifted - mu @ mu) / (2.0 * penalty)
+        )
 
     inner_ok = False
     stalled = 0
     for iteration in range(1, max_outer + 1):
+        # Loose early, tight once the multipliers settle.
+        gtol = max(inner_gtol, 1e-3 * 0.1 ** (iteration - 1))
         try:
-            res = minimize(
-                augmented,
-                x,
-                jac=True,
-                method="L-BFGS-B",
-                bounds=bounds,
-                options={
-                    "maxiter": inner_max_iterations,
-                    # Loose early, tight once the multipliers settle.
-                    "gtol": max(inner_gtol, 1e-3 * 0.1 ** (iteration - 1)),
-                    "ftol": 1e-12,
-                },
-            )
-            x = res.x
-            inner_ok = bool(res.success)
+            if inner == "newton":
+                x, nit, inner_ok, inner_message = _projected_newton(
+                    augmented, merit, x, lo, hi, inner_max_iterations, gtol
+                )
+            else:
+                res = minimize(
+                    augmented,
+                    x,
+                    jac=True,
+                    method="L-BFGS-B",
+                    bounds=bounds,
+                    options={"maxiter": inner_max_iterations, "gtol": gtol, "ftol": 1e-12},
+                )
+                x, nit, inner_ok, inner_message = res.x, int(res.nit), bool(res.success), res.message
         except _Deadline:
             status, message = "time_limit", "time limit reached"
             break
@@ -141,24 +182,27 @@ def solve(
                 "ineq_violation": ineq_violation,
                 "dual": dual,
                 "objective": problem.objective(x)[0],
-                "inner_iterations": int(res.nit),
+                "inner_iterations": nit,
             }
         )
         if verbose:
             print(
                 f"AL {iteration:3d} D={penalty:8.1e} |h|={eq_violation:8.2e} "
                 f"g+={ineq_violation:8.2e} dual={dual:8.2e} f={history[-1]['objective']:.4f} "
-                f"nit={res.nit} {res.message}"
+                f"nit={nit} {inner_message}"
             )
         if eq_violation <= eq_tol and ineq_violation <= ineq_tol and dual <= dual_tol:
             status, message = "converged", "primal and dual residuals below tolerance"
             break
-        stalled = stalled + 1 if res.nit == 0 else 0
+        stalled = stalled + 1 if nit == 0 else 0
         if stalled >= 3:
             status, message = "stalled", "the inner minimisation makes no progress"
             break
+        # Raise the penalty only after an inner solve that converged: an
+        # unfinished one says nothing about the penalty being too small.
         if (
-            max(eq_violation / eq_tol, ineq_violation / ineq_tol) > 1.0
+            inner_ok
+            and max(eq_violation / eq_tol, ineq_violation / ineq_tol) > 1.0
             and infeasibility > feasibility_ratio * previous_infeasibility
         ):
             penalty = min(penalty * penalty_growth, penalty_max)
@@ -192,3 +236,50 @@ def _projected_lagrangian_gradient(
         grad = grad + jg.rmatvec(mu)
     projected = np.clip(x - grad, problem.lower, problem.upper) - x
     return float(np.max(np.abs(projected), initial=0.0))
+
+
+def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol):
+    """Minimise within bounds by projected (Gauss-)Newton steps.
+
+    Returns ``(x, iterations, converged, message)``.
+    """
+    damping = 1e-8
+    value, grad, hess = augmented(x, True)
+    scale = max(1.0, float(np.max(np.abs(np.diag(hess)))))
+    for iteration in range(max_iterations):
+        projected = np.clip(x - grad, lo, hi) - x
+        if np.max(np.abs(projected), initial=0.0) <= gtol:
+            return x, iteration, True, "projected gradient below tolerance"
+        at_bound = ((x <= lo + 1e-12) & (grad > 0)) | ((x >= hi - 1e-12) & (grad < 0))
+        free = ~at_bound
+        accepted = False
+        for _ in range(16):
+            step = np.zeros_like(x)
+            reduced = hess[np.ix_(free, free)] + damping * scale * np.eye(int(free.sum()))
+            try:
+                # Cholesky: the model must be positive definite for a descent step.
+                factor = np.linalg.cholesky(reduced)
+            except np.linalg.LinAlgError:
+                damping *= 10.0
+                continue
+            step[free] = -np.linalg.solve(factor.T, np.linalg.solve(factor, grad[free]))
+            alpha = 1.0
+            for _ in range(12):
+                candidate = np.clip(x + alpha * step, lo, hi)
+                decrease = grad @ (candidate - x)
+                if decrease < 0 and merit(candidate) <= value + 1e-4 * decrease:
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if accepted:
+                break
+            damping *= 10.0
+        if not accepted:
+            return x, iteration, False, "line search failed"
+        x = candidate
+        damping = max(1e-10, damping * 0.1)
+        new_value, grad, hess = augmented(x, True)
+        if value - new_value <= 1e-14 * max(1.0, abs(value)):
+            return x, iteration + 1, True, "no further decrease"
+        value = new_value
+    return x, max_iterations, False, "iteration limit"

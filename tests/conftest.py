@@ -1,0 +1,119 @@
+"""Shared fixtures and helpers: robots, scenes and hand-written kinematics.
+
+Robots are expensive to build (URDF -> Pinocchio -> Coal), so they are session
+scoped and must not be mutated by tests.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from varplan_pin.collision import CollisionWorld
+from varplan_pin.dh import chain_from_dict, chain_to_robot, load_dh_file
+from varplan_pin.example_robots import load_example_robot
+from varplan_pin.scene import Obstacle, load_scene
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = ROOT / "scenes"
+ROBOTS = ROOT / "robots"
+PLANAR_SCENE = SCENES / "planar_three_obstacles.yaml"
+PLANAR8 = ROBOTS / "planar8.yaml"
+
+
+# ------------------------------------------------------------------ helpers
+def planar_chain_dict(lengths, width=0.1, **extra) -> dict:
+    """A DH table of a planar arm (all z axes parallel) with the given link lengths."""
+    return {"width": width, "joints": [{"a": float(a)} for a in lengths], **extra}
+
+
+def dh_robot(table: dict):
+    """Build a robot from a DH table mapping."""
+    return chain_to_robot(chain_from_dict(table))
+
+
+def sphere(name: str, radius: float, xyz) -> Obstacle:
+    return Obstacle(name, "sphere", {"radius": radius}, pin.SE3(np.eye(3), np.asarray(xyz, float)))
+
+
+def box(name: str, size, xyz, rpy=(0.0, 0.0, 0.0)) -> Obstacle:
+    return Obstacle(
+        name,
+        "box",
+        {"size": list(size)},
+        pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.asarray(xyz, float)),
+    )
+
+
+def cylinder(name: str, radius: float, length: float, xyz, rpy=(0.0, 0.0, 0.0)) -> Obstacle:
+    return Obstacle(
+        name,
+        "cylinder",
+        {"radius": radius, "length": length},
+        pin.SE3(pin.rpy.rpyToMatrix(*rpy), np.asarray(xyz, float)),
+    )
+
+
+def pair_index(world: CollisionWorld, a: str, b: str) -> int:
+    """Index of the pair named (a, b) in either order."""
+    for k, info in enumerate(world.pair_info):
+        if {info.name_a, info.name_b} == {a, b}:
+            return k
+    raise KeyError((a, b))
+
+
+def dh_transform(theta, d, a, alpha) -> np.ndarray:
+    """Standard DH link transform Rz(theta) Tz(d) Tx(a) Rx(alpha), written out in full."""
+    ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha), np.sin(alpha)
+    return np.array(
+        [
+            [ct, -st * ca, st * sa, a * ct],
+            [st, ct * ca, -ct * sa, a * st],
+            [0.0, sa, ca, d],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+def dh_frames(rows, q, base=np.eye(4)) -> list[np.ndarray]:
+    """World transforms of DH frames 0..n for rows of dicts (type, a, alpha, d, theta)."""
+    frames = [np.asarray(base, float)]
+    for row, qj in zip(rows, q, strict=True):
+        theta, d = row.get("theta", 0.0), row.get("d", 0.0)
+        if row.get("type", "revolute") == "revolute":
+            theta = theta + qj
+        else:
+            d = d + qj
+        frames.append(frames[-1] @ dh_transform(theta, d, row.get("a", 0.0), row.get("alpha", 0.0)))
+    return frames
+
+
+def random_configurations(robot, seed: int, count: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.array([robot.random_configuration(rng) for _ in range(count)])
+
+
+# ----------------------------------------------------------------- fixtures
+@pytest.fixture(scope="session")
+def planar8():
+    """The paper's planar 8-link arm (robots/planar8.yaml)."""
+    return chain_to_robot(load_dh_file(PLANAR8))
+
+
+@pytest.fixture(scope="session")
+def planar3():
+    """A small planar 3-link arm, link lengths 1.0, 0.8, 0.6, width 0.1."""
+    return dh_robot(planar_chain_dict([1.0, 0.8, 0.6]))
+
+
+@pytest.fixture(scope="session")
+def panda():
+    return load_example_robot("panda")
+
+
+@pytest.fixture(scope="session")
+def planar_scene():
+    return load_scene(PLANAR_SCENE)
