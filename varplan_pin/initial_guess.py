@@ -41,17 +41,34 @@ def end_candidates(
     end: EndCondition,
     rng: np.random.Generator,
     count: int = 12,
-    attempts: int = 60,
+    attempts: int = 300,
+    wanted_free: int = 4,
 ) -> EndCandidates:
-    """Up to ``count`` IK solutions of ``end``, collision-free ones first."""
-    found = ik_solutions(robot, end, rng, count=count, attempts=attempts)
+    """IK solutions of ``end``, collision-free ones first.
+
+    Draws random IK starts until ``wanted_free`` collision-free solutions are
+    found (keeping at most ``count`` solutions in all) or ``attempts`` starts
+    were tried: in cluttered scenes most IK solutions collide.
+    """
+    found: list[np.ndarray] = []
+    free: list[bool] = []
+    for _ in range(max(1, attempts // 4)):
+        batch = ik_solutions(robot, end, rng, count=4, attempts=4)
+        for q in batch:
+            if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
+                continue
+            is_free = not world.in_collision(q)
+            if is_free or len(found) - sum(free) < count:
+                found.append(q)
+                free.append(is_free)
+        if sum(free) >= wanted_free or (len(found) == 1 and len(batch) == 1 and not free):
+            break
     if not found:
         best = np.inf
         for _ in range(8):
             q, _ = solve_ik(robot, end, robot.random_configuration(rng), max_iterations=500)
             best = min(best, float(np.linalg.norm(end.residual(robot, q))))
         return EndCandidates([], [], best)
-    free = [not world.in_collision(q) for q in found]
     order = sorted(range(len(found)), key=lambda i: not free[i])
     return EndCandidates([found[i] for i in order], [free[i] for i in order])
 

@@ -145,6 +145,8 @@ def plan(
     for attempt_index in range(options.max_restarts + 1):
         if time.perf_counter() > deadline:
             break
+        # Each attempt gets a share of the budget, so restarts do happen.
+        attempt_deadline = min(deadline, time.perf_counter() + options.time_limit / 4)
         guess = _initial_guess(
             attempt_index,
             initial_control_points,
@@ -154,23 +156,25 @@ def plan(
             world,
             options,
             rng,
-            deadline,
+            attempt_deadline,
         )
         guess, seeded = guess
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
             # Only a warm start: a few outer iterations are enough.
             free_options = {**options.solver_options, "max_outer": 8}
-            free = solve(free_problem, guess.ravel(), deadline, **free_options)
+            free = solve(free_problem, guess.ravel(), attempt_deadline, **free_options)
             solver_time += free.wall_time
             guess = free_problem.control_points(free.x)
         attempt_problem = problem
         for _refinement in range(MAX_REFINEMENTS + 1):
-            output = solve(attempt_problem, guess.ravel(), deadline, **options.solver_options)
+            output = solve(
+                attempt_problem, guess.ravel(), attempt_deadline, **options.solver_options
+            )
             solver_time += output.wall_time
             attempt = _verify(attempt_problem, world, output, options)
             colliding = attempt.verification.colliding_s
-            if attempt.ok or not colliding.size or time.perf_counter() > deadline:
+            if attempt.ok or not colliding.size or time.perf_counter() > attempt_deadline:
                 break
             # Collisions between collision samples: add samples there, warm start.
             attempt_problem = _refined(attempt_problem, colliding)
