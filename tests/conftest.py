@@ -78,9 +78,9 @@ def dh_transform(theta, d, a, alpha) -> np.ndarray:
     )
 
 
-def dh_frames(rows, q, base=np.eye(4)) -> list[np.ndarray]:
+def dh_frames(rows, q, base=None) -> list[np.ndarray]:
     """World transforms of DH frames 0..n for rows of dicts (type, a, alpha, d, theta)."""
-    frames = [np.asarray(base, float)]
+    frames = [np.eye(4) if base is None else np.asarray(base, float)]
     for row, qj in zip(rows, q, strict=True):
         theta, d = row.get("theta", 0.0), row.get("d", 0.0)
         if row.get("type", "revolute") == "revolute":

@@ -133,13 +133,25 @@ def test_path_stays_within_joint_ranges_of_control_points(path, s):
     assert np.all(q <= hi + 1e-12)
 
 
-def in_convex_hull(point: np.ndarray, vertices: np.ndarray) -> bool:
-    """Whether ``point`` is a convex combination of the rows of ``vertices`` (an LP)."""
-    count = vertices.shape[0]
-    a_eq = np.vstack([vertices.T, np.ones((1, count))])
+def hull_residual(point: np.ndarray, vertices: np.ndarray) -> float:
+    """L1 distance from ``point`` to the convex hull of the rows of ``vertices`` (an LP).
+
+    Variables: convex weights (>= 0, summing to 1) and the positive and negative parts
+    of the residual; minimise the residual.
+    """
+    count, dim = vertices.shape
+    eye = np.eye(dim)
+    a_eq = np.block([[vertices.T, eye, -eye], [np.ones((1, count)), np.zeros((1, 2 * dim))]])
     b_eq = np.concatenate([point, [1.0]])
-    res = linprog(np.zeros(count), A_eq=a_eq, b_eq=b_eq, bounds=(0, None), method="highs")
-    return res.status == 0
+    cost = np.concatenate([np.zeros(count), np.ones(2 * dim)])
+    res = linprog(cost, A_eq=a_eq, b_eq=b_eq, bounds=(0, None), method="highs")
+    assert res.status == 0
+    return float(res.fun)
+
+
+def in_convex_hull(point: np.ndarray, vertices: np.ndarray) -> bool:
+    scale = 1.0 + float(np.abs(vertices).max())
+    return hull_residual(point, vertices) <= 1e-9 * scale
 
 
 @settings(max_examples=100, deadline=None)
@@ -229,7 +241,8 @@ def test_gauss_legendre_integrates_polynomials_exactly_on_each_span(size):
             approx = weights[inside] @ (nodes[inside] - centre) ** degree
             assert approx == pytest.approx(exact, abs=1e-14, rel=1e-11)
     # Every node belongs to exactly one span.
-    total = sum(((nodes > a) & (nodes < b)).sum() for a, b in zip(edges[:-1], edges[1:]))
+    spans = zip(edges[:-1], edges[1:], strict=True)
+    total = sum(((nodes > a) & (nodes < b)).sum() for a, b in spans)
     assert total == nodes.size
 
 

@@ -47,7 +47,9 @@ def planar_robot():
 @pytest.fixture(scope="module")
 def planar_robot_with_base():
     return dh_robot(
-        planar_chain_dict(PLANAR_LENGTHS, width=0.2, base_xyz=list(BASE_XYZ), base_rpy=[0, 0, BASE_YAW])
+        planar_chain_dict(
+            PLANAR_LENGTHS, width=0.2, base_xyz=list(BASE_XYZ), base_rpy=[0, 0, BASE_YAW]
+        )
     )
 
 

@@ -106,9 +106,9 @@ def test_configuration_end_returns_itself(planar8):
     np.testing.assert_array_equal(q, target)
     q[0] = 5.0  # a copy: the end condition is not modified
     assert Configuration(target).q[0] == -1.0
-    assert ik_solutions(planar8, Configuration(target), np.random.default_rng(0), 5)[0].tolist() == (
-        target.tolist()
-    )
+    assert ik_solutions(planar8, Configuration(target), np.random.default_rng(0), 5)[
+        0
+    ].tolist() == (target.tolist())
 
 
 def test_start_outside_limits_is_clipped(planar3):

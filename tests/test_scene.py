@@ -207,6 +207,12 @@ def test_inline_dh_table_and_tool_offset(tmp_path):
     scene = load_scene(write(tmp_path, data))
     assert scene.robot.num_joints == 2
     np.testing.assert_allclose(scene.robot.tool_position([0.0, 0.0]), [2.5, 0.0, 0.0])
+    # A tool on another frame: the end of link 1 (its frame turns with joint 1).
+    data["robot"]["tool"] = {"frame": "link1", "offset": [1.0, 0.0, 0.0]}
+    scene = load_scene(write(tmp_path, data, "other_tool.yaml"))
+    np.testing.assert_allclose(
+        scene.robot.tool_position([0.5, 1.0]), [np.cos(0.5), np.sin(0.5), 0.0], atol=1e-12
+    )
 
 
 def test_example_robot_scene(tmp_path):
@@ -263,21 +269,39 @@ ERROR_CASES = {
     "two robot kinds": (_set(["robot", "example"], "panda"), ["robot", "exactly one"]),
     "no robot kind": (_set(["robot"], {}), ["robot", "exactly one"]),
     "unknown example": (_set(["robot"], {"example": "r2d2"}), ["robot.example", "r2d2", "panda"]),
+    "example tool frame": (
+        _set(["robot"], {"example": "ur5", "tool": {"frame": "nope"}}),
+        ["robot.tool.frame", "nope"],
+    ),
+    "dh tool frame": (_set(["robot", "tool"], {"frame": "nope"}), ["robot.tool.frame", "nope"]),
+    "tool offset length": (_set(["robot", "tool"], {"offset": [0, 0]}), ["robot.tool.offset"]),
     "missing dh file": (_set(["robot"], {"dh": "nowhere.yaml"}), ["robot.dh", "nowhere.yaml"]),
     "bad inline dh": (
         _set(["robot"], {"dh": {"width": 1.0, "joints": [{"a": "x"}]}}),
         ["robot.dh", "joints[0].a"],
     ),
-    "unknown obstacle type": (_set(["obstacles", 0, "type"], "sphear"), ["obstacles[0].type", "sphear"]),
+    "unknown obstacle type": (
+        _set(["obstacles", 0, "type"], "sphear"),
+        ["obstacles[0].type", "sphear"],
+    ),
     "missing obstacle type": (_delete(["obstacles", 0, "type"]), ["obstacles[0].type"]),
     "obstacle field typo": (_set(["obstacles", 0, "raduis"], 1.0), ["obstacles[0]", "raduis"]),
     "missing radius": (_delete(["obstacles", 0, "radius"]), ["obstacles[0].radius", "missing"]),
-    "negative box size": (_set(["obstacles", 1, "size"], [2.0, -1.0, 2.0]), ["obstacles[1].size[1]"]),
+    "negative box size": (
+        _set(["obstacles", 1, "size"], [2.0, -1.0, 2.0]),
+        ["obstacles[1].size[1]"],
+    ),
     "zero radius": (_set(["obstacles", 0, "radius"], 0.0), ["obstacles[0].radius"]),
-    "radius not a number": (_set(["obstacles", 0, "radius"], "big"), ["obstacles[0].radius", "big"]),
+    "radius not a number": (
+        _set(["obstacles", 0, "radius"], "big"),
+        ["obstacles[0].radius", "big"],
+    ),
     "boolean radius": (_set(["obstacles", 0, "radius"], True), ["obstacles[0].radius"]),
     "rpy and quat": (
-        _set(["obstacles", 0], {"type": "sphere", "radius": 1, "rpy": [0, 0, 0], "quat_xyzw": [0, 0, 0, 1]}),
+        _set(
+            ["obstacles", 0],
+            {"type": "sphere", "radius": 1, "rpy": [0, 0, 0], "quat_xyzw": [0, 0, 0, 1]},
+        ),
         ["obstacles[0]", "rpy"],
     ),
     "zero quaternion": (
@@ -286,14 +310,20 @@ ERROR_CASES = {
     ),
     "duplicate names": (_set(["obstacles", 1, "name"], "ball"), ["obstacles", "ball", "duplicate"]),
     "obstacles not a list": (_set(["obstacles"], {"a": 1}), ["obstacles"]),
-    "wrong vector length": (_set(["task", "goal", "position"], [30.0, 10.0]), ["task.goal.position"]),
+    "wrong vector length": (
+        _set(["task", "goal", "position"], [30.0, 10.0]),
+        ["task.goal.position"],
+    ),
     "wrong xyz length": (_set(["obstacles", 1, "xyz"], [1, 2, 3, 4]), ["obstacles[1].xyz"]),
     "two end kinds": (
         _set(["task", "start"], {"position": [40, 30, 0], "configuration": [0] * 8}),
         ["task.start", "exactly one"],
     ),
     "unknown end kind": (_set(["task", "start"], {"place": [1, 2, 3]}), ["task.start", "place"]),
-    "pose without xyz": (_set(["task", "start"], {"pose": {"rpy": [0, 0, 0]}}), ["task.start.pose.xyz"]),
+    "pose without xyz": (
+        _set(["task", "start"], {"pose": {"rpy": [0, 0, 0]}}),
+        ["task.start.pose.xyz"],
+    ),
     "configuration too short": (
         _set(["task", "start"], {"configuration": [0.0] * 7}),
         ["task.start.configuration", "8"],
@@ -302,8 +332,14 @@ ERROR_CASES = {
         _set(["task", "start"], {"configuration": [0, 0, 4.0, 0, 0, 0, 0, 0]}),
         ["task.start.configuration[2]", "limits"],
     ),
-    "unknown planner option": (_set(["planner", "num_controlpoints"], 5), ["planner", "num_controlpoints"]),
-    "out-of-range option": (_set(["planner", "num_control_points"], 1), ["planner.num_control_points"]),
+    "unknown planner option": (
+        _set(["planner", "num_controlpoints"], 5),
+        ["planner", "num_controlpoints"],
+    ),
+    "out-of-range option": (
+        _set(["planner", "num_control_points"], 1),
+        ["planner.num_control_points"],
+    ),
     "fewer points than order": (
         _set(["planner"], {"num_control_points": 4, "order": 5}),
         ["planner.num_control_points"],
@@ -359,21 +395,21 @@ def test_missing_scene_file(tmp_path):
 @pytest.mark.parametrize(
     ("text", "field"),
     [
-        ("xyz: [20.0, 20.0, .nan]", "obstacles[0].xyz[2]"),
-        ("xyz: [.inf, 20.0, 0.0]", "obstacles[0].xyz[0]"),
+        ("radius: 1.0, xyz: [20.0, 20.0, .nan]", "obstacles[0].xyz[2]"),
+        ("radius: 1.0, xyz: [.inf, 20.0, 0.0]", "obstacles[0].xyz[0]"),
         ("radius: .nan", "obstacles[0].radius"),
+        ("radius: -.inf", "obstacles[0].radius"),
     ],
 )
 def test_nan_and_infinity_are_rejected(tmp_path, text, field):
     yaml_text = f"""
 robot: {{dh: {PLANAR8}}}
 obstacles:
-  - {{name: ball, type: sphere, radius: 1.0, {text}}}
+  - {{name: ball, type: sphere, {text}}}
 task:
   start: {{position: [40.0, 30.0, 0.0]}}
   goal: {{position: [30.0, 10.0, 0.0]}}
 """
-    # Duplicate keys (radius twice) are resolved by YAML to the last one.
     path = write(tmp_path, yaml_text)
     with pytest.raises(InputError) as info:
         load_scene(path)
@@ -382,8 +418,12 @@ task:
 
 
 def test_nan_in_task_is_rejected(tmp_path):
-    text = yaml.safe_dump(base_scene()).replace("- 10.0", "- .nan")
-    assert ".nan" in text
+    text = f"""
+robot: {{dh: {PLANAR8}}}
+task:
+  start: {{position: [40.0, 30.0, 0.0]}}
+  goal: {{position: [30.0, .nan, 0.0]}}
+"""
     path = write(tmp_path, text)
     with pytest.raises(InputError) as info:
         load_scene(path)

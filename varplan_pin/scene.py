@@ -35,7 +35,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from .dh import chain_from_dict, chain_to_robot, load_dh_file
+from .dh import TOOL_FRAME, chain_from_dict, chain_to_robot, chain_to_urdf, load_dh_file
 from .ends import Configuration, EndCondition, Pose, Position
 from .errors import InputError
 from .example_robots import load_example_robot
@@ -234,6 +234,16 @@ def _end(r: _Reader, data: Any, where: str, robot: Robot) -> EndCondition:
     return Pose(_placement(r, pose, f"{where}.pose"))
 
 
+def _in_scene(r: _Reader, exc: InputError, where: str) -> InputError:
+    """``exc`` (raised while building the robot) re-attributed to the scene file."""
+    # Keep the whole message (it contains ": " itself), minus its own prefix.
+    text = str(exc)
+    for part in (exc.source, exc.field):
+        if part and text.startswith(f"{part}: "):
+            text = text[len(part) + 2 :]
+    return r.error("robot.tool.frame" if exc.field == "tool.frame" else where, text)
+
+
 def _robot(r: _Reader, data: Any, base: Path) -> Robot:
     allowed = {"dh", "urdf", "srdf", "example", "tool", "package_dirs", "locked_joints"}
     r.mapping(data, "robot", allowed)
@@ -252,25 +262,27 @@ def _robot(r: _Reader, data: Any, base: Path) -> Robot:
         try:
             return load_example_robot(name, frame, offset)
         except InputError as exc:
-            raise r.error("robot.example", str(exc).split(": ")[-1]) from None
+            raise _in_scene(r, exc, "robot.example") from None
     if "dh" in data:
         if isinstance(data["dh"], dict):
             chain = chain_from_dict(data["dh"], source=f"{r.source}: robot.dh")
         else:
             chain = load_dh_file(r.path(data["dh"], "robot.dh", base))
-        robot = chain_to_robot(chain)
         if frame is None and offset is None:
-            return robot
-        return Robot(
-            name=robot.name,
-            model=robot.model,
-            collision_model=robot.collision_model,
-            visual_model=robot.visual_model,
-            tool_frame=frame or "tool",
-            tool_offset=offset if offset is not None else np.zeros(3),
-            disabled_pairs=robot.disabled_pairs,
-            link_lengths=robot.link_lengths,
-        )
+            return chain_to_robot(chain)
+        # A fresh model: the default robot's model already carries the tool frame.
+        text, lengths = chain_to_urdf(chain)
+        try:
+            return Robot.from_urdf_string(
+                text,
+                name=chain.name,
+                tool_frame=frame or TOOL_FRAME,
+                tool_offset=offset,
+                link_lengths=lengths,
+                source=chain.name,
+            )
+        except InputError as exc:
+            raise _in_scene(r, exc, "robot.dh") from None
     urdf = r.path(data["urdf"], "robot.urdf", base)
     srdf = r.path(data["srdf"], "robot.srdf", base) if "srdf" in data else None
     dirs = data.get("package_dirs", [])

@@ -1,0 +1,64 @@
+"""The ``varplan`` command: output, JSON and the three exit codes."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+SCENE = Path(__file__).resolve().parent.parent / "scenes" / "planar_three_obstacles.yaml"
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "varplan_pin", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_plan_found_exit_0_and_json(tmp_path):
+    out = tmp_path / "result.json"
+    proc = run("plan", str(SCENE), "--out", str(out), "--seed", "0")
+    assert proc.returncode == 0, proc.stderr
+    assert "found      True" in proc.stdout
+    data = json.loads(out.read_text())
+    for key in ("found", "reason", "control_points", "samples"):
+        assert key in data
+    for key in ("path_length", "optimal_length", "min_distance", "start_error", "goal_error"):
+        assert isinstance(data["metrics"][key], float)
+    assert data["found"] is True
+    assert data["metrics"]["min_distance"] > 0
+    assert data["timing"]["total_s"] > 0
+    assert len(data["samples"][0]) == 8
+
+
+def test_plan_not_found_exit_1(tmp_path):
+    text = SCENE.read_text().replace(
+        "goal: {position: [30.0, 10.0, 0.0]}", "goal: {position: [90.0, 0.0, 0.0]}"
+    )
+    assert "90.0" in text
+    scene = tmp_path / "far.yaml"
+    scene.write_text(
+        text.replace("../robots/planar8.yaml", str(SCENE.parent.parent / "robots" / "planar8.yaml"))
+    )
+    proc = run("plan", str(scene))
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "out of reach" in proc.stdout
+
+
+def test_bad_input_exit_2_one_line(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(
+        "robot: {dh: nowhere.yaml}\ntask: {start: {position: [0, 0, 0]}, goal: {position: [1, 0, 0]}}\n"
+    )
+    proc = run("plan", str(bad))
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert str(bad) in proc.stderr and "robot.dh" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_missing_file_exit_2():
+    proc = run("plan", "does/not/exist.yaml")
+    assert proc.returncode == 2
+    assert "does/not/exist.yaml" in proc.stderr

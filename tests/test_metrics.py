@@ -1,0 +1,196 @@
+"""Path measures (SPEC section 7) and the dense verification of a path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import dh_robot, planar_chain_dict, sphere
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from varplan_pin.bspline import BSplinePath, basis_matrix, open_uniform_knots
+from varplan_pin.collision import CollisionWorld
+from varplan_pin.metrics import (
+    check_parameters,
+    curvature,
+    l2_length,
+    monotonic_optimum,
+    path_length,
+    verify_path,
+)
+
+
+def greville_line(q0, q1, m=8, k=4) -> BSplinePath:
+    knots = open_uniform_knots(m, k)
+    t = np.array([knots[i + 1 : i + k].mean() for i in range(m)])[:, None]
+    return BSplinePath((1 - t) * np.asarray(q0, float) + t * np.asarray(q1, float), k)
+
+
+# ---------------------------------------------------------------- lengths
+@settings(max_examples=50, deadline=None)
+@given(
+    q0=arrays(np.float64, 4, elements=st.floats(-3, 3)),
+    q1=arrays(np.float64, 4, elements=st.floats(-3, 3)),
+)
+def test_straight_path_length_equals_monotonic_optimum(q0, q1):
+    path = greville_line(q0, q1)
+    qs = path(np.linspace(0, 1, 501))
+    assert path_length(qs) == pytest.approx(monotonic_optimum(q0, q1), rel=1e-9, abs=1e-12)
+    assert l2_length(qs) == pytest.approx(np.linalg.norm(q1 - q0), rel=1e-9, abs=1e-12)
+
+
+def test_monotone_but_curved_path_is_still_optimal():
+    """Each joint monotone: total joint movement is the optimum whatever the shape."""
+    s = np.linspace(0, 1, 1001)
+    qs = np.column_stack([s**3, np.sin(0.5 * np.pi * s), -2 * s])
+    assert path_length(qs) == pytest.approx(monotonic_optimum(qs[0], qs[-1]), rel=1e-12)
+    assert monotonic_optimum(qs[0], qs[-1]) == pytest.approx(1 + 1 + 2)
+    # ... though not the shortest in the Euclidean sense.
+    assert l2_length(qs) > np.linalg.norm(qs[-1] - qs[0]) + 1e-3
+
+
+def test_non_monotone_path_is_longer():
+    s = np.linspace(0, 1, 2001)
+    overshoot = np.column_stack([1.5 * np.sin(np.pi * s) + s, s])  # joint 0 goes up, then back
+    optimum = monotonic_optimum(overshoot[0], overshoot[-1])
+    assert optimum == pytest.approx(2.0)
+    assert path_length(overshoot) > optimum + 1.0
+    # There and back again: length 2, optimum 0.
+    back = np.column_stack([np.sin(np.pi * s)])
+    assert monotonic_optimum(back[0], back[-1]) == pytest.approx(0.0, abs=1e-12)
+    assert path_length(back) == pytest.approx(2.0, rel=1e-6)
+
+
+@settings(max_examples=50, deadline=None)
+@given(points=arrays(np.float64, (7, 3), elements=st.floats(-3, 3)))
+def test_path_length_is_at_least_the_optimum(points):
+    path = BSplinePath(points, 4)
+    qs = path(np.linspace(0, 1, 801))
+    assert path_length(qs) >= monotonic_optimum(qs[0], qs[-1]) - 1e-9
+    assert l2_length(qs) <= path_length(qs) + 1e-12
+
+
+def test_length_of_a_sampled_polyline():
+    qs = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0], [0.0, 2.0]])
+    assert path_length(qs) == pytest.approx(4.0)
+    assert l2_length(qs) == pytest.approx(4.0)
+    assert monotonic_optimum(qs[0], qs[-1]) == pytest.approx(2.0)
+
+
+# ------------------------------------------------------------- curvature
+def test_curvature_of_a_straight_line_is_zero():
+    path = greville_line([0.0, 1.0, -1.0], [2.0, -1.0, 0.5])
+    s = np.linspace(0, 1, 101)
+    np.testing.assert_allclose(curvature(path, s), 0.0, atol=1e-6)
+    # Also for a straight segment travelled at a varying speed.
+    even = BSplinePath(np.linspace([0.0, 1.0], [2.0, -1.0], 9), 4)
+    np.testing.assert_allclose(curvature(even, s), 0.0, atol=1e-6)
+
+
+@pytest.mark.parametrize("radius", [0.5, 2.0])
+def test_curvature_of_a_circular_arc_is_one_over_radius(radius):
+    # Least-squares fit of a B-spline to half a circle, in two joints.
+    m, k = 24, 4
+    s = np.linspace(0, 1, 2000)
+    targets = radius * np.column_stack([np.cos(np.pi * s), np.sin(np.pi * s)])
+    basis = basis_matrix(s, m, k)
+    points, *_ = np.linalg.lstsq(basis, targets, rcond=None)
+    path = BSplinePath(points, k)
+    inner = np.linspace(0.05, 0.95, 91)
+    np.testing.assert_allclose(curvature(path, inner), 1.0 / radius, rtol=1e-2)
+
+
+def test_curvature_does_not_depend_on_the_extra_joints_idling():
+    """Adding a joint that does not move leaves the curvature unchanged."""
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(8, 2))
+    s = np.linspace(0.01, 0.99, 50)
+    flat = curvature(BSplinePath(points, 4), s)
+    padded = curvature(BSplinePath(np.column_stack([points, np.full(8, 0.3)]), 4), s)
+    np.testing.assert_allclose(padded, flat, rtol=1e-9, atol=1e-9)
+
+
+def test_curvature_of_a_resting_path_is_zero():
+    path = BSplinePath(np.ones((6, 3)), 4)
+    np.testing.assert_array_equal(curvature(path, np.linspace(0, 1, 11)), 0.0)
+
+
+# --------------------------------------------------------- check parameters
+@settings(max_examples=60, deadline=None)
+@given(
+    points=arrays(
+        np.float64,
+        st.tuples(st.integers(4, 10), st.integers(1, 4)),
+        elements=st.floats(-3.0, 3.0),
+    ),
+    max_step=st.floats(0.005, 0.5),
+)
+def test_check_parameters_bound_every_joint_step(points, max_step):
+    path = BSplinePath(points, 4)
+    s = check_parameters(path, max_step)
+    assert s[0] == 0.0 and s[-1] == 1.0
+    assert np.all(np.diff(s) > 0)
+    steps = np.abs(np.diff(path(s), axis=0))
+    assert np.all(steps <= max_step + 1e-12)
+
+
+def test_check_parameters_of_a_fast_path_are_refined():
+    """A path that moves 40 rad in one joint, checked at 0.001 rad: > 40000 parameters."""
+    path = greville_line([0.0, 0.0], [40.0, 0.1])
+    s = check_parameters(path, 1e-3)
+    assert s[0] == 0.0 and s[-1] == 1.0
+    assert np.max(np.abs(np.diff(path(s), axis=0))) <= 1e-3 + 1e-12
+    assert len(s) >= 40000
+
+
+def test_check_parameters_of_a_resting_path():
+    s = check_parameters(BSplinePath(np.zeros((5, 2)), 4), 0.01)
+    assert s[0] == 0.0 and s[-1] == 1.0
+
+
+def test_check_parameters_are_not_wasteful():
+    """A straight path of 1 rad checked at 0.01 rad needs about 100 parameters, not 4001."""
+    s = check_parameters(greville_line([0.0], [1.0]), 0.01)
+    assert 100 <= len(s) <= 110
+
+
+# ------------------------------------------------------------ verification
+@pytest.fixture(scope="module")
+def arm_world():
+    robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
+    return CollisionWorld(robot, [sphere("ball", 0.2, [1.2, 1.2, 0.0])])
+
+
+def test_verify_path_finds_the_collision(arm_world):
+    robot = arm_world.robot
+    # Sweep joint 1 from -0.5 to 2.0 rad: the stretched arm passes through the ball at 45 deg.
+    path = greville_line([-0.5, 0.0], [2.0, 0.0])
+    result = verify_path(arm_world, path, 0.01, robot.lower, robot.upper)
+    assert not result.collision_free
+    assert result.within_limits
+    s_hit, name_a, name_b = result.first_collision
+    assert "ball" in (name_a, name_b)
+    angle = path(s_hit)[0]
+    assert 0.5 < angle < np.pi / 4 + 1e-9  # first contact before the centre line
+    assert np.all(result.min_distance[np.isin(result.s, result.colliding_s)] <= 0)
+    assert len(result.s) == len(result.configurations) == len(result.min_distance)
+
+
+def test_verify_path_accepts_a_free_path(arm_world):
+    robot = arm_world.robot
+    path = greville_line([-0.5, 0.0], [0.3, 0.2])
+    result = verify_path(arm_world, path, 0.01, robot.lower, robot.upper)
+    assert result.collision_free and result.within_limits
+    assert result.first_collision is None and result.colliding_s.size == 0
+    assert np.all(result.min_distance > 0)
+    # Every checked configuration is a point of the path, no joint step above the bound.
+    np.testing.assert_allclose(result.configurations, path(result.s))
+    assert np.max(np.abs(np.diff(result.configurations, axis=0))) <= 0.01 + 1e-12
+
+
+def test_verify_path_reports_joint_limit_violation(arm_world):
+    robot = arm_world.robot
+    path = greville_line([-0.5, 0.0], [-0.5, 3.5])  # past +pi on joint 2
+    result = verify_path(arm_world, path, 0.05, robot.lower, robot.upper)
+    assert not result.within_limits

@@ -1,0 +1,93 @@
+"""Whole plans on every shipped scene, checked independently of the planner."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from varplan_pin.collision import CollisionWorld
+from varplan_pin.ends import Position
+from varplan_pin.initial_guess import end_candidates, interpolate, ranked_pairs
+from varplan_pin.metrics import monotonic_optimum
+from varplan_pin.planner import plan
+from varplan_pin.result import Result
+from varplan_pin.scene import load_scene
+
+SCENES = sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.yaml"))
+PAPER_SCENES = ["planar_three_obstacles", "staggered_cubes", "shelves", "bars"]
+
+
+def test_the_four_paper_scenes_are_shipped():
+    assert {p.stem for p in SCENES} >= set(PAPER_SCENES)
+
+
+@pytest.fixture(scope="module", params=PAPER_SCENES)
+def planned(request):
+    scene = load_scene(Path(__file__).resolve().parent.parent / "scenes" / f"{request.param}.yaml")
+    return scene, plan(scene, seed=0)
+
+
+def test_plan_is_found_and_verified_independently(planned):
+    scene, result = planned
+    assert result.found, result.reason
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    path = result.path
+    # Re-check on our own dense grid, finer than the planner's 0.01 rad.
+    s = np.linspace(0.0, 1.0, 3001)
+    qs = path(s)
+    assert np.max(np.abs(np.diff(qs, axis=0))) < 0.01
+    assert not any(world.in_collision(q) for q in qs)
+    assert np.all(qs >= scene.robot.lower - 1e-9) and np.all(qs <= scene.robot.upper + 1e-9)
+    assert scene.start.position_error(scene.robot, qs[0]) < 1e-3
+    assert scene.goal.position_error(scene.robot, qs[-1]) < 1e-3
+    assert result.metrics["min_distance"] > 0
+
+
+def test_reported_metrics_match_the_path(planned):
+    scene, result = planned
+    p = result.control_points
+    assert result.metrics["optimal_length"] == pytest.approx(monotonic_optimum(p[0], p[-1]))
+    # Total joint movement is at least its monotonic optimum.
+    assert result.metrics["path_length"] >= result.metrics["optimal_length"] - 1e-9
+    assert result.metrics["start_error"] < 1e-3 and result.metrics["goal_error"] < 1e-3
+    # The samples are the checked configurations, consecutive ones within 0.01 rad.
+    steps = np.abs(np.diff(result.samples, axis=0))
+    assert steps.max() <= 0.01 + 1e-12
+
+
+def test_result_json_round_trip(planned, tmp_path):
+    _, result = planned
+    path = tmp_path / "r.json"
+    result.to_json(path)
+    again = Result.from_json(path)
+    assert again.found == result.found
+    np.testing.assert_allclose(again.control_points, result.control_points)
+    np.testing.assert_allclose(again.path(0.37), result.path(0.37))
+
+
+@pytest.mark.parametrize("name", PAPER_SCENES)
+def test_scene_is_non_trivial(name):
+    """The straight joint-space line between the best IK pair collides."""
+    scene = load_scene(Path(__file__).resolve().parent.parent / "scenes" / f"{name}.yaml")
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    rng = np.random.default_rng(0)
+    starts = end_candidates(scene.robot, world, scene.start, rng)
+    goals = end_candidates(scene.robot, world, scene.goal, rng)
+    i, j = ranked_pairs(starts, goals)[0]
+    line = interpolate(starts.configurations[i], goals.configurations[j], 101)
+    assert any(world.in_collision(q) for q in line)
+
+
+def test_plan_is_deterministic_under_a_seed():
+    scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
+    a, b = plan(scene, seed=3), plan(scene, seed=3)
+    np.testing.assert_array_equal(a.control_points, b.control_points)
+
+
+def test_unreachable_goal_is_a_result_not_a_crash():
+    scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
+    result = plan(scene, goal=Position(np.array([100.0, 0.0, 0.0])))
+    assert not result.found
+    assert "out of reach" in result.reason

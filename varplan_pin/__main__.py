@@ -1,0 +1,103 @@
+"""Command line: ``varplan plan SCENE.yaml [--out result.json] [--seed 0]``.
+
+Exit codes: 0 a verified path was found, 1 no path was found, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .errors import VarplanError
+
+
+def _summary(result) -> str:
+    m = result.metrics
+    lines = [
+        f"scene      {result.scene}",
+        f"found      {result.found}" + (f"  ({result.reason})" if result.reason else ""),
+        f"solver     {result.solver}  seed {result.seed}",
+    ]
+    if m:
+        lines += [
+            f"length     {m['path_length']:.4f} rad total joint movement "
+            f"(monotonic optimum {m['optimal_length']:.4f} rad, L2 {m['l2_length']:.4f} rad)",
+            f"clearance  {m['min_distance']:.4f} m minimum distance on the exact geometry",
+            f"ends       start error {m['start_error']:.2e} m, goal error {m['goal_error']:.2e} m",
+            f"curvature  max {m['curvature_max']:.3f}, mean {m['curvature_mean']:.3f}",
+        ]
+    stats = result.solver_stats
+    if stats:
+        lines.append(
+            f"solver     {stats['attempts']} attempt(s), {stats['iterations']} iterations, "
+            f"{stats['function_evaluations']} evaluations, status {stats['status']}"
+        )
+    lines.append(f"time       {result.timing.get('total_s', float('nan')):.2f} s")
+    return "\n".join(lines)
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from .planner import plan
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    overrides = {"seed": args.seed, "time_limit": args.time_limit, "solver": args.solver}
+    result = plan(scene, **overrides)
+    print(_summary(result))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        result.to_json(out)
+        print(f"wrote      {out}")
+    return 0 if result.found else 1
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from .example_robots import EXAMPLE_ROBOTS
+
+    for name, entry in sorted(EXAMPLE_ROBOTS.items()):
+        print(f"{name:8s} {entry.urdf}  tool={entry.tool_frame}")
+    return 0
+
+
+def _cmd_solvers(args: argparse.Namespace) -> int:
+    from .solvers import available_solvers
+
+    print(json.dumps(available_solvers))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="varplan", description="Direct variational path planner (Shukla et al. 2013)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", help="plan a path for a scene file and print a summary")
+    p.add_argument("scene", help="scene YAML file")
+    p.add_argument("--out", help="write the result as JSON to this file")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the scene's, else 0)")
+    p.add_argument("--time-limit", type=float, default=None, help="wall-clock budget [s]")
+    p.add_argument("--solver", default=None, help="backend name (see `varplan solvers`)")
+    p.set_defaults(func=_cmd_plan)
+    r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
+    r.set_defaults(func=_cmd_robots)
+    s = sub.add_parser("solvers", help="list the available solver backends")
+    s.set_defaults(func=_cmd_solvers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except VarplanError as exc:
+        # Bad input: one clear line, no traceback.
+        print(f"varplan: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
