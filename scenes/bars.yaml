@@ -26,6 +26,9 @@ task:
   start: {position: [1.2, -0.5, 2.5]}
   goal: {position: [6.0, -5.0, 2.5]}
 planner:
+  # Attempts are bounded by evaluation counts (deterministic); the wall-clock
+  # limit is a safety net set well above the ~20-40 s these plans take here.
+  time_limit: 180
   num_control_points: 12
   collision_samples: 32
   clearance: 0.02

@@ -157,12 +157,6 @@ def test_planar_scene_clear_distances_match_hand_calculation(planar_scene):
     assert compared > 500
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG collision.py: epa_tolerance=1e-9 makes Coal's EPA return wrong, history-"
-    "dependent penetration depths for box links in the planar scene's cylinders (e.g. -20.5, "
-    "the depth along the cylinder axis, for a true -1.01). Remove this marker once fixed.",
-)
 def test_planar_scene_penetration_depths_match_hand_calculation(planar_scene):
     """A straight joint line through the obstacles: each link's depth in each cylinder."""
     from varplan_pin.ik import solve_ik
@@ -182,13 +176,6 @@ def test_planar_scene_penetration_depths_match_hand_calculation(planar_scene):
     assert max(errors) < 1e-4
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="BUG collision.py: with epa_tolerance=1e-9 Coal's EPA fails on some shallow "
-    "penetrations (Panda convex hulls vs a cylinder, ~2 cm deep) and returns -DBL_MAX "
-    "(-1.8e308), which the penalty turns into inf. epa_tolerance=1e-7 fixes it. Remove this "
-    "marker once fixed.",
-)
 def test_panda_penetration_depths_are_bounded(panda):
     world = CollisionWorld(panda, panda_obstacles())
     lowest = np.inf
@@ -252,7 +239,7 @@ def check_gradients(world, configurations, step=1e-4, deep=-0.02):
             e[j] = step
             plus, _ = world.distances((q + e)[None], gradient=False)
             minus, _ = world.distances((q - e)[None], gradient=False)
-            with np.errstate(over="ignore", invalid="ignore"):  # see the xfail tests
+            with np.errstate(over="ignore", invalid="ignore"):  # deep EPA queries may overflow
                 fd = (plus[0] - minus[0]) / (2 * step)
             lowest = np.minimum.reduce([values[0], plus[0], minus[0]])
             for mask, atol in ((lowest > 0, 1e-4), ((lowest > deep) & (lowest <= 0), 1e-2)):

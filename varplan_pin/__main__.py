@@ -54,6 +54,29 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     return 0 if result.found else 1
 
 
+def _cmd_table(args: argparse.Namespace) -> int:
+    from .result import Result
+
+    print(
+        "| scene | found | path length [rad] | monotonic optimum [rad] | L2 length [rad] "
+        "| min distance [m] | max end error [m] | attempts | time [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in args.results:
+        r = Result.from_json(name)
+        m = r.metrics
+        if not m:
+            print(f"| {r.scene} | no | | | | | | | {r.timing['total_s']:.1f} |")
+            continue
+        print(
+            f"| {r.scene} | {'yes' if r.found else 'no'} | {m['path_length']:.3f} "
+            f"| {m['optimal_length']:.3f} | {m['l2_length']:.3f} | {m['min_distance']:.4f} "
+            f"| {max(m['start_error'], m['goal_error']):.1e} | {r.solver_stats['attempts']} "
+            f"| {r.timing['total_s']:.1f} |"
+        )
+    return 0
+
+
 def _cmd_robots(args: argparse.Namespace) -> int:
     from .example_robots import EXAMPLE_ROBOTS
 
@@ -81,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--time-limit", type=float, default=None, help="wall-clock budget [s]")
     p.add_argument("--solver", default=None, help="backend name (see `varplan solvers`)")
     p.set_defaults(func=_cmd_plan)
+    t = sub.add_parser("table", help="print result JSON files as a Markdown table")
+    t.add_argument("results", nargs="+", help="result JSON files written by `plan --out`")
+    t.set_defaults(func=_cmd_table)
     r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
     r.set_defaults(func=_cmd_robots)
     s = sub.add_parser("solvers", help="list the available solver backends")

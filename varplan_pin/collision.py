@@ -89,9 +89,11 @@ class CollisionWorld:
         for req in self.opt_data.distanceRequests:
             req.enable_signed_distance = True
             # The default 1e-6 makes distances noisy at the scale of a
-            # finite-difference step and stalls the line search.
+            # finite-difference step and stalls the line search. EPA must stay
+            # at 1e-7: at 1e-9 it returns wrong depths (along a cylinder's
+            # axis, or -1.8e308 on Panda hulls), measured in tests.
             req.gjk_tolerance = 1e-9
-            req.epa_tolerance = 1e-9
+            req.epa_tolerance = 1e-7
         self.parent_joint = np.array([g.parentJoint for g in self.opt_model.geometryObjects])
         # Joint-support masks: column c moves a body on joint j iff c supports j.
         nv = self.model.nv
@@ -112,6 +114,27 @@ class CollisionWorld:
         self.local_centres = np.array(centres)
         self.radii = np.array(radii)
         self.pair_radius = self.radii[self.pairs[:, 0]] + self.radii[self.pairs[:, 1]]
+        # Sphere centres in the parent joint's frame (robot) or the world (obstacles).
+        geoms = list(self.opt_model.geometryObjects)
+        self.centres_in_joint = np.array(
+            [g.placement.act(c) for g, c in zip(geoms, self.local_centres, strict=True)]
+        )
+        self.moving_joints = np.unique(self.parent_joint[self.parent_joint > 0])
+        # Obstacles do not move: bound them by world AABBs, much tighter than
+        # spheres for boards and bars.
+        self.world_aabb_lo = np.full((len(geoms), 3), -np.inf)
+        self.world_aabb_hi = np.full((len(geoms), 3), np.inf)
+        for i, geom in enumerate(geoms):
+            if geom.parentJoint != 0:
+                continue
+            shape = geom.geometry
+            lo, hi = np.asarray(shape.aabb_local.min_), np.asarray(shape.aabb_local.max_)
+            corners = np.array(
+                [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+            )
+            world = corners @ geom.placement.rotation.T + geom.placement.translation
+            self.world_aabb_lo[i], self.world_aabb_hi[i] = world.min(axis=0), world.max(axis=0)
+        self.obstacle_pair = self.parent_joint[self.pairs[:, 1]] == 0
         self.num_evaluations = 0
 
     @property
@@ -119,11 +142,38 @@ class CollisionWorld:
         return len(self.pairs)
 
     # ------------------------------------------------------------- distances
-    def _sphere_lower_bounds(self) -> np.ndarray:
-        oMg = self.opt_data.oMg
-        centres = np.array([oMg[i].act(c) for i, c in enumerate(self.local_centres)])
-        diff = centres[self.pairs[:, 0]] - centres[self.pairs[:, 1]]
-        return np.linalg.norm(diff, axis=1) - self.pair_radius
+    def _sphere_lower_bounds(self, qs: np.ndarray) -> np.ndarray:
+        """Lower bounds on every pair's distance at every configuration, (S, P) [m].
+
+        Distance between bounding spheres, computed for all samples at once
+        from the joint placements (obstacles do not move).
+        """
+        model, data = self.model, self.data
+        num_joints = model.njoints
+        rotations = np.tile(np.eye(3), (len(qs), num_joints, 1, 1))
+        translations = np.zeros((len(qs), num_joints, 3))
+        for s, q in enumerate(qs):
+            pin.forwardKinematics(model, data, q)
+            for j in self.moving_joints:
+                placement = data.oMi[int(j)]
+                rotations[s, j] = placement.rotation
+                translations[s, j] = placement.translation
+        parents = self.parent_joint
+        centres = (
+            np.einsum("sgij,gj->sgi", rotations[:, parents], self.centres_in_joint)
+            + translations[:, parents]
+        )
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        bounds = np.linalg.norm(centres[:, a] - centres[:, b], axis=2) - self.pair_radius
+        obs = self.obstacle_pair
+        if np.any(obs):
+            # Sphere of the robot geometry against the obstacle's world AABB.
+            c = centres[:, a[obs]]
+            gap = np.maximum(self.world_aabb_lo[b[obs]] - c, 0.0) + np.maximum(
+                c - self.world_aabb_hi[b[obs]], 0.0
+            )
+            bounds[:, obs] = np.linalg.norm(gap, axis=2) - self.radii[a[obs]]
+        return bounds
 
     def distances(
         self,
@@ -148,21 +198,23 @@ class CollisionWorld:
         num_samples, nv = qs.shape
         values = np.full((num_samples, self.num_pairs), float(activation_distance))
         model, data, gm, gd = self.model, self.data, self.opt_model, self.opt_data
-        cull = np.isfinite(activation_distance)
+        if np.isfinite(activation_distance):
+            candidate = self._sphere_lower_bounds(qs) < activation_distance
+        else:
+            candidate = np.ones((num_samples, self.num_pairs), dtype=bool)
         # Witness data of the evaluated pairs, turned into gradients in one go.
         rec_s, rec_k, rec_n, rec_p1, rec_p2 = [], [], [], [], []
         jacobians = np.zeros((num_samples, 6, nv)) if gradient else None
         for s, q in enumerate(qs):
+            active = np.flatnonzero(candidate[s])
+            if not active.size:
+                continue
             if gradient:
                 pin.computeJointJacobians(model, data, q)
                 jacobians[s] = np.asarray(data.J).reshape(6, nv)
             else:
                 pin.forwardKinematics(model, data, q)
             pin.updateGeometryPlacements(model, data, gm, gd)
-            if cull:
-                active = np.flatnonzero(self._sphere_lower_bounds() < activation_distance)
-            else:
-                active = range(self.num_pairs)
             for k in active:
                 res = pin.computeDistance(gm, gd, int(k))
                 d = res.min_distance

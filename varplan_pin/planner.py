@@ -145,8 +145,9 @@ def plan(
     for attempt_index in range(options.max_restarts + 1):
         if time.perf_counter() > deadline:
             break
-        # Each attempt gets a share of the budget, so restarts do happen.
-        attempt_deadline = min(deadline, time.perf_counter() + options.time_limit / 4)
+        # Attempts are bounded by iteration counts (deterministic); the time
+        # limit is only the overall safety net.
+        attempt_deadline = deadline
         guess = _initial_guess(
             attempt_index,
             initial_control_points,
@@ -193,11 +194,19 @@ MAX_REFINEMENTS = 3
 
 
 def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
-    """``problem`` with extra collision samples around each colliding parameter."""
+    """``problem`` with extra collision samples over each colliding stretch of ``s``.
+
+    Colliding parameters closer than the sample spacing form one stretch;
+    each stretch (widened by one spacing) gets samples four times denser.
+    """
     params = problem.sample_params
     spacing = float(np.max(np.diff(params)))
-    offsets = np.linspace(-spacing, spacing, 9)
-    extra = (colliding_s[:, None] + offsets[None, :]).ravel()
+    extra = []
+    s_sorted = np.sort(colliding_s)
+    breaks = np.flatnonzero(np.diff(s_sorted) > spacing) + 1
+    for stretch in np.split(s_sorted, breaks):
+        lo, hi = stretch[0] - spacing, stretch[-1] + spacing
+        extra.append(np.linspace(lo, hi, int(np.ceil(4 * (hi - lo) / spacing)) + 1))
     return Problem(
         problem.robot,
         problem.world,
@@ -205,7 +214,7 @@ def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
         problem.goal,
         problem.options,
         measure=problem.measure,
-        sample_params=np.concatenate([params, extra]),
+        sample_params=np.concatenate([params, *extra]),
     )
 
 
@@ -234,7 +243,7 @@ def _initial_guess(
     i, j = pairs[(attempt_index // 2) % min(len(pairs), 4)]
     q_start, q_goal = starts.configurations[i], goals.configurations[j]
     if attempt_index % 2 == 1:
-        budget = min(5.0, max(0.0, 0.25 * (deadline - time.perf_counter())))
+        budget = max(0.0, deadline - time.perf_counter())
         path = rrt_connect(world, q_start, q_goal, robot.lower, robot.upper, rng, time_limit=budget)
         if path is not None:
             path = shortcut(world, path, rng)

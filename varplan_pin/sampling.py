@@ -34,6 +34,7 @@ def rrt_connect(
     *,
     max_extension: float = 0.3,
     edge_step: float = 0.02,
+    max_samples: int = 2000,
     time_limit: float = 5.0,
 ) -> list[np.ndarray] | None:
     """A collision-free joint-space polyline from ``q_start`` to ``q_goal``, or None.
@@ -41,7 +42,8 @@ def rrt_connect(
     Args:
         max_extension: Largest step of one extension (infinity norm) [rad].
         edge_step: Resolution of edge checks [rad].
-        time_limit: Give up after this many seconds.
+        max_samples: Give up after this many random samples (deterministic).
+        time_limit: Give up after this many seconds (safety net).
     """
     if world.in_collision(q_start) or world.in_collision(q_goal):
         return None
@@ -81,7 +83,9 @@ def rrt_connect(
             i = tree[1][i]
         return out
 
-    while time.perf_counter() < deadline:
+    for _ in range(max_samples):
+        if time.perf_counter() > deadline:
+            break
         target = rng.uniform(lower, upper)
         a, b = trees
         if extend(a, target) != "trapped":

@@ -52,10 +52,11 @@ def solve(
     x0: np.ndarray,
     deadline: float | None = None,
     *,
-    max_outer: int = 40,
+    max_outer: int = 25,
     inner: str = "newton",
     inner_max_iterations: int = 50,
     inner_gtol: float = 1e-7,
+    max_evaluations: int = 2500,
     penalty_init: float = 1000.0,
     penalty_growth: float = 10.0,
     penalty_max: float = 1e7,
@@ -75,6 +76,8 @@ def solve(
         inner: ``"newton"`` (projected Gauss-Newton) or ``"lbfgsb"``.
         inner_max_iterations: Inner iterations per outer iteration.
         inner_gtol: Inner projected-gradient tolerance (tightest).
+        max_evaluations: Function evaluations at most (a deterministic budget;
+            the deadline is the wall-clock one).
         penalty_init: Initial penalty ``D``.
         penalty_growth: Factor applied to ``D`` on insufficient progress.
         penalty_max: Upper bound of ``D``.
@@ -99,10 +102,15 @@ def solve(
     history = []
     iteration = 0
 
+    def _check_budget() -> None:
+        if deadline is not None and time.perf_counter() > deadline:
+            raise _Deadline("time_limit", "time limit reached")
+        if evaluations >= max_evaluations:
+            raise _Deadline("max_evaluations", f"{max_evaluations} evaluations reached")
+
     def augmented(xv: np.ndarray, want_hessian: bool = False):
         nonlocal evaluations
-        if deadline is not None and time.perf_counter() > deadline:
-            raise _Deadline
+        _check_budget()
         evaluations += 1
         f, grad = problem.objective(xv)
         h, jh = problem.equalities(xv)
@@ -130,8 +138,7 @@ def solve(
 
     def merit(xv: np.ndarray) -> float:
         nonlocal evaluations
-        if deadline is not None and time.perf_counter() > deadline:
-            raise _Deadline
+        _check_budget()
         evaluations += 1
         f, _ = problem.objective(xv)
         h, _ = problem.equalities(xv)
@@ -160,9 +167,14 @@ def solve(
                     bounds=bounds,
                     options={"maxiter": inner_max_iterations, "gtol": gtol, "ftol": 1e-12},
                 )
-                x, nit, inner_ok, inner_message = res.x, int(res.nit), bool(res.success), res.message
-        except _Deadline:
-            status, message = "time_limit", "time limit reached"
+                x, nit, inner_ok, inner_message = (
+                    res.x,
+                    int(res.nit),
+                    bool(res.success),
+                    res.message,
+                )
+        except _Deadline as stop:
+            status, message = stop.args
             break
         h, _ = problem.equalities(x)
         g, _ = problem.inequalities(x, gradient=False)
@@ -238,7 +250,7 @@ def _projected_lagrangian_gradient(
     return float(np.max(np.abs(projected), initial=0.0))
 
 
-def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol):
+def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_step=0.25):
     """Minimise within bounds by projected (Gauss-)Newton steps.
 
     Returns ``(x, iterations, converged, message)``.
@@ -253,7 +265,7 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol):
         at_bound = ((x <= lo + 1e-12) & (grad > 0)) | ((x >= hi - 1e-12) & (grad < 0))
         free = ~at_bound
         accepted = False
-        for _ in range(16):
+        for _ in range(6):
             step = np.zeros_like(x)
             reduced = hess[np.ix_(free, free)] + damping * scale * np.eye(int(free.sum()))
             try:
@@ -263,8 +275,13 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol):
                 damping *= 10.0
                 continue
             step[free] = -np.linalg.solve(factor.T, np.linalg.solve(factor, grad[free]))
+            # Trust region: the distance model is only local (witness features
+            # switch, obstacles lie beyond), so no joint moves more than this.
+            longest = float(np.max(np.abs(step)))
+            if longest > max_step:
+                step *= max_step / longest
             alpha = 1.0
-            for _ in range(12):
+            for _ in range(8):
                 candidate = np.clip(x + alpha * step, lo, hi)
                 decrease = grad @ (candidate - x)
                 if decrease < 0 and merit(candidate) <= value + 1e-4 * decrease:
@@ -274,6 +291,16 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol):
             if accepted:
                 break
             damping *= 10.0
+        if not accepted:
+            # Fallback on a nonsmooth spot: projected steepest descent.
+            alpha = min(1.0, max_step / max(float(np.max(np.abs(grad))), 1e-300))
+            for _ in range(30):
+                candidate = np.clip(x - alpha * grad, lo, hi)
+                decrease = grad @ (candidate - x)
+                if decrease < 0 and merit(candidate) <= value + 1e-4 * decrease:
+                    accepted = True
+                    break
+                alpha *= 0.5
         if not accepted:
             return x, iteration, False, "line search failed"
         x = candidate

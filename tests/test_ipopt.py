@@ -1,0 +1,284 @@
+"""The Ipopt backend: exact Callback derivatives, known optima shared with the AL
+backend, the registry, option passing and an end-to-end plan."""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import PLANAR_SCENE
+
+from varplan_pin.bspline import BSplinePath, open_uniform_knots
+from varplan_pin.collision import CollisionWorld
+from varplan_pin.dh import chain_from_dict, chain_to_robot
+from varplan_pin.ends import Configuration, Position
+from varplan_pin.errors import SolverNotFound
+from varplan_pin.metrics import monotonic_optimum, path_length
+from varplan_pin.options import PlannerOptions
+from varplan_pin.planner import make_problem, plan
+from varplan_pin.problem import Problem
+from varplan_pin.scene import load_scene
+from varplan_pin.solvers import available_solvers, get_solver
+from varplan_pin.solvers.ipopt_ import build, solve
+from varplan_pin.solvers.solution import SolverOutput
+
+BACKENDS = ("al", "ipopt")
+DEEP = -0.1  # [m] EPA penetration depth is not smooth deeper than this (see test_problem)
+
+
+def greville(m: int, k: int) -> np.ndarray:
+    knots = open_uniform_knots(m, k)
+    return np.array([knots[i + 1 : i + k].mean() for i in range(m)])
+
+
+def dense(p: np.ndarray, order: int = 4, count: int = 4001) -> np.ndarray:
+    return BSplinePath(p, order)(np.linspace(0.0, 1.0, count))
+
+
+# ------------------------------------------------------------ derivatives
+@pytest.fixture(scope="module")
+def planar():
+    scene = load_scene(PLANAR_SCENE)
+    return scene, make_problem(scene, scene.options)
+
+
+@pytest.fixture(scope="module")
+def x_near(planar):
+    """A seeded random, nearly stretched arm whose samples graze the obstacles.
+
+    Several pairs per sample are within the activation distance (so the
+    aggregate mixes pairs), none deeper than ``DEEP``.
+    """
+    _, problem = planar
+    rng = np.random.default_rng(3)
+    p = np.zeros((problem.num_control_points, problem.num_joints))
+    p[:, 0] = rng.uniform(0.45, 0.75) + np.linspace(-0.05, 0.05, problem.num_control_points)
+    p[:, 1:] = rng.normal(0, 0.08, (1, 7)) + rng.normal(0, 0.03, p[:, 1:].shape)
+    x = p.ravel()
+    d, _ = problem.world.distances(
+        problem.samples(x), problem.options.activation_distance, gradient=False
+    )
+    assert d.min() > DEEP
+    active = d < problem.options.activation_distance
+    assert np.sum(active.sum(axis=1) >= 2) >= 10  # the premise: pairs do compete
+    return x
+
+
+def casadi_jacobian(function: ca.Function, x: np.ndarray) -> np.ndarray:
+    """The Jacobian CasADi builds for Ipopt: AD of the expression ``function(X)``."""
+    symbol = ca.MX.sym("x", x.size)
+    jac = ca.Function("jacobian_of", [symbol], [ca.jacobian(function(symbol), symbol)])
+    return np.asarray(jac(x).full())
+
+
+def casadi_central(function: ca.Function, x: np.ndarray, step: float) -> np.ndarray:
+    """Central differences of the Callback's values, column by column, through CasADi."""
+    columns = []
+    for i in range(x.size):
+        e = np.zeros(x.size)
+        e[i] = step
+        plus = np.asarray(function(x + e).full()).ravel()
+        minus = np.asarray(function(x - e).full()).ravel()
+        columns.append((plus - minus) / (2 * step))
+    return np.array(columns).T
+
+
+@pytest.mark.parametrize("kind", ["f", "h", "g"])
+def test_callback_jacobians_match_central_differences(planar, x_near, kind):
+    _, problem = planar
+    evaluator, functions = build(problem)
+    function = functions[kind]
+    jac_ad = casadi_jacobian(function, x_near)
+    # The Callback's own Jacobian function (inputs: x and the unused nominal output).
+    jac_fn = function.jacobian()
+    jac_own = np.asarray(jac_fn(x_near, np.zeros(function.size_out(0))).full())
+    np.testing.assert_array_equal(jac_ad, jac_own)
+    fd = casadi_central(function, x_near, 1e-6)
+    assert jac_ad.shape == fd.shape == (function.size1_out(0), problem.num_variables)
+    scale = np.abs(fd).max()
+    assert scale > 1e-3  # not vacuous
+    np.testing.assert_allclose(jac_ad, fd, rtol=1e-4, atol=1e-6 * scale)
+    # The declared pattern is the B-spline's local support: ends only for h,
+    # k consecutive control points per sample for g.
+    nnz = function.jacobian().sparsity_out(0).nnz()
+    n = problem.num_joints
+    expected = {
+        "f": problem.num_variables,
+        "h": problem.num_equalities * n,
+        "g": evaluator.num_g * problem.order * n,
+    }[kind]
+    assert nnz == expected
+
+
+def test_aggregate_is_a_conservative_smooth_max(planar, x_near):
+    _, problem = planar
+    evaluator, functions = build(problem)
+    g = np.asarray(functions["g"](x_near).full()).ravel()
+    raw, _ = problem.inequalities(x_near, gradient=False)
+    raw = raw.reshape(len(problem.sample_params), -1)
+    worst = raw.max(axis=1)
+    assert g.shape == worst.shape
+    assert np.all(g >= worst)  # conservative: g <= 0 implies every pair is clear
+    assert np.all(g <= worst + np.log(raw.shape[1]) / evaluator.rho + 1e-15)
+
+
+def test_pairs_unaggregated_match_the_problem(planar, x_near):
+    _, problem = planar
+    evaluator, functions = build(problem, aggregation="none")
+    g = np.asarray(functions["g"](x_near).full()).ravel()
+    raw, jac = problem.inequalities(x_near)
+    # Coal's GJK/EPA warm starts make repeated distances agree to rounding only.
+    np.testing.assert_allclose(g, raw, rtol=1e-9, atol=1e-14)
+    np.testing.assert_allclose(
+        casadi_jacobian(functions["g"], x_near), jac.to_dense(), rtol=1e-6, atol=1e-12
+    )
+
+
+def test_one_problem_evaluation_per_point(planar, x_near):
+    _, problem = planar
+    evaluator, functions = build(problem)
+    before = dict(problem.counters)
+    for kind in ("f", "h", "g"):
+        functions[kind](x_near)
+        casadi_jacobian(functions[kind], x_near)
+    assert evaluator.evaluations == 1
+    assert problem.counters["inequalities"] - before["inequalities"] == 1
+    assert evaluator.calls["g"] >= 1 and evaluator.calls["jac_g"] >= 1
+
+
+# ------------------------------------------------------------ known optima
+Q_START = np.array([-0.5, 0.3, 1.0])
+Q_GOAL = np.array([1.0, -0.7, 0.2])
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_fixed_ends_without_obstacles_give_the_straight_line(planar3, backend):
+    opts = PlannerOptions(num_control_points=6)
+    problem = Problem(
+        planar3,
+        CollisionWorld(planar3, []),
+        Configuration(Q_START),
+        Configuration(Q_GOAL),
+        opts,
+        with_obstacles=False,
+    )
+    rng = np.random.default_rng(0)
+    x0 = np.linspace(Q_START, Q_GOAL, 6) + rng.normal(0.0, 0.3, (6, 3))
+    out = get_solver(backend)(problem, x0.ravel())
+    assert isinstance(out, SolverOutput)
+    assert out.converged and out.status == "converged", out.message
+    assert out.primal_residual <= 1e-7
+    p = problem.control_points(out.x)
+    # q(s) = q0 + s (q1 - q0): control points on the segment at the Greville
+    # abscissae (evenly spaced inside, closer together at the clamped ends).
+    t = greville(6, 4)[:, None]
+    np.testing.assert_allclose(p, (1 - t) * Q_START + t * Q_GOAL, atol=1e-4)
+    assert problem.action(out.x) == pytest.approx(0.5 * np.sum((Q_GOAL - Q_START) ** 2), rel=1e-6)
+    assert path_length(dense(p)) == pytest.approx(monotonic_optimum(Q_START, Q_GOAL), rel=1e-5)
+
+
+@pytest.fixture(scope="module")
+def two_link():
+    return chain_to_robot(chain_from_dict({"width": 0.1, "joints": [{"a": 1.0}, {"a": 1.0}]}))
+
+
+Q_REF = np.array([-0.4, 1.1])
+
+
+@pytest.mark.parametrize("theta", [0.8, -0.5])
+def test_free_ends_related_by_a_base_rotation(two_link, theta):
+    """The optimum turns joint 1 by theta and keeps the elbow still; both backends agree."""
+    robot = two_link
+    q_goal = Q_REF + [theta, 0.0]
+    start = Position(robot.tool_position(Q_REF))
+    goal = Position(robot.tool_position(q_goal))
+    problem = Problem(
+        robot,
+        CollisionWorld(robot, []),
+        start,
+        goal,
+        PlannerOptions(num_control_points=6),
+        with_obstacles=False,
+    )
+    rng = np.random.default_rng(1)
+    ends = [Q_REF + rng.normal(0, 0.2, 2), q_goal + rng.normal(0, 0.2, 2)]
+    x0 = np.linspace(*ends, 6).ravel()
+    answers = {}
+    for backend in BACKENDS:
+        out = get_solver(backend)(problem, x0)
+        assert out.converged, (backend, out.message)
+        p = problem.control_points(out.x)
+        qs = dense(p)
+        assert path_length(qs) == pytest.approx(abs(theta), abs=1e-3), backend
+        np.testing.assert_allclose(p[0], Q_REF, atol=1e-3, err_msg=backend)
+        np.testing.assert_allclose(p[-1], q_goal, atol=1e-3, err_msg=backend)
+        np.testing.assert_allclose(qs[:, 1], Q_REF[1], atol=1e-3, err_msg=backend)
+        assert np.linalg.norm(robot.tool_position(p[0]) - start.target) < 1e-6
+        assert np.linalg.norm(robot.tool_position(p[-1]) - goal.target) < 1e-6
+        answers[backend] = p
+    np.testing.assert_allclose(answers["ipopt"], answers["al"], atol=1e-3)
+
+
+# ------------------------------------------------------------ registry, options
+def test_unknown_solver_lists_the_available_ones():
+    assert {"al", "ipopt"} <= set(available_solvers)
+    with pytest.raises(SolverNotFound) as info:
+        get_solver("nope")
+    message = str(info.value)
+    assert "'nope'" in message and "'al'" in message and "'ipopt'" in message
+    assert get_solver("ipopt") is solve
+
+
+def small_problem(planar3) -> Problem:
+    return Problem(
+        planar3,
+        CollisionWorld(planar3, []),
+        Configuration(Q_START),
+        Configuration(Q_GOAL),
+        PlannerOptions(num_control_points=6),
+        with_obstacles=False,
+    )
+
+
+def test_ipopt_options_are_passed_through(planar3):
+    problem = small_problem(planar3)
+    x0 = np.zeros(problem.num_variables)
+    out = solve(problem, x0, **{"ipopt.max_iter": 2})
+    assert out.status == "max_iterations" and not out.converged
+    assert out.iterations == 2 and out.message == "Maximum_Iterations_Exceeded"
+    out = solve(problem, x0, ipopt_options={"max_iter": 1})
+    assert out.iterations == 1
+    # The dotted form wins over the mapping.
+    out = solve(problem, x0, ipopt_options={"max_iter": 1}, **{"ipopt.max_iter": 3})
+    assert out.iterations == 3
+    with pytest.raises(TypeError, match="inner"):
+        solve(problem, x0, inner="newton")
+    with pytest.raises(RuntimeError):  # Ipopt itself rejects a bad name
+        solve(problem, x0, **{"ipopt.no_such_option": 1})
+    out = solve(problem, x0, max_outer=8)  # the planner's AL warm-start option
+    assert out.converged and out.extra["ignored_options"] == ["max_outer"]
+    assert out.function_evaluations <= out.extra["callback_calls"]["f"]
+
+
+def test_deadline_in_the_past_stops_at_once(planar3):
+    problem = small_problem(planar3)
+    x0 = np.full(problem.num_variables, 10.0)  # outside the bounds: clipped
+    t0 = time.perf_counter()
+    out = solve(problem, x0, deadline=time.perf_counter() - 1.0)
+    assert time.perf_counter() - t0 < 1.0
+    assert out.status == "time_limit" and not out.converged
+    assert np.all(out.x <= problem.upper)
+
+
+# ------------------------------------------------------------ end to end
+def test_plan_with_ipopt_finds_a_verified_path(planar):
+    scene, _ = planar
+    result = plan(scene, solver="ipopt", seed=0)
+    assert result.found, result.reason
+    assert result.solver == "ipopt"
+    assert result.metrics["min_distance"] > 0
+    assert max(result.metrics["start_error"], result.metrics["goal_error"]) <= 1e-3
+    # Near the monotonic optimum of its own ends, like the AL backend's plan.
+    assert result.metrics["path_length"] <= 1.2 * result.metrics["optimal_length"]

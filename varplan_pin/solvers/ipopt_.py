@@ -1,0 +1,548 @@
+"""Ipopt (through CasADi's ``nlpsol``) on the same transcription as the AL backend.
+
+The program handed to Ipopt is exactly :class:`~varplan_pin.problem.Problem`::
+
+    minimise    f(x)
+    subject to  h(x) = 0,  g(x) <= 0,  lower <= x <= upper
+
+Forward kinematics and Coal distances have no symbolic form in CasADi (the
+``pin`` wheel has no ``pinocchio.casadi``), so ``f``, ``h`` and ``g`` enter as
+:class:`casadi.Callback` objects. Each one declares ``has_jacobian`` and
+returns, from ``get_jacobian``, another Callback that evaluates the problem's
+own exact Jacobian (CasADi >= 3.6 Jacobian API: inputs are the nominal inputs
+and the nominal outputs, the output is the Jacobian block). Finite differences
+are disabled; the Hessian of the Lagrangian is Ipopt's limited-memory
+(L-BFGS) approximation, as the transcription offers no exact second
+derivatives of the kinematics or distances.
+
+Obstacle constraints. The transcription has one constraint per collision
+sample and collision pair (``S * C``, thousands). By default
+(``aggregation="ks"``) they are aggregated per sample by the
+Kreisselmeier-Steinhauser function::
+
+    G_s = m_s + (1 / rho) log sum_c exp(rho (g_sc - m_s)),   m_s = max_c g_sc,
+
+whose gradient is the softmax-weighted sum of the pair gradients, taken from
+the factored :class:`~varplan_pin.problem.ConstraintJacobian`. ``G_s >= m_s``,
+so ``G_s <= 0`` implies every ``g_sc <= 0``: the aggregate is conservative,
+by at most ``log(C_s) / rho`` where ``C_s`` counts the pairs within a few
+``1 / rho`` of the worst one (far pairs contribute nothing). ``rho`` is set
+from a length, ``ks_distance`` [m] (default a tenth of the clearance): the
+scaled constraint is ``g ~ -(d - clearance) / reach`` near contact, so
+``rho = reach / ks_distance``. With ``aggregation="none"`` every pair is
+passed to Ipopt as its own row with the sparse pattern of the B-spline's local
+support. Measured on the planar scene (32 samples x 45 pairs = 1440 rows,
+from the same warm start): aggregated, 188 iterations in 0.7 s; per pair, 224
+to 290 iterations in 12 to 28 s, over 85 % of it inside Ipopt (each row gets a
+slack and a multiplier, and the L-BFGS low-rank update multiplies the
+backsolves of the larger KKT system). Hence ``"ks"`` by default.
+
+Caching. Ipopt (through CasADi) asks for ``f``, ``grad f``, ``g`` and
+``jac g`` separately at the same ``x``; one evaluation of the problem (value
+and gradient of everything) is cached per distinct ``x``, so the collision
+checks run once per point. ``function_evaluations`` counts these problem
+evaluations; the number of Callback calls is in ``extra["callback_calls"]``.
+
+Options. Keyword arguments of :func:`solve` are:
+
+* ``ipopt_options``: a mapping of Ipopt options, passed untouched;
+* ``"ipopt.<name>"`` keys (CasADi's own spelling, e.g. in a scene file's
+  ``solver_options``): one Ipopt option each, passed untouched; they win over
+  ``ipopt_options`` and both win over this backend's defaults;
+* ``nlpsol_options``: a mapping of CasADi ``nlpsol`` options (not Ipopt's);
+* this backend's own ``verbose``, ``aggregation``, ``ks_distance``.
+
+Any other keyword is an error, except ``max_outer`` (an augmented-Lagrangian
+option that the planner passes to every backend for its warm start), which is
+accepted and ignored, and recorded in ``extra["ignored_options"]``.
+
+Defaults given to Ipopt (each can be overridden as above):
+
+* ``hessian_approximation=limited-memory``: the transcription has no second
+  derivatives of the kinematics or the distances;
+* ``limited_memory_initialization=constant`` with ``limited_memory_init_val``
+  the action's largest curvature (:func:`lbfgs_seed`);
+* ``tol=1e-3`` (Ipopt's scaled KKT error; the AL backend's ``dual_tol`` is
+  ``1e-3`` too: L-BFGS spends most of its iterations on the last digits,
+  measured: the objective was within 0.3 % at iteration 150 of 736 on the
+  planar scene with ``tol=1e-6``), ``constr_viol_tol=1e-7`` on the scaled
+  constraints (the AL's ``eq_tol``);
+* ``max_iter=1000``, a deterministic budget (the planner's attempts are
+  bounded by iterations, the deadline being only the safety net);
+* ``max_wall_time`` from the deadline;
+* silence (``print_level=0``, no banner, no timing) unless ``verbose=True``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from ..problem import Problem
+from .solution import SolverOutput
+
+# Ipopt return_status -> the short statuses shared by the backends.
+STATUS = {
+    "Solve_Succeeded": "converged",
+    "Solved_To_Acceptable_Level": "acceptable",
+    "Feasible_Point_Found": "acceptable",
+    "Maximum_Iterations_Exceeded": "max_iterations",
+    "Maximum_WallTime_Exceeded": "time_limit",
+    "Maximum_CpuTime_Exceeded": "time_limit",
+    "Infeasible_Problem_Detected": "infeasible",
+    "Restoration_Failed": "failed",
+    "Search_Direction_Becomes_Too_Small": "stalled",
+    "Diverging_Iterates": "failed",
+    "User_Requested_Stop": "stopped",
+    "Error_In_Step_Computation": "failed",
+    "Not_Enough_Degrees_Of_Freedom": "failed",
+    "Invalid_Problem_Definition": "failed",
+    "Invalid_Option": "failed",
+    "Invalid_Number_Detected": "failed",
+}
+
+DEFAULT_IPOPT = {
+    "hessian_approximation": "limited-memory",
+    # B0 = sigma I in every L-BFGS update, sigma from the objective (see lbfgs_seed).
+    "limited_memory_initialization": "constant",
+    "tol": 1e-3,
+    "constr_viol_tol": 1e-7,
+    "max_iter": 1000,
+    "print_level": 0,
+    "sb": "yes",
+}
+
+# Options of other backends that callers pass generically (see module docstring).
+IGNORED = ("max_outer",)
+CACHE_SIZE = 4
+
+
+# ---------------------------------------------------------------- evaluation
+@dataclass
+class _Point:
+    """Everything Ipopt may ask for at one ``x``, from one problem evaluation."""
+
+    f: float
+    grad: np.ndarray  # (nx,)
+    h: np.ndarray  # (ne,)
+    h_jac_values: np.ndarray  # nonzeros of dh/dx in the declared CCS order
+    g_raw: np.ndarray  # the problem's own obstacle constraints (S * C,)
+    g: np.ndarray  # what Ipopt sees: aggregated (S,) or raw (S * C,)
+    g_jac_values: np.ndarray  # nonzeros of dg/dx in the declared CCS order
+
+
+def _pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]):
+    """CasADi sparsity of the given triplets and the permutation into its CCS order.
+
+    Values computed in triplet order ``v`` become CasADi's nonzeros as ``v[perm]``.
+    """
+    order = np.arange(1, rows.size + 1, dtype=float)
+    csc = sp.csc_matrix((order, (rows, cols)), shape=shape)
+    csc.sort_indices()
+    perm = csc.data.astype(int) - 1
+    sparsity = ca.Sparsity(shape[0], shape[1], csc.indptr.tolist(), csc.indices.tolist())
+    return sparsity, perm
+
+
+class _Evaluator:
+    """Evaluates the problem once per distinct ``x`` and shapes it for CasADi.
+
+    Args:
+        problem: The transcription.
+        aggregation: ``"ks"`` (one constraint per sample) or ``"none"``.
+        rho: Kreisselmeier-Steinhauser sharpness, in units of the scaled ``g``.
+    """
+
+    def __init__(self, problem: Problem, aggregation: str, rho: float):
+        self.problem = problem
+        self.aggregation = aggregation
+        self.rho = rho
+        self.cache: OrderedDict[bytes, _Point] = OrderedDict()
+        self.evaluations = 0
+        self.calls = {"f": 0, "grad_f": 0, "h": 0, "jac_h": 0, "g": 0, "jac_g": 0}
+        nx, n = problem.num_variables, problem.num_joints
+
+        # Equalities: the start rows depend on p_0 only, the goal rows on p_n.
+        ns, ne = problem.start.size, problem.num_equalities
+        rows = np.repeat(np.arange(ne), n)
+        cols = np.concatenate([np.tile(np.arange(n), ns), np.tile(np.arange(nx - n, nx), ne - ns)])
+        self.h_rows, self.h_cols = rows, cols
+        self.h_sparsity, self.h_perm = _pattern(rows, cols, (ne, nx))
+
+        # Obstacles: sample s depends on the control points in the support of
+        # its basis row (k consecutive ones), all joints.
+        basis = problem.sample_basis
+        num_samples, m = basis.shape
+        nonzero = [np.flatnonzero(row) for row in basis]
+        width = max(int(z[-1] - z[0] + 1) for z in nonzero) if num_samples else 1
+        self.first = np.array([min(int(z[0]), m - width) for z in nonzero], dtype=int)
+        self.width = width
+        # (S, w): indices of the control points in each sample's support.
+        self.support = self.first[:, None] + np.arange(width)[None, :]
+        self.support_basis = np.take_along_axis(basis, self.support, axis=1)
+        cols_s = (self.support[:, :, None] * n + np.arange(n)[None, None, :]).reshape(
+            num_samples, -1
+        )  # (S, w * N)
+        self.num_columns = problem.num_inequality_columns
+        if aggregation == "ks" or self.num_columns <= 1:
+            self.num_g = num_samples if problem.num_inequalities else 0
+            g_rows = np.repeat(np.arange(self.num_g), width * n)
+            g_cols = cols_s[: self.num_g].ravel()
+        else:
+            c = self.num_columns
+            self.num_g = num_samples * c
+            g_rows = np.repeat(np.arange(self.num_g), width * n)
+            g_cols = np.repeat(cols_s, c, axis=0).ravel()
+        self.g_sparsity, self.g_perm = _pattern(g_rows, g_cols, (self.num_g, nx))
+        self.aggregate = aggregation == "ks" and self.num_columns > 1
+
+    def at(self, x: np.ndarray) -> _Point:
+        """The cached evaluation at ``x`` (computed on a miss)."""
+        key = np.ascontiguousarray(x, dtype=float).tobytes()
+        point = self.cache.get(key)
+        if point is not None:
+            self.cache.move_to_end(key)
+            return point
+        point = self._evaluate(np.frombuffer(key, dtype=float).copy())
+        self.cache[key] = point
+        if len(self.cache) > CACHE_SIZE:
+            self.cache.popitem(last=False)
+        return point
+
+    def _evaluate(self, x: np.ndarray) -> _Point:
+        self.evaluations += 1
+        problem = self.problem
+        f, grad = problem.objective(x)
+        h, jh = problem.equalities(x)
+        h_values = np.asarray(jh.toarray())[self.h_rows, self.h_cols][self.h_perm]
+        g_raw, jg = problem.inequalities(x, gradient=True)
+        if self.num_g == 0:
+            return _Point(float(f), grad, h, h_values, g_raw, g_raw, np.zeros(0))
+        num_samples = self.support.shape[0]
+        values = g_raw.reshape(num_samples, -1)
+        point_grads = jg.point_grads  # (S, C, N)
+        if self.aggregate:
+            worst = values.max(axis=1)
+            weights = np.exp(self.rho * (values - worst[:, None]))
+            total = weights.sum(axis=1)
+            g = worst + np.log(total) / self.rho
+            weights /= total[:, None]
+            # dG_s/dq(s): the softmax-weighted pair gradients.
+            point_grads = np.einsum("sc,scn->sn", weights, point_grads)[:, None, :]
+        else:
+            g = g_raw
+        # Row (s, c), column (i, n): B[s, i] * dg_sc/dq_n, in triplet order.
+        triplets = self.support_basis[:, None, :, None] * point_grads[:, :, None, :]
+        return _Point(float(f), grad, h, h_values, g_raw, g, triplets.ravel()[self.g_perm])
+
+    def primal_residual(self, x: np.ndarray) -> float:
+        """Largest violation of the problem's own (not aggregated) constraints."""
+        point = self.at(x)
+        return max(
+            float(np.max(np.abs(point.h), initial=0.0)),
+            float(np.max(point.g_raw, initial=0.0)),
+        )
+
+
+# ----------------------------------------------------------------- callbacks
+def _vector(arg: ca.DM) -> np.ndarray:
+    return np.asarray(arg.full(), dtype=float).ravel()
+
+
+class _Jacobian(ca.Callback):
+    """Exact Jacobian of one :class:`_Function` output, from the evaluator's cache.
+
+    Inputs: the nominal input ``x`` and the nominal output (declared empty,
+    as it is not used); output: the Jacobian with its structural pattern.
+    """
+
+    def __init__(self, name: str, parent: _Function, opts: dict):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, opts)
+
+    def get_n_in(self) -> int:
+        return 2
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        if i == 0:
+            return ca.Sparsity.dense(self.parent.nx, 1)
+        return ca.Sparsity(self.parent.size, 1)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self.parent.jacobian_sparsity()
+
+    def eval(self, arg):
+        return [self.parent.jacobian_value(_vector(arg[0]))]
+
+
+class _Function(ca.Callback):
+    """One of ``f``, ``h``, ``g`` as a CasADi function of ``x`` with an exact Jacobian.
+
+    Args:
+        name: CasADi name.
+        kind: ``"f"``, ``"h"`` or ``"g"``.
+        evaluator: The shared, caching evaluator.
+    """
+
+    def __init__(self, name: str, kind: str, evaluator: _Evaluator):
+        ca.Callback.__init__(self)
+        self.kind = kind
+        self.evaluator = evaluator
+        self.nx = evaluator.problem.num_variables
+        self.size = {
+            "f": 1,
+            "h": evaluator.problem.num_equalities,
+            "g": evaluator.num_g,
+        }[kind]
+        self.jacobian_callback: _Jacobian | None = None
+        # No finite differences, ever: a missing derivative must be an error.
+        self.construct(name, {"enable_fd": False})
+
+    def get_n_in(self) -> int:
+        return 1
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self.nx, 1)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self.size, 1)
+
+    def eval(self, arg):
+        point = self.evaluator.at(_vector(arg[0]))
+        self.evaluator.calls[self.kind] += 1
+        value = {"f": point.f, "h": point.h, "g": point.g}[self.kind]
+        return [ca.DM(np.atleast_1d(value))]
+
+    def jacobian_sparsity(self) -> ca.Sparsity:
+        if self.kind == "f":
+            return ca.Sparsity.dense(1, self.nx)
+        if self.kind == "h":
+            return self.evaluator.h_sparsity
+        return self.evaluator.g_sparsity
+
+    def jacobian_value(self, x: np.ndarray) -> ca.DM:
+        point = self.evaluator.at(x)
+        self.evaluator.calls["grad_f" if self.kind == "f" else "jac_" + self.kind] += 1
+        if self.kind == "f":
+            return ca.DM(point.grad.reshape(1, -1))
+        values = point.h_jac_values if self.kind == "h" else point.g_jac_values
+        return ca.DM(self.jacobian_sparsity(), values)
+
+    def has_jac_sparsity(self, oind: int, iind: int) -> bool:
+        return True
+
+    def get_jac_sparsity(self, oind: int, iind: int, symmetric: bool) -> ca.Sparsity:
+        # Without it CasADi assumes a dense block and Ipopt factorises a dense
+        # Jacobian; with it the local support of the B-spline is kept.
+        return self.jacobian_sparsity()
+
+    def has_jacobian(self) -> bool:
+        return True
+
+    def get_jacobian(self, name: str, inames, onames, opts) -> ca.Function:
+        # CasADi does not own the Python object: keep it alive with the parent.
+        self.jacobian_callback = _Jacobian(name, self, opts)
+        return self.jacobian_callback
+
+
+# --------------------------------------------------------------------- solve
+def lbfgs_seed(problem: Problem) -> float:
+    """Scale ``sigma`` of the L-BFGS seed matrix ``B0 = sigma I`` [1/rad^2 units of f].
+
+    The largest eigenvalue of the action's Hessian ``H (x) W`` (exact and
+    constant: the action is quadratic). Ipopt's default seed ``s^T y / s^T s``
+    starts from ``B0 = I``, about thirty times too flat for twelve control
+    points: its first steps moved joints by radians, deep into obstacles, and
+    runs ended in worse local minima or at the time limit (measured on the
+    shipped scenes). The slope penalty's Gauss-Newton curvature is left out:
+    with it ``sigma`` tripled and the runs were slower.
+    """
+    top = float(np.linalg.eigvalsh(problem.hessian_action)[-1])
+    return max(top * float(np.max(problem.joint_weights)), 1e-8)
+
+
+def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]]:
+    """``(backend, ipopt, nlpsol, ignored)`` from :func:`solve`'s keyword arguments."""
+    own = {"verbose", "aggregation", "ks_distance"}
+    backend: dict[str, Any] = {}
+    ipopt: dict[str, Any] = {}
+    nlpsol: dict[str, Any] = {}
+    dotted: dict[str, Any] = {}
+    ignored: list[str] = []
+    for key, value in options.items():
+        if key == "ipopt_options":
+            if not isinstance(value, Mapping):
+                raise TypeError(f"ipopt_options must be a mapping, got {value!r}")
+            ipopt.update(value)
+        elif key == "nlpsol_options":
+            if not isinstance(value, Mapping):
+                raise TypeError(f"nlpsol_options must be a mapping, got {value!r}")
+            nlpsol.update(value)
+        elif key.startswith("ipopt."):
+            dotted[key[len("ipopt.") :]] = value
+        elif key in own:
+            backend[key] = value
+        elif key in IGNORED:
+            ignored.append(key)
+        else:
+            raise TypeError(
+                f"unknown option {key!r} for the ipopt backend; expected 'ipopt.<name>', "
+                f"ipopt_options, nlpsol_options, {sorted(own)}"
+            )
+    ipopt.update(dotted)
+    return backend, ipopt, nlpsol, ignored
+
+
+def build(
+    problem: Problem,
+    aggregation: str = "ks",
+    ks_distance: float | None = None,
+) -> tuple[_Evaluator, dict[str, _Function]]:
+    """The caching evaluator and the Callbacks ``f``, ``h`` (and ``g``) of ``problem``.
+
+    Exposed for tests and for users who want to build their own CasADi program.
+
+    Args:
+        problem: The transcription.
+        aggregation: ``"ks"`` or ``"none"`` (see the module docstring).
+        ks_distance: Smoothing length of the aggregate [m]; a tenth of the
+            clearance by default.
+    """
+    if aggregation not in ("ks", "none"):
+        raise ValueError(f"aggregation must be 'ks' or 'none', got {aggregation!r}")
+    if ks_distance is None:
+        ks_distance = 0.1 * problem.options.clearance
+    if not ks_distance > 0:
+        raise ValueError(f"ks_distance must be > 0, got {ks_distance!r}")
+    rho = problem.length_scale / ks_distance
+    evaluator = _Evaluator(problem, aggregation, rho)
+    functions = {"f": _Function("f", "f", evaluator), "h": _Function("h", "h", evaluator)}
+    if evaluator.num_g:
+        functions["g"] = _Function("g", "g", evaluator)
+    return evaluator, functions
+
+
+def solve(
+    problem: Problem,
+    x0: np.ndarray,
+    deadline: float | None = None,
+    **options: Any,
+) -> SolverOutput:
+    """Minimise ``problem`` from ``x0`` with Ipopt.
+
+    Args:
+        problem: The transcription.
+        x0: Initial control points (row-major); clipped to the bounds.
+        deadline: ``time.perf_counter()`` value at which to stop (Ipopt's
+            ``max_wall_time``).
+        **options: See the module docstring: ``ipopt_options`` (mapping),
+            ``"ipopt.<name>"`` keys, ``nlpsol_options`` (mapping),
+            ``verbose`` (bool, Ipopt's own output), ``aggregation``
+            (``"ks"`` or ``"none"``), ``ks_distance`` [m].
+
+    Returns:
+        A :class:`SolverOutput`; ``converged`` is Ipopt's success flag
+        (solved, or solved to the acceptable level), ``extra`` holds CasADi's
+        statistics.
+    """
+    t0 = time.perf_counter()
+    backend, user_ipopt, user_nlpsol, ignored = _split_options(options)
+    verbose = bool(backend.get("verbose", False))
+    lo, hi = problem.lower, problem.upper
+    x_start = np.clip(np.asarray(x0, dtype=float).ravel().copy(), lo, hi)
+    if x_start.size != problem.num_variables:
+        raise ValueError(f"x0 has {x_start.size} entries, expected {problem.num_variables}")
+    evaluator, functions = build(
+        problem, backend.get("aggregation", "ks"), backend.get("ks_distance")
+    )
+
+    remaining = np.inf if deadline is None else deadline - time.perf_counter()
+    if remaining <= 0:
+        return SolverOutput(
+            x=x_start,
+            converged=False,
+            status="time_limit",
+            message="time limit reached before Ipopt started",
+            primal_residual=evaluator.primal_residual(x_start),
+            function_evaluations=evaluator.evaluations,
+            wall_time=time.perf_counter() - t0,
+            extra={"ignored_options": ignored},
+        )
+
+    x = ca.MX.sym("x", problem.num_variables)
+    constraints = [functions["h"](x)]
+    lbg = [np.zeros(problem.num_equalities)]
+    ubg = [np.zeros(problem.num_equalities)]
+    if "g" in functions:
+        constraints.append(functions["g"](x))
+        lbg.append(np.full(evaluator.num_g, -np.inf))
+        ubg.append(np.zeros(evaluator.num_g))
+    nlp = {"x": x, "f": functions["f"](x), "g": ca.vertcat(*constraints)}
+
+    ipopt_opts = dict(DEFAULT_IPOPT)
+    ipopt_opts["limited_memory_init_val"] = lbfgs_seed(problem)
+    if verbose:
+        ipopt_opts.update(print_level=5, sb="no")
+    if np.isfinite(remaining):
+        ipopt_opts["max_wall_time"] = float(remaining)
+    ipopt_opts.update(user_ipopt)  # the user's word is final
+    nlpsol_opts = {"ipopt": ipopt_opts, "print_time": verbose, "error_on_fail": False}
+    nlpsol_opts.update(user_nlpsol)
+
+    solver = ca.nlpsol("varplan_ipopt", "ipopt", nlp, nlpsol_opts)
+    sol = solver(
+        x0=x_start,
+        lbx=lo,
+        ubx=hi,
+        lbg=np.concatenate(lbg),
+        ubg=np.concatenate(ubg),
+    )
+    stats = solver.stats()
+    # Ipopt honours the bounds up to its bound_relax_factor; the planner checks
+    # joint limits exactly, so the answer is put back inside them.
+    x_final = np.clip(_vector(sol["x"]), lo, hi)
+    return_status = str(stats.get("return_status", "unknown"))
+    status = STATUS.get(return_status, "failed")
+    converged = bool(stats.get("success", False))
+    iterations = stats.get("iterations") or {}
+    inf_du = iterations.get("inf_du") or []
+    dual = float(inf_du[-1]) if len(inf_du) else float("nan")
+    extra = {key: value for key, value in stats.items() if key != "iterations"}
+    # CasADi's per-iteration record, the counterpart of the AL backend's history.
+    extra["history"] = {
+        key: [float(v) for v in iterations[key]]
+        for key in ("obj", "inf_pr", "inf_du", "mu", "alpha_pr")
+        if key in iterations
+    }
+    extra["callback_calls"] = dict(evaluator.calls)
+    extra["ignored_options"] = ignored
+    extra["aggregation"] = "ks" if evaluator.aggregate else "none"
+    extra["ks_rho"] = evaluator.rho if evaluator.aggregate else None
+    extra["num_ipopt_inequalities"] = evaluator.num_g
+    primal = evaluator.primal_residual(x_final)
+    return SolverOutput(
+        x=x_final,
+        converged=converged,
+        status=status,
+        message=return_status,
+        iterations=int(stats.get("iter_count", 0)),
+        function_evaluations=evaluator.evaluations,
+        primal_residual=primal,
+        dual_residual=dual,
+        wall_time=time.perf_counter() - t0,
+        extra=extra,
+    )
