@@ -49,7 +49,8 @@ def test_plan_not_found_exit_1(tmp_path):
 def test_bad_input_exit_2_one_line(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(
-        "robot: {dh: nowhere.yaml}\ntask: {start: {position: [0, 0, 0]}, goal: {position: [1, 0, 0]}}\n"
+        "robot: {dh: nowhere.yaml}\n"
+        "task: {start: {position: [0, 0, 0]}, goal: {position: [1, 0, 0]}}\n"
     )
     proc = run("plan", str(bad))
     assert proc.returncode == 2

@@ -16,7 +16,8 @@ Decision vector ``x = [p_0; ...; p_n]`` (control configurations, row-major
 * Obstacles, signed-distance measure: one constraint per collision sample
   ``s`` and pair ``p``, ``g = P(d_sp - clearance)`` with the paper's penalty
   ``P(m) = -c1 (1 - exp(-m / c2))`` (linear in penetration, see
-  :func:`penalty`), which is <= 0 exactly when ``d_sp >= clearance``. Paper measure: one constraint per sample, ``g = P(d_s)``.
+  :func:`penalty`), which is <= 0 exactly when ``d_sp >= clearance``.
+  Paper measure: one constraint per sample, ``g = P(d_s)``.
 
 Scaling: the end conditions' position residuals are divided by the robot's
 reach ``L`` [m] and the obstacle constraints by ``L c1 / c2`` (the slope of

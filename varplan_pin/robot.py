@@ -221,7 +221,8 @@ class Robot:
         pin.framesForwardKinematics(self.model, self.data, q)
         points = [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
         points.append(self.data.oMf[self.tool_frame_id].translation)
-        return max(0.1, float(sum(np.linalg.norm(b - a) for a, b in zip(points, points[1:]))))
+        steps = [np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:], strict=True)]
+        return max(0.1, float(sum(steps)))
 
     def tool_position(self, q: np.ndarray) -> np.ndarray:
         """World position of the tool point [m]."""
