@@ -272,6 +272,18 @@ def test_deadline_in_the_past_stops_at_once(planar3):
     assert np.all(out.x <= problem.upper)
 
 
+def test_deadline_stops_a_running_solve(planar, x_near):
+    _, problem = planar
+    budget = 0.3
+    t0 = time.perf_counter()
+    # A tolerance it cannot reach: only the deadline stops it.
+    out = solve(problem, x_near, t0 + budget, **{"ipopt.tol": 1e-14, "ipopt.max_iter": 100000})
+    elapsed = time.perf_counter() - t0
+    assert out.status == "time_limit" and out.message == "Maximum_WallTime_Exceeded"
+    assert budget <= elapsed < budget + 0.5
+    assert out.iterations >= 1 and np.isfinite(out.dual_residual)
+
+
 # ------------------------------------------------------------ end to end
 def test_plan_with_ipopt_finds_a_verified_path(planar):
     scene, _ = planar

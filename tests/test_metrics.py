@@ -173,7 +173,8 @@ def test_verify_path_finds_the_collision(arm_world):
     assert "ball" in (name_a, name_b)
     angle = path(s_hit)[0]
     assert 0.5 < angle < np.pi / 4 + 1e-9  # first contact before the centre line
-    assert np.all(result.min_distance[np.isin(result.s, result.colliding_s)] <= 0)
+    # Touching (clearance below 1e-5 m) counts as a collision too.
+    assert np.all(result.min_distance[np.isin(result.s, result.colliding_s)] <= 1e-5)
     assert len(result.s) == len(result.configurations) == len(result.min_distance)
 
 
@@ -185,7 +186,7 @@ def test_verify_path_accepts_a_free_path(arm_world):
     assert result.first_collision is None and result.colliding_s.size == 0
     assert np.all(result.min_distance > 0)
     # Every checked configuration is a point of the path, no joint step above the bound.
-    np.testing.assert_allclose(result.configurations, path(result.s))
+    np.testing.assert_allclose(result.configurations, path(result.s), atol=1e-12)
     assert np.max(np.abs(np.diff(result.configurations, axis=0))) <= 0.01 + 1e-12
 
 

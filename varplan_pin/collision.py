@@ -135,7 +135,35 @@ class CollisionWorld:
             world = corners @ geom.placement.rotation.T + geom.placement.translation
             self.world_aabb_lo[i], self.world_aabb_hi[i] = world.min(axis=0), world.max(axis=0)
         self.obstacle_pair = self.parent_joint[self.pairs[:, 1]] == 0
+        self.motion_radius = self._motion_radius()
         self.num_evaluations = 0
+
+    def _motion_radius(self) -> float:
+        """``R`` [m] such that no robot point moves more than ``R sum_j |dq_j|``.
+
+        A revolute joint turning by ``dq`` moves a point by at most ``dq``
+        times its distance to the joint origin, which is at most the chain
+        length from the base to the point's body (joint offsets, prismatic
+        travel at its largest, plus the body's bounding sphere). A prismatic
+        joint moves points by ``dq`` itself, hence ``R >= 1``.
+        """
+        model = self.model
+        chain = np.zeros(model.njoints)
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            offset = float(np.linalg.norm(model.jointPlacements[j].translation))
+            travel = 0.0
+            if "Prismatic" in joint.shortname() or joint.shortname().startswith("JointModelP"):
+                lo = model.lowerPositionLimit[joint.idx_q]
+                hi = model.upperPositionLimit[joint.idx_q]
+                travel = float(max(abs(lo), abs(hi)))
+            chain[j] = chain[model.parents[j]] + offset + travel
+        radius = 1.0
+        for g in range(self.num_robot_geometries):
+            j = self.parent_joint[g]
+            reach = chain[j] + np.linalg.norm(self.centres_in_joint[g]) + self.radii[g]
+            radius = max(radius, float(reach))
+        return radius
 
     @property
     def num_pairs(self) -> int:

@@ -40,32 +40,30 @@ def curvature(path: BSplinePath, s: np.ndarray) -> np.ndarray:
     return np.where(speed > 1e-12, np.linalg.norm(normal, axis=1) / safe**2, 0.0)
 
 
-def check_parameters(path: BSplinePath, max_step: float) -> np.ndarray:
-    """Parameters ``s`` at which no joint moves more than ``max_step`` between neighbours.
+def speed_bounds(path: BSplinePath) -> np.ndarray:
+    """Upper bound of ``|q_j'(s)|`` over [0, 1] for every joint [rad per unit s].
 
-    Walks a fine sampling and keeps a sample whenever the accumulated movement
-    of some joint since the last kept one would exceed ``max_step``; since the
-    accumulated movement bounds the displacement, consecutive kept
-    configurations differ by at most ``max_step`` in every joint.
+    ``q'`` is a B-spline of order ``k - 1`` with control points
+    ``(k - 1) (p_{i+1} - p_i) / (t_{i+k} - t_{i+1})``; by the convex hull
+    property its values are bounded by the largest of them.
     """
-    s = np.linspace(0.0, 1.0, FINE_SAMPLES)
-    qs = path(s)
-    steps = np.abs(np.diff(qs, axis=0))
-    if np.max(steps, initial=0.0) > max_step:
-        # Very fast path: refine the fine grid until one step is small enough.
-        factor = int(np.ceil(np.max(steps) / max_step)) + 1
-        s = np.linspace(0.0, 1.0, (FINE_SAMPLES - 1) * factor + 1)
-        steps = np.abs(np.diff(path(s), axis=0))
-    keep = [0]
-    accumulated = np.zeros(steps.shape[1])
-    for i, step in enumerate(steps, start=1):
-        if np.any(accumulated + step > max_step):
-            keep.append(i - 1)
-            accumulated = np.zeros_like(accumulated)
-        accumulated += step
-    if keep[-1] != len(s) - 1:
-        keep.append(len(s) - 1)
-    return s[np.unique(keep)]
+    p, k, t = path.control_points, path.order, path.knots
+    if len(p) < 2:
+        return np.zeros(p.shape[1])
+    spans = t[k : k + len(p) - 1] - t[1 : len(p)]
+    derivative = (k - 1) * np.diff(p, axis=0) / np.where(spans > 0, spans, np.inf)[:, None]
+    return np.max(np.abs(derivative), axis=0)
+
+
+def check_parameters(path: BSplinePath, max_step: float) -> np.ndarray:
+    """Uniform parameters at which no joint moves more than ``max_step`` between neighbours.
+
+    Rigorous: consecutive parameters are ``max_step / max_j V_j`` apart, with
+    ``V_j`` from :func:`speed_bounds`.
+    """
+    vmax = float(np.max(speed_bounds(path), initial=0.0))
+    count = max(1, int(np.ceil(vmax / max_step)))
+    return np.linspace(0.0, 1.0, count + 1)
 
 
 @dataclass
@@ -97,18 +95,53 @@ def verify_path(
     max_step: float,
     lower: np.ndarray,
     upper: np.ndarray,
+    min_clearance: float = 1e-5,
 ) -> Verification:
-    """Check ``path`` densely on the exact geometry (meshes as meshes)."""
-    s = check_parameters(path, max_step)
-    qs = path(s)
-    dmin = np.empty(len(s))
-    colliding = np.zeros(len(s), dtype=bool)
+    """Certify ``path`` collision-free on the exact geometry (meshes as meshes).
+
+    Walks ``s`` from 0 to 1 by conservative advancement: at each checked
+    configuration with exact clearance ``d``, the next one is chosen so that
+    (a) no joint moves more than ``max_step`` [rad], and (b) no point of the
+    robot moves more than ``0.45 d``, using ``|dx| <= R sum_j |dq_j|`` with
+    ``R = world.motion_radius`` and the rigorous joint speed bounds of
+    :func:`speed_bounds`. Since two moving bodies then close in by less than
+    ``0.9 d``, the whole continuous path is collision-free when every checked
+    configuration has ``d > min_clearance`` [m]; thin obstacles cannot slip
+    between checks. A configuration with ``d <= min_clearance`` counts as a
+    collision (touching is not accepted).
+    """
+    speeds = speed_bounds(path)
+    vmax, vsum = float(np.max(speeds, initial=0.0)), float(np.sum(speeds))
+    radius = world.motion_radius
+    joint_ds = max_step / vmax if vmax > 0 else 1.0
+    s_list, q_list, d_list, bad = [], [], [], []
     first = None
-    for i, q in enumerate(qs):
-        dmin[i], _ = world.exact_min_distance(q)
-        colliding[i] = world.in_collision(q)
-        if first is None and colliding[i]:
-            pair = world.colliding_pairs(q)[0]
-            first = (float(s[i]), pair.name_a, pair.name_b)
+    s = 0.0
+    while True:
+        q = path(s)
+        d, _ = world.exact_min_distance(q)
+        s_list.append(s)
+        q_list.append(q)
+        d_list.append(d)
+        ds = joint_ds
+        if d <= min_clearance:
+            bad.append(s)
+            if first is None:
+                pairs = world.colliding_pairs(q)
+                if pairs:
+                    first = (float(s), pairs[0].name_a, pairs[0].name_b)
+                else:
+                    k = world.exact_min_distance(q)[1]
+                    info = world.pair_info[k]
+                    first = (float(s), info.name_a, info.name_b)
+        elif vsum > 0:
+            ds = min(ds, 0.45 * d / (radius * vsum))
+        if s >= 1.0:
+            break
+        # Near-contacts would need vanishing steps: they already failed above.
+        s = min(1.0, s + max(ds, 1e-9))
+    qs = np.array(q_list)
     within = bool(np.all(qs >= lower - 1e-9) and np.all(qs <= upper + 1e-9))
-    return Verification(first is None, within, s, qs, dmin, first, s[colliding])
+    return Verification(
+        first is None, within, np.array(s_list), qs, np.array(d_list), first, np.array(bad)
+    )

@@ -163,15 +163,22 @@ def plan(
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
             # Only a warm start: a few outer iterations are enough.
-            free_options = {**options.solver_options, "max_outer": 8}
+            free_options = dict(options.solver_options)
+            if options.solver == "al":
+                free_options.setdefault("max_outer", 8)
             free = solve(free_problem, guess.ravel(), attempt_deadline, **free_options)
             solver_time += free.wall_time
             guess = free_problem.control_points(free.x)
         attempt_problem = problem
-        for _refinement in range(MAX_REFINEMENTS + 1):
-            output = solve(
-                attempt_problem, guess.ravel(), attempt_deadline, **options.solver_options
-            )
+        for refinement in range(MAX_REFINEMENTS + 1):
+            solver_options = dict(options.solver_options)
+            if options.solver == "al" and (refinement or not seeded):
+                # Warm-started re-solves polish locally, and a straight-line
+                # guess that does not converge quickly is usually stuck on the
+                # wrong side of an obstacle: smaller budgets, so that the
+                # feasible (RRT-seeded) restarts come sooner.
+                solver_options.setdefault("max_evaluations", 400 if refinement else 800)
+            output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
             solver_time += output.wall_time
             attempt = _verify(attempt_problem, world, output, options)
             colliding = attempt.verification.colliding_s

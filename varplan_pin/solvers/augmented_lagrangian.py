@@ -56,7 +56,7 @@ def solve(
     inner: str = "newton",
     inner_max_iterations: int = 50,
     inner_gtol: float = 1e-7,
-    max_evaluations: int = 2500,
+    max_evaluations: int = 1500,
     penalty_init: float = 1000.0,
     penalty_growth: float = 10.0,
     penalty_max: float = 1e7,

@@ -456,16 +456,20 @@ def solve(
 
     Returns:
         A :class:`SolverOutput`; ``converged`` is Ipopt's success flag
-        (solved, or solved to the acceptable level), ``extra`` holds CasADi's
-        statistics.
+        (solved, or solved to the acceptable level, status ``"acceptable"``),
+        ``dual_residual`` Ipopt's scaled dual infeasibility at the last
+        iterate, ``primal_residual`` the largest violation of the problem's
+        own (not aggregated) constraints at ``x``, ``extra`` CasADi's
+        statistics with the per-iteration ``history``.
     """
     t0 = time.perf_counter()
     backend, user_ipopt, user_nlpsol, ignored = _split_options(options)
     verbose = bool(backend.get("verbose", False))
     lo, hi = problem.lower, problem.upper
-    x_start = np.clip(np.asarray(x0, dtype=float).ravel().copy(), lo, hi)
+    x_start = np.asarray(x0, dtype=float).ravel().copy()
     if x_start.size != problem.num_variables:
         raise ValueError(f"x0 has {x_start.size} entries, expected {problem.num_variables}")
+    x_start = np.clip(x_start, lo, hi)
     evaluator, functions = build(
         problem, backend.get("aggregation", "ks"), backend.get("ks_distance")
     )
