@@ -57,13 +57,13 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 def _cmd_table(args: argparse.Namespace) -> int:
     from .result import Result
 
+    results = [Result.from_json(name) for name in args.results]
     print(
         "| scene | found | path length [rad] | monotonic optimum [rad] | L2 length [rad] "
         "| min distance [m] | max end error [m] | attempts | time [s] |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
-    for name in args.results:
-        r = Result.from_json(name)
+    for r in results:
         m = r.metrics
         if not m:
             print(f"| {r.scene} | no | | | | | | | {r.timing['total_s']:.1f} |")

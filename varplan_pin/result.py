@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from .bspline import BSplinePath
+from .errors import InputError
 
 
 @dataclass
@@ -79,7 +80,14 @@ class Result:
 
     @classmethod
     def from_json(cls, path: str | Path) -> Result:
-        return cls.from_dict(json.loads(Path(path).read_text()))
+        """Read a result written by :meth:`to_json`."""
+        try:
+            data = json.loads(Path(path).read_text())
+            return cls.from_dict(data)
+        except OSError as exc:
+            raise InputError(f"cannot read result ({exc.strerror})", source=str(path)) from None
+        except (ValueError, TypeError, KeyError) as exc:
+            raise InputError(f"not a varplan result JSON ({exc})", source=str(path)) from None
 
 
 def _jsonable(value: Any) -> Any:
