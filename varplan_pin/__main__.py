@@ -77,6 +77,32 @@ def _cmd_table(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from . import compare
+
+    methods = args.methods.split(",") if args.methods else None
+    unknown = set(methods or []) - set(compare.METHODS)
+    if unknown:
+        from .errors import InputError
+
+        raise InputError(f"unknown method(s) {sorted(unknown)}; available: {list(compare.METHODS)}")
+    tty = sys.stderr.isatty()
+
+    def progress(row) -> None:
+        if tty:
+            print(
+                f"  {row.scene} {row.method} seed {row.seed}: found={row.found} "
+                f"length={row.path_length:.3f} time={row.time_s:.1f}s",
+                file=sys.stderr,
+            )
+
+    rows = compare.run(args.scenes, seeds=args.seeds, methods=methods, progress=progress)
+    js, md = compare.write(rows, args.out)
+    print(compare.markdown(rows))
+    print(f"\nwrote {js} and {md}")
+    return 0
+
+
 def _cmd_robots(args: argparse.Namespace) -> int:
     from .example_robots import EXAMPLE_ROBOTS
 
@@ -107,6 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("table", help="print result JSON files as a Markdown table")
     t.add_argument("results", nargs="+", help="result JSON files written by `plan --out`")
     t.set_defaults(func=_cmd_table)
+    c = sub.add_parser("compare", help="Method I (al, ipopt) against Method II over seeds")
+    c.add_argument("scenes", nargs="+", help="scene YAML files")
+    c.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per scene (default 5)")
+    c.add_argument("--methods", default=None, help="comma-separated subset of I-al,I-ipopt,II")
+    c.add_argument("--out", default="out/compare", help="folder for compare.json / compare.md")
+    c.set_defaults(func=_cmd_compare)
     r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
     r.set_defaults(func=_cmd_robots)
     s = sub.add_parser("solvers", help="list the available solver backends")
