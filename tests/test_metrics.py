@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import dh_robot, planar_chain_dict, sphere
+from conftest import box, dh_robot, planar_chain_dict, sphere
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -195,3 +195,26 @@ def test_verify_path_reports_joint_limit_violation(arm_world):
     path = greville_line([-0.5, 0.0], [-0.5, 3.5])  # past +pi on joint 2
     result = verify_path(arm_world, path, 0.05, robot.lower, robot.upper)
     assert not result.within_limits
+
+
+def test_thin_wall_between_joint_steps_is_caught():
+    """A 1 mm wall that 0.01 rad joint steps jump over is still found.
+
+    The 1 mm wide arm sweeps 2.5 rad; its tip moves 2 cm per 0.01 rad, so
+    checking every 0.01 rad misses the wall, but conservative advancement
+    (steps bounded by the clearance) cannot.
+    """
+    robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.001))
+    # Thin wall across the tip's circle at radius ~2, between two uniform checks.
+    path = greville_line([-0.5, 0.0], [2.0, 0.0])
+    uniform = check_parameters(path, 0.01)
+    angles = path(uniform)[:, 0]
+    gap = int(np.argmin(np.abs(angles - 0.8)))
+    between = 0.5 * (angles[gap] + angles[gap + 1])
+    tip_zone = np.array([np.cos(between), np.sin(between), 0.0]) * 1.95
+    wall = box("wall", [0.1, 0.001, 0.05], tip_zone, rpy=(0.0, 0.0, between))
+    world = CollisionWorld(robot, [wall])
+    assert not any(world.in_collision(q) for q in path(uniform)), "uniform checks must miss it"
+    result = verify_path(world, path, 0.01, robot.lower, robot.upper)
+    assert not result.collision_free
+    assert result.first_collision[1:] in (("link2_0", "wall"), ("wall", "link2_0"))
