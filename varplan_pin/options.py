@@ -118,7 +118,12 @@ class PlannerOptions:
         if not isinstance(self.solver_options, dict):
             raise bad("solver_options", self.solver_options, "a mapping")
         if self.joint_weights is not None:
-            w = np.asarray(self.joint_weights, dtype=float)
+            items = list(self.joint_weights) if isinstance(self.joint_weights, list | tuple) else []
+            if not items or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in items
+            ):
+                raise bad("joint_weights", self.joint_weights, "a list of finite numbers > 0")
+            w = np.asarray(items, dtype=float)
             if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w <= 0):
                 raise bad("joint_weights", self.joint_weights, "a list of finite numbers > 0")
 

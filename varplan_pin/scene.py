@@ -182,7 +182,7 @@ def _obstacle(r: _Reader, data: Any, index: int, base: Path) -> Obstacle:
     if not isinstance(data, dict):
         raise r.error(where, f"expected a mapping, got {data!r}")
     kind = data.get("type")
-    if kind not in SHAPES:
+    if not isinstance(kind, str) or kind not in SHAPES:
         raise r.error(f"{where}.type", f"expected one of {sorted(SHAPES)}, got {kind!r}")
     allowed = {"name", "type", "xyz", "rpy", "quat_xyzw", "color", *SHAPES[kind]}
     if kind == "mesh":
@@ -325,6 +325,11 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
         raise r.error("obstacles", f"duplicate obstacle name(s) {duplicates}")
     task = r.mapping(data["task"], "task", {"start", "goal"}, {"start", "goal"})
     options = PlannerOptions.from_dict(data.get("planner", {}) or {}, source)
+    if options.joint_weights is not None and len(options.joint_weights) != robot.num_joints:
+        raise r.error(
+            "planner.joint_weights",
+            f"{len(options.joint_weights)} weights for {robot.num_joints} joints",
+        )
     description = data.get("description", "")
     if not isinstance(description, str):
         raise r.error("description", f"expected text, got {description!r}")
