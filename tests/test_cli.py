@@ -63,3 +63,23 @@ def test_missing_file_exit_2():
     proc = run("plan", "does/not/exist.yaml")
     assert proc.returncode == 2
     assert "does/not/exist.yaml" in proc.stderr
+
+
+def test_export_and_verify_a_saved_result(tmp_path):
+    result = tmp_path / "result.json"
+    assert run("plan", str(SCENE), "--out", str(result)).returncode == 0
+    proc = run("verify", str(result))  # the scene file is recorded in the result
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("ok: verified")
+    out = tmp_path / "traj.csv"
+    proc = run("export", str(result), "--scene", str(SCENE), "--out", str(out), "--rate", "50")
+    assert proc.returncode == 0, proc.stderr
+    assert "duration" in proc.stdout
+    assert out.read_text().splitlines()[0].startswith("time,joint1_pos,")
+    ros = tmp_path / "traj_ros.json"
+    proc = run("export", str(result), "--out", str(ros), "--format", "ros")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(ros.read_text())["points"][-1]["time_from_start"]["sec"] >= 0
+    proc = run("export", str(result), "--out", str(out), "--max-velocity", "0")
+    assert proc.returncode == 2
+    assert "max_velocity[0]" in proc.stderr

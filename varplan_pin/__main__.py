@@ -38,6 +38,47 @@ def _summary(result) -> str:
     return "\n".join(lines)
 
 
+def _add_view_flags(p: argparse.ArgumentParser, live_help: str) -> None:
+    p.add_argument("--html", metavar="FILE", help="write a self-contained HTML page (meshcat)")
+    p.add_argument("--figures", metavar="DIR", help="write the paper's figures a-d (png, svg)")
+    p.add_argument("--viz", action="store_true", help=live_help)
+
+
+def _views(scene, result, args: argparse.Namespace) -> None:
+    if not (args.html or args.figures or args.viz):
+        return
+    if result.control_points.size == 0:
+        print("views      skipped: no path to show", file=sys.stderr)
+        return
+    from .errors import InputError
+    from .viz import paper_figures, serve, static_html
+
+    try:
+        if args.html:
+            print(f"wrote      {static_html(scene, result, args.html)}")
+        if args.figures:
+            for path in paper_figures(scene, result, args.figures).paths:
+                print(f"wrote      {path}")
+        if args.viz:
+            serve(scene, result, wait=True)
+    except ValueError as exc:  # a result planned for another robot
+        raise InputError(str(exc)) from None
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from .errors import InputError
+    from .result import Result
+    from .scene import load_scene
+
+    scene = load_scene(args.scene)
+    result = Result.from_json(args.result)
+    if result.control_points.size == 0:
+        raise InputError(f"no path to show ({result.reason})", source=args.result)
+    args.viz = args.viz or not (args.html or args.figures)  # default: live viewer
+    _views(scene, result, args)
+    return 0
+
+
 def _cmd_plan(args: argparse.Namespace) -> int:
     from .planner import plan
     from .scene import load_scene
@@ -51,6 +92,16 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         result.to_json(out)
         print(f"wrote      {out}")
+    if args.timing and result.found:
+        from .export import export
+
+        traj = result.trajectory(scene.robot, method=args.timing)
+        print(f"timing     {args.timing}: duration {traj.duration:.3f} s")
+        if args.out:
+            timed = Path(args.out).with_suffix(".trajectory.json")
+            export(traj, timed, "json", rate_hz=args.rate)
+            print(f"wrote      {timed} ({args.rate:g} Hz)")
+    _views(scene, result, args)
     return 0 if result.found else 1
 
 
@@ -103,6 +154,46 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scene_of(result_path: str) -> str:
+    """The scene file a saved result was planned for."""
+    from .errors import InputError
+    from .result import Result
+
+    source = Result.from_json(result_path).scene_file
+    if not source:
+        raise InputError("the result names no scene file; pass --scene", source=result_path)
+    return source
+
+
+def _cmd_time(args: argparse.Namespace) -> int:
+    from .export import parse_limits_option, retime_saved_result
+
+    scene = args.scene or _scene_of(args.result)
+    code, summary = retime_saved_result(
+        args.result,
+        scene,
+        args.out,
+        args.format,
+        method=args.method,
+        rate_hz=args.rate,
+        max_velocity=parse_limits_option(args.max_velocity, "--max-velocity"),
+        max_acceleration=parse_limits_option(args.max_acceleration, "--max-acceleration"),
+        verify=not args.no_verify,
+        plot=args.plot,
+    )
+    print(summary)
+    return code
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from .export import load_result_for_scene, reverify
+
+    result, scene = load_result_for_scene(args.result, args.scene or _scene_of(args.result))
+    ok, reason = reverify(result, scene)
+    print(f"{'ok' if ok else 'FAILED'}: {reason}")
+    return 0 if ok else 1
+
+
 def _cmd_robots(args: argparse.Namespace) -> int:
     from .example_robots import EXAMPLE_ROBOTS
 
@@ -129,7 +220,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="seed (default: the scene's, else 0)")
     p.add_argument("--time-limit", type=float, default=None, help="wall-clock budget [s]")
     p.add_argument("--solver", default=None, help="backend name (see `varplan solvers`)")
+    p.add_argument("--timing", choices=["scale", "toppra"], default=None, help="time the path")
+    p.add_argument("--rate", type=float, default=100.0, help="trajectory sample rate [Hz]")
+    _add_view_flags(p, "show the path in a live meshcat viewer on localhost (Ctrl-C to quit)")
     p.set_defaults(func=_cmd_plan)
+    v = sub.add_parser("show", help="view a result JSON: HTML page, figures or live meshcat")
+    v.add_argument("result", help="result JSON written by `plan --out`")
+    v.add_argument("--scene", required=True, help="the scene YAML the result was planned for")
+    _add_view_flags(v, "live meshcat viewer (the default without --html/--figures)")
+    v.set_defaults(func=_cmd_show)
     t = sub.add_parser("table", help="print result JSON files as a Markdown table")
     t.add_argument("results", nargs="+", help="result JSON files written by `plan --out`")
     t.set_defaults(func=_cmd_table)
@@ -139,6 +238,43 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--methods", default=None, help="comma-separated subset of I-al,I-ipopt,II")
     c.add_argument("--out", default="out/compare", help="folder for compare.json / compare.md")
     c.set_defaults(func=_cmd_compare)
+    tm = sub.add_parser(
+        "export", help="re-verify a saved result, time it within joint limits and export it"
+    )
+    tm.add_argument("result", help="result JSON written by `plan --out`")
+    tm.add_argument("--scene", default=None, help="scene YAML (default: the one it was planned in)")
+    tm.add_argument("--out", required=True, help="output file (.csv, .json, or any with --format)")
+    tm.add_argument(
+        "--format",
+        choices=["csv", "json", "ros"],
+        default=None,
+        help="csv | json | ros (ROS 2 JointTrajectory as JSON); default: from --out",
+    )
+    tm.add_argument(
+        "--method",
+        choices=["scale", "toppra"],
+        default="scale",
+        help="scale (quintic, no dependency; default) or toppra (time-optimal, "
+        "pip install 'varplan_pin[timing]')",
+    )
+    tm.add_argument("--rate", type=float, default=100.0, help="sample rate [Hz] (default 100)")
+    tm.add_argument(
+        "--max-velocity",
+        default=None,
+        help="rad/s, one number or one per joint 'v1,v2,...' (default: the URDF's)",
+    )
+    tm.add_argument(
+        "--max-acceleration",
+        default=None,
+        help="rad/s^2, same form (default: 2 x the velocity limits)",
+    )
+    tm.add_argument("--no-verify", action="store_true", help="skip the re-verification")
+    tm.add_argument("--plot", default=None, help="also write a PNG of positions and velocities")
+    tm.set_defaults(func=_cmd_time)
+    vf = sub.add_parser("verify", help="re-verify a saved result in a scene (exit 0 ok, 1 not)")
+    vf.add_argument("result", help="result JSON written by `plan --out`")
+    vf.add_argument("--scene", default=None, help="scene YAML (default: the one it was planned in)")
+    vf.set_defaults(func=_cmd_verify)
     r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
     r.set_defaults(func=_cmd_robots)
     s = sub.add_parser("solvers", help="list the available solver backends")

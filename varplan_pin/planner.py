@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -315,6 +316,7 @@ def _failed(scene, options, robot, reason, timing, t0) -> Result:
         timing=timing,
         seed=options.seed,
         options=options.to_dict(),
+        scene_file=str(Path(scene.source).resolve()) if scene.source else "",
     )
 
 
@@ -368,4 +370,5 @@ def _result(scene, options, problem, world, best: Attempt, attempts, timing, t0)
         timing=timing,
         seed=options.seed,
         options=options.to_dict(),
+        scene_file=str(Path(scene.source).resolve()) if scene.source else "",
     )

@@ -39,6 +39,7 @@ class Result:
         timing: ``total_s`` and its parts [s].
         seed: Seed used.
         options: The planner options used.
+        scene_file: The scene file planned in (absolute path), if any.
     """
 
     found: bool
@@ -55,11 +56,18 @@ class Result:
     timing: dict[str, float] = field(default_factory=dict)
     seed: int = 0
     options: dict[str, Any] = field(default_factory=dict)
+    scene_file: str = ""
 
     @property
     def path(self) -> BSplinePath:
         """The planned path ``q(s)``."""
         return BSplinePath(self.control_points, self.order)
+
+    def trajectory(self, robot=None, **kwargs):
+        """This path timed within joint limits: :func:`varplan_pin.timing.time_parameterize`."""
+        from .timing import trajectory
+
+        return trajectory(self, robot, **kwargs)
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)

@@ -1,0 +1,336 @@
+"""Views of a planned path: the paper's figures and the meshcat page.
+
+One plan of the planar scene (about 2 s) feeds every test; the headless
+Chromium render is skipped when /usr/bin/chromium is missing.
+"""
+
+from __future__ import annotations
+
+import base64
+import dataclasses
+import re
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import box, cylinder, sphere
+
+from varplan_pin.planner import plan
+from varplan_pin.result import Result
+from varplan_pin.scene import Obstacle, load_scene
+from varplan_pin.viz import comparison_figures, paper_figures, serve, static_html
+from varplan_pin.viz.meshcat_view import GHOST_COLOR, OBSTACLE_COLOR, ROBOT_COLOR
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENE = ROOT / "scenes" / "planar_three_obstacles.yaml"
+CHROMIUM = Path("/usr/bin/chromium")
+
+
+@pytest.fixture(scope="module")
+def planned():
+    scene = load_scene(SCENE)
+    result = plan(scene, seed=0)
+    assert result.found, result.reason
+    return scene, result
+
+
+def _variant(result: Result, factor: float) -> Result:
+    """A copy of ``result`` with its profiles scaled: a stand-in second method."""
+    m = result.metrics
+    metrics = dict(m)
+    metrics["min_distance_profile"] = {
+        "s": m["min_distance_profile"]["s"],
+        "d": [factor * d for d in m["min_distance_profile"]["d"]],
+    }
+    metrics["curvature_profile"] = {
+        "s": m["curvature_profile"]["s"],
+        "kappa": [factor * k for k in m["curvature_profile"]["kappa"]],
+    }
+    return dataclasses.replace(result, metrics=metrics)
+
+
+def _written(paths) -> None:
+    for path in paths:
+        data = Path(path).read_bytes()
+        assert len(data) > 2000, path
+        if path.suffix == ".png":
+            assert data.startswith(b"\x89PNG"), path
+        elif path.suffix == ".svg":
+            assert b"<svg" in data[:2000], path
+
+
+# ------------------------------------------------------------------ figures
+def test_paper_figures_are_written_and_plot_the_result(planned, tmp_path):
+    scene, result = planned
+    out = paper_figures(scene, result, tmp_path)
+    names = sorted(p.name for p in out.paths)
+    expected = [f"planar_three_obstacles_{k}.{f}" for k in "abcd" for f in ("png", "svg")]
+    assert names == sorted(
+        expected + ["planar_three_obstacles_all.png", "planar_three_obstacles_all.svg"]
+    )
+    _written(out.paths)
+    m = result.metrics
+
+    # (b) minimum distance: the dense check's profile, its minimum the metric.
+    d = out.lines["min_distance"]
+    assert np.min(d.get_ydata()) == pytest.approx(m["min_distance"], rel=1e-12)
+    np.testing.assert_allclose(d.get_xdata(), m["min_distance_profile"]["s"])
+    np.testing.assert_allclose(d.get_ydata(), m["min_distance_profile"]["d"])
+    clearance = [ln for ln in out.figures["b"].axes[0].lines if ln.get_label() == "clearance"]
+    assert clearance and clearance[0].get_ydata()[0] == pytest.approx(scene.options.clearance)
+
+    # (c) curvature profile, its maximum the metric; no comparison without `other`.
+    k = out.lines["curvature"]
+    np.testing.assert_allclose(k.get_ydata(), m["curvature_profile"]["kappa"])
+    assert np.max(k.get_ydata()) == pytest.approx(m["curvature_max"], rel=1e-12)
+    assert "curvature_other" not in out.lines
+    assert len(out.figures["c"].axes[0].lines) == 1
+
+    # (d) one line per joint, from the first to the last control configuration.
+    joints = out.lines["joints"]
+    assert [ln.get_label() for ln in joints] == result.joint_names
+    p = result.control_points
+    for j, line in enumerate(joints):
+        y = line.get_ydata()
+        assert y[0] == pytest.approx(p[0, j], abs=1e-9)
+        assert y[-1] == pytest.approx(p[-1, j], abs=1e-9)
+        np.testing.assert_allclose(y, result.path(line.get_xdata())[:, j])
+
+    # (a) planar scene: an x-y plot, the tool trace from start to goal, and
+    # the three round obstacles outlined where they are.
+    ax = out.figures["a"].axes[0]
+    assert ax.name == "rectilinear"
+    trace = out.lines["trace"]
+    x, y = trace.get_xdata(), trace.get_ydata()
+    assert (x[0], y[0]) == pytest.approx((40.0, 30.0), abs=1e-3)
+    assert (x[-1], y[-1]) == pytest.approx((30.0, 10.0), abs=1e-3)
+    assert len(ax.patches) == len(scene.obstacles) == 3
+    for patch, obstacle in zip(ax.patches, scene.obstacles, strict=True):
+        xy = patch.get_xy()
+        centre = 0.5 * (xy.min(axis=0) + xy.max(axis=0))
+        np.testing.assert_allclose(centre, obstacle.placement.translation[:2], atol=0.02)
+        assert 0.5 * np.ptp(xy[:, 0]) == pytest.approx(obstacle.params["radius"], rel=0.01)
+    # The arm is drawn at every control configuration (2 extra lines: start, goal).
+    assert len(ax.lines) == len(p) + 1 + 2
+
+
+def test_other_result_is_dashed_in_panel_c_only(planned, tmp_path):
+    scene, result = planned
+    other = _variant(result, 2.0)
+    out = paper_figures(scene, result, tmp_path, other=other, formats=("png",), prefix="x_")
+    assert sorted(p.name for p in out.paths) == [f"x_{k}.png" for k in ("a", "all", "b", "c", "d")]
+    _written(out.paths)
+    dashed = out.lines["curvature_other"]
+    assert dashed.get_linestyle() == "--"
+    np.testing.assert_allclose(dashed.get_ydata(), other.metrics["curvature_profile"]["kappa"])
+    assert out.lines["curvature"].get_linestyle() == "-"
+    assert [ln.get_label() for ln in out.figures["c"].axes[0].lines] == ["Method I", "Method II"]
+    # (b) stays the first result's alone (plus the clearance line).
+    assert len(out.figures["b"].axes[0].lines) == 2
+
+
+def test_comparison_figures_draw_both_results_in_every_panel(planned, tmp_path):
+    scene, result = planned
+    other = _variant(result, 0.5)
+    out = comparison_figures(scene, result, other, tmp_path, formats=("png",))
+    assert len(out.paths) == 5 and all("_compare_" in p.name for p in out.paths)
+    _written(out.paths)
+    np.testing.assert_allclose(
+        out.lines["min_distance_1"].get_ydata(), other.metrics["min_distance_profile"]["d"]
+    )
+    assert out.lines["min_distance_1"].get_linestyle() == "--"
+    assert np.min(out.lines["min_distance"].get_ydata()) == result.metrics["min_distance"]
+    assert "curvature_other" in out.lines and "trace_1" in out.lines
+
+
+def test_spatial_scene_gets_a_3d_workspace_panel(tmp_path):
+    scene = load_scene(ROOT / "scenes" / "staggered_cubes.yaml")
+    robot = scene.robot
+    q0 = np.zeros(robot.num_joints)
+    q1 = np.clip(q0 + 0.5, robot.lower, robot.upper)
+    s = np.linspace(0.0, 1.0, 11)
+    metrics = {
+        "min_distance_profile": {"s": s.tolist(), "d": (0.3 + s).tolist()},
+        "curvature_profile": {"s": s.tolist(), "kappa": np.zeros(11).tolist()},
+    }
+    result = Result(
+        True,
+        "",
+        scene.name,
+        "al",
+        robot.joint_names,
+        4,
+        np.linspace(q0, q1, 6),
+        s,
+        np.linspace(q0, q1, 11),
+        metrics,
+    )
+    out = paper_figures(scene, result, tmp_path, formats=("png",))
+    assert out.figures["a"].axes[0].name == "3d"
+    _written(out.paths)
+
+
+def test_figures_refuse_a_result_without_a_path(planned, tmp_path):
+    scene, result = planned
+    failed = dataclasses.replace(result, control_points=np.zeros((0, 8)), metrics={})
+    with pytest.raises(ValueError, match="no path"):
+        paper_figures(scene, failed, tmp_path)
+    with pytest.raises(ValueError, match="no path"):
+        static_html(scene, failed, tmp_path / "x.html")
+
+
+# ------------------------------------------------------------------ meshcat
+# The only absolute URLs in meshcat's bundle are XML namespace names, which
+# load nothing.
+NAMESPACES = {"http://www.w3.org/1999/xhtml", "http://www.w3.org/2000/svg"}
+
+
+def _commands(html: str) -> list[dict]:
+    import umsgpack
+
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def _hex(rgba) -> int:
+    return int(rgba[0] * 255) * 65536 + int(rgba[1] * 255) * 256 + int(rgba[2] * 255)
+
+
+def test_static_html_is_self_contained_and_holds_the_motion(planned, tmp_path):
+    scene, result = planned
+    path = static_html(scene, result, tmp_path / "sub" / "planar.html", fps=10, duration=3.0)
+    html = path.read_text()
+    assert "MeshCat.Viewer" in html and len(html) > 500_000  # the viewer is embedded
+    assert set(re.findall(r"https?://[^\s\"'<>()\\]+", html)) <= NAMESPACES
+    assert not re.search(r"<script[^>]*\ssrc\s*=", html)
+    assert not re.search(r"<link[^>]*\shref\s*=", html)
+    assert "@import" not in html
+
+    commands = _commands(html)
+    objects = {c["path"]: c for c in commands if c["type"] == "set_object"}
+
+    def color(c):
+        return c["object"]["materials"][0]["color"]
+
+    obstacles = [p for p in objects if p.startswith("/meshcat/obstacles/visuals/")]
+    assert sorted(p.rsplit("/", 1)[1] for p in obstacles) == sorted(o.name for o in scene.obstacles)
+    assert all(color(objects[p]) == _hex(OBSTACLE_COLOR) for p in obstacles)
+    links = [g.name for g in scene.robot.visual_model.geometryObjects]
+    robot = [f"/meshcat/robot/visuals/{n}" for n in links]
+    assert all(color(objects[p]) == _hex(ROBOT_COLOR) for p in robot)
+    ghosts = [p for p in objects if p.startswith("/meshcat/ghosts/")]
+    assert len(ghosts) == len(result.control_points) * len(links)
+    opacities = {objects[p]["object"]["materials"][0]["opacity"] for p in ghosts}
+    assert opacities and all(o == pytest.approx(GHOST_COLOR[3]) for o in opacities)
+    assert "/meshcat/trace" in objects
+
+    # The animation: every robot link, fps * duration + 1 frames, ending at
+    # the goal configuration.
+    (animation,) = [c for c in commands if c["type"] == "set_animation"]
+    tracks = {a["path"]: a["clip"] for a in animation["animations"]}
+    assert set(tracks) == set(robot)
+    model, data = scene.robot.model, scene.robot.model.createData()
+    gdata = scene.robot.visual_model.createData()
+    pin.forwardKinematics(model, data, result.path(1.0))
+    pin.updateGeometryPlacements(model, data, scene.robot.visual_model, gdata)
+    for i, name in enumerate(links):
+        clip = tracks[f"/meshcat/robot/visuals/{name}"]
+        assert clip["fps"] == 10
+        (position,) = [t for t in clip["tracks"] if t["name"] == ".position"]
+        assert len(position["keys"]) == 31
+        np.testing.assert_allclose(
+            position["keys"][-1]["value"], gdata.oMg[i].translation, atol=1e-5
+        )
+
+
+def test_static_html_draws_every_obstacle_type(planned, tmp_path):
+    trimesh = pytest.importorskip("trimesh")
+    scene, result = planned
+    stl = tmp_path / "part.stl"
+    trimesh.creation.icosphere(subdivisions=1, radius=2.0).export(stl)
+    far = pin.SE3(np.eye(3), np.array([-20.0, -20.0, 0.0]))
+    obstacles = [
+        box("b", [2, 2, 2], [-10, 0, 0]),
+        sphere("s", 1.5, [-10, 10, 0]),
+        cylinder("c", 1.0, 4.0, [-10, 20, 0], rpy=(1.0, 0.0, 0.0)),
+        Obstacle("k", "capsule", {"radius": 1.0, "length": 3.0}, far),
+        Obstacle(
+            "m",
+            "mesh",
+            {"file": str(stl), "scale": [1.0, 1.0, 1.0]},
+            pin.SE3(np.eye(3), np.array([-20.0, 0.0, 0.0])),
+        ),
+    ]
+    html = static_html(
+        dataclasses.replace(scene, obstacles=obstacles), result, tmp_path / "all.html", ghosts=False
+    )
+    objects = {c["path"]: c for c in _commands(html.read_text()) if c["type"] == "set_object"}
+    for name in "bsckm":
+        obj = objects[f"/meshcat/obstacles/visuals/{name}"]
+        assert obj["object"]["materials"][0]["color"] == _hex(OBSTACLE_COLOR)
+        assert obj["object"]["geometries"], name
+    assert not any(p.startswith("/meshcat/ghosts") for p in objects)
+
+
+@pytest.mark.skipif(not CHROMIUM.exists(), reason="needs /usr/bin/chromium")
+def test_headless_chromium_renders_the_page(planned, tmp_path):
+    from PIL import Image
+    from scipy import ndimage
+
+    scene, result = planned
+    page = static_html(scene, result, tmp_path / "planar.html")
+    shot = tmp_path / "shot.png"
+    profile = tmp_path / "profile"
+    command = [
+        str(CHROMIUM),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={profile}",
+        "--window-size=800,600",
+        "--virtual-time-budget=10000",
+        # No network at all: the page must render from the file alone.
+        "--host-resolver-rules=MAP * ~NOTFOUND",
+        "--proxy-server=127.0.0.1:9",
+        f"--screenshot={shot}",
+        page.as_uri(),
+    ]
+    run = subprocess.run(command, capture_output=True, text=True, timeout=90)
+    assert shot.exists(), run.stderr[-2000:]
+    rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    assert rgb.shape == (600, 800, 3)
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    assert rgb.std() > 10 and len(np.unique(rgb.reshape(-1, 3), axis=0)) > 50  # not blank
+
+    red = (r > 90) & (r > 2 * g) & (r > 2 * b)
+    blue = (b > 90) & (b > 1.6 * r) & (b > 1.15 * g)
+    assert red.mean() > 0.005, f"obstacle colour on {red.mean():.2%} of the pixels"
+    assert blue.mean() > 0.005, f"robot colour on {blue.mean():.2%} of the pixels"
+    labels, count = ndimage.label(red)
+    sizes = np.bincount(labels.ravel())[1:]
+    assert np.sum(sizes > 200) >= len(scene.obstacles)  # the three red discs, apart
+
+
+def test_serve_starts_meshcats_server_and_prints_the_url(planned, capsys):
+    import urllib.request
+
+    scene, result = planned
+    vis = serve(scene, result, fps=5, duration=1.0)
+    try:
+        url = vis.url()
+        assert url.startswith("http://127.0.0.1:")
+        assert url in capsys.readouterr().out
+        page = urllib.request.urlopen(url, timeout=10).read().decode()
+        assert "MeshCat.Viewer" in page
+        objects = {c["path"] for c in _commands(vis.static_html()) if c["type"] == "set_object"}
+        assert "/meshcat/obstacles/visuals/between" in objects
+    finally:
+        vis.window.server_proc.kill()
+        vis.window.server_proc.wait(timeout=10)

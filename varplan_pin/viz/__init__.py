@@ -1,0 +1,9 @@
+"""Views of planned paths: a meshcat page or viewer, and the paper's figures.
+
+meshcat and matplotlib are imported only when a view is made.
+"""
+
+from .figures import Figures, comparison_figures, paper_figures
+from .meshcat_view import draw, serve, static_html
+
+__all__ = ["Figures", "comparison_figures", "draw", "paper_figures", "serve", "static_html"]

@@ -1,0 +1,308 @@
+"""Meshcat views of a planned motion: a self-contained HTML page or a live viewer.
+
+The scene is drawn as in the paper's figures: the robot (its visual meshes, or
+the box links of a DH robot) moving along the path, the obstacles in red, the
+end-effector trace as a thin tube and the control configurations as
+semi-transparent ghosts. The robot and the obstacles go through Pinocchio's
+:class:`~pinocchio.visualize.MeshcatVisualizer`; the motion is a meshcat
+animation (play / pause / scrub under "Animations" in the page's controls).
+
+:func:`static_html` needs no server: it records the meshcat commands in
+memory and exports them exactly as meshcat's own server does for
+``Visualizer.static_html()`` (the viewer's JavaScript and every mesh are
+embedded, so the page opens offline). :func:`serve` starts meshcat's server
+on localhost. meshcat is imported only inside these functions.
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .common import check_result, default_view, is_planar, skeleton, surface_points
+
+OBSTACLE_COLOR = (0.85, 0.12, 0.12, 1.0)
+ROBOT_COLOR = (0.15, 0.35, 0.85, 1.0)  # links of robots made of primitives (DH robots)
+GHOST_COLOR = (0.15, 0.35, 0.85, 0.22)
+TRACE_COLOR = 0x108020
+
+
+def _meshcat():
+    """meshcat, imported without its warning about pyzmq's deprecated ioloop."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        import meshcat
+        import meshcat.servers.zmqserver  # noqa: F401
+    return meshcat
+
+
+def _all_primitives(geometry_model: pin.GeometryModel) -> bool:
+    import coal
+
+    return all(isinstance(g.geometry, coal.ShapeBase) for g in geometry_model.geometryObjects)
+
+
+def _obstacle_model(scene) -> pin.GeometryModel:
+    model = pin.GeometryModel()
+    for obstacle in scene.obstacles:
+        # Meshes come as a Coal BVH already scaled; the visualizer draws its triangles.
+        obj = pin.GeometryObject(obstacle.name, 0, obstacle.placement, obstacle.geometry())
+        obj.meshColor = np.asarray(OBSTACLE_COLOR)
+        model.addGeometryObject(obj)
+    return model
+
+
+def _bounds(scene, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned box around ``points`` and the obstacles [m]."""
+    allp = np.vstack([points] + [surface_points(o, 8) for o in scene.obstacles])
+    return allp.min(axis=0), allp.max(axis=0)
+
+
+def draw(
+    vis,
+    scene,
+    result,
+    *,
+    fps: int = 30,
+    duration: float = 5.0,
+    ghosts: bool = True,
+    loop: bool = True,
+    view: tuple[float, float, float] | None = None,
+) -> dict:
+    """Draw the scene and the planned motion into a meshcat ``Visualizer``.
+
+    Args:
+        vis: A ``meshcat.Visualizer`` (live, or the in-memory one of :func:`static_html`).
+        scene: The scene the result was planned for.
+        result: A found :class:`~varplan_pin.result.Result`.
+        fps: Animation frame rate.
+        duration: Animation length [s]; the path is resampled uniformly in ``s``.
+        ghosts: Draw the control configurations as semi-transparent ghosts.
+        loop: Repeat the animation (else it plays once and stops at the goal).
+        view: Camera direction from the scene centre (world frame); by default
+            from above for planar scenes, oblique otherwise.
+
+    Returns:
+        What was drawn: ``frames`` (configurations animated), ``trace`` (tool
+        positions, (F, 3)), ``ghosts`` (control configurations drawn),
+        ``bounds`` (scene box), ``planar``.
+    """
+    from pinocchio.visualize import MeshcatVisualizer
+
+    meshcat = _meshcat()
+    mg = meshcat.geometry
+
+    check_result(scene, result)
+    robot = scene.robot
+    num_frames = max(2, int(round(duration * fps)) + 1)
+    qs = result.path(np.linspace(0.0, 1.0, num_frames))
+
+    # Obstacles: a visualizer of a model with no joint, drawn once.
+    obstacles = MeshcatVisualizer(pin.Model(), None, _obstacle_model(scene))
+    obstacles.initViewer(viewer=vis)
+    obstacles.loadViewerModel(rootNodeName="obstacles")
+    obstacles.display(np.zeros(0))
+
+    # Ghosts: the collision geometry (small, and recolourable even where the
+    # visual meshes carry their own materials) at each control configuration.
+    drawn_ghosts = np.asarray(result.control_points) if ghosts else np.zeros((0, robot.num_joints))
+    if len(drawn_ghosts):
+        ghost = MeshcatVisualizer(robot.model, None, robot.collision_model)
+        ghost.initViewer(viewer=vis)
+        for i, q in enumerate(drawn_ghosts):
+            ghost.loadViewerModel(rootNodeName=f"ghosts/p{i:02d}", visual_color=GHOST_COLOR)
+            ghost.display(q)
+
+    # The moving robot, animated along the path.
+    color = ROBOT_COLOR if _all_primitives(robot.visual_model) else None
+    arm = MeshcatVisualizer(robot.model, None, robot.visual_model)
+    arm.initViewer(viewer=vis)
+    arm.loadViewerModel(rootNodeName="robot", visual_color=color)
+    arm.display(qs[0])
+    animation = meshcat.animation.Animation(default_framerate=fps)
+    for i, q in enumerate(qs):
+        with animation.at_frame(vis, i) as frame:
+            arm.viewer = frame
+            arm.display(q)
+    arm.viewer = vis
+    vis.set_animation(animation, play=True, repetitions=2**31 - 1 if loop else 1)
+
+    # End-effector trace (dense, from the path itself), as a thin tube: WebGL
+    # draws lines one pixel wide whatever their linewidth.
+    trace = robot.tool_positions(result.path(np.linspace(0.0, 1.0, 400)))
+    vis["trace"].set_object(
+        _tube(trace, 0.004 * robot.reach), mg.MeshLambertMaterial(color=TRACE_COLOR)
+    )
+
+    # Camera on the whole scene. The viewer's orbit controls always look at the
+    # world origin, so the drawing (all under /meshcat) is moved to centre it.
+    planar = is_planar(scene, result)
+    swept = [skeleton(robot, q) for q in np.vstack([qs[::5], drawn_ghosts])]
+    lo, hi = _bounds(scene, np.vstack(swept))
+    centre = 0.5 * (lo + hi)
+    if planar:
+        z = float(np.mean(trace[:, 2]))
+        centre[2] = z
+        hi[2] = min(hi[2], z + robot.reach)  # long extruded obstacles: keep the camera low
+    direction = np.asarray(view if view is not None else default_view(scene, trace, planar))
+    direction = direction / np.linalg.norm(direction)
+    fov = 6.0 if planar else 40.0  # from far above: little perspective on extrusions
+    radius = 0.5 * float(np.linalg.norm((hi - lo)[:2] if planar else hi - lo))
+    distance = 1.1 * radius / np.tan(np.radians(fov / 2)) + (hi[2] - centre[2] if planar else 0)
+    offset = distance * direction
+    vis.set_transform(pin.SE3(np.eye(3), -centre).homogeneous)
+    camera = vis["/Cameras/default/rotated/<object>"]
+    # The camera lives in a y-up frame: world (x, y, z) is (x, z, -y) there.
+    camera.set_property("position", [float(offset[0]), float(offset[2]), float(-offset[1])])
+    camera.set_property("fov", fov)
+    camera.set_property("near", float(distance / 200))  # depth precision at this range
+    camera.set_property("far", float(4 * (distance + radius)))
+    vis["/Grid"].set_property("visible", False)  # the scenes have no floor at z = 0
+    vis["/Axes"].set_property("visible", False)
+    background = vis["/Background"]
+    background.set_property("top_color", [1.0, 1.0, 1.0])
+    background.set_property("bottom_color", [0.82, 0.84, 0.88])
+    return {
+        "frames": qs,
+        "trace": trace,
+        "ghosts": drawn_ghosts,
+        "bounds": (lo, hi),
+        "planar": planar,
+    }
+
+
+def _tube(points: np.ndarray, radius: float, sides: int = 8):
+    """A meshcat triangle mesh of a tube of ``radius`` along a polyline (P, 3)."""
+    import meshcat.geometry as mg
+
+    keep = np.r_[True, np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9 * radius]
+    points = points[keep]
+    if len(points) < 2:
+        points = np.vstack([points[0], points[0] + [0.0, 0.0, radius]])
+    tangent = np.gradient(points, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    vertices = []
+    normal = np.cross(tangent[0], [0.0, 0.0, 1.0] if abs(tangent[0][2]) < 0.9 else [1.0, 0, 0])
+    for p, t in zip(points, tangent, strict=True):
+        normal = normal - t * (normal @ t)  # carried along the curve: no twist
+        normal /= np.linalg.norm(normal)
+        binormal = np.cross(t, normal)
+        for a in np.linspace(0.0, 2 * np.pi, sides, endpoint=False):
+            vertices.append(p + radius * (np.cos(a) * normal + np.sin(a) * binormal))
+    faces = []
+    for i in range(len(points) - 1):
+        for j in range(sides):
+            a, b = i * sides + j, i * sides + (j + 1) % sides
+            faces += [[a, b, a + sides], [b, b + sides, a + sides]]
+    return mg.TriangularMeshGeometry(np.array(vertices), np.array(faces))
+
+
+class _Recorder:
+    """Stands in for meshcat's ZMQ server: keeps the scene tree in memory.
+
+    Commands go through the server's own request handler
+    (``ZMQWebSocketBridge.handle_zmq``), so ``static_html()`` is meshcat's
+    export, byte for byte, without a server process or a port.
+    """
+
+    def __init__(self):
+        from meshcat.servers.tree import SceneTree
+
+        self.tree = SceneTree()
+        self.websocket_pool: set = set()
+        self.zmq_socket = self  # the handler answers through .send(bytes)
+        self.web_url = "(offline)"
+        self._reply = b""
+
+    # the server's socket
+    def send(self, data: bytes) -> None:
+        self._reply = data
+
+    def forward_to_websockets(self, frames) -> None:  # no browser connected
+        pass
+
+    def request(self, frames: list[bytes]) -> bytes:
+        from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+        ZMQWebSocketBridge.handle_zmq(self, frames)
+        return self._reply
+
+
+class _OfflineWindow:
+    """The ``window`` of a ``meshcat.Visualizer``, talking to a :class:`_Recorder`."""
+
+    def __init__(self):
+        self.server = _Recorder()
+        self.web_url = self.server.web_url
+
+    def send(self, command) -> None:
+        import umsgpack
+
+        data = command.lower()
+        reply = self.server.request(
+            [data["type"].encode(), data["path"].encode(), umsgpack.packb(data)]
+        )
+        if reply != b"ok":
+            raise RuntimeError(f"meshcat command {data['type']!r} failed: {reply!r}")
+
+    def get_scene(self) -> str:
+        return self.server.request([b"get_scene"]).decode("utf-8")
+
+    def close(self) -> None:
+        pass
+
+
+def static_html(scene, result, path: str | Path, **options) -> Path:
+    """Write a self-contained HTML page playing ``result`` in ``scene``.
+
+    Args:
+        scene: The scene the result was planned for.
+        result: A found result.
+        path: Output ``.html`` file (folders are created).
+        **options: Passed to :func:`draw` (``fps``, ``duration``, ``ghosts``, ...).
+
+    Returns:
+        The written path. The page embeds meshcat's viewer and every mesh and
+        loads nothing from the network.
+    """
+    meshcat = _meshcat()
+    vis = meshcat.Visualizer(window=_OfflineWindow())
+    draw(vis, scene, result, **options)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(vis.static_html(), encoding="utf-8")
+    return path
+
+
+def serve(scene, result, *, zmq_url: str | None = None, wait: bool = False, **options):
+    """Show ``result`` in a live meshcat viewer on localhost and print its URL.
+
+    Args:
+        scene: The scene the result was planned for.
+        result: A found result.
+        zmq_url: An already running ``meshcat-server``; by default a new one is
+            started (it stops when this Python process exits).
+        wait: Block until interrupted (Ctrl-C), for command-line use.
+        **options: Passed to :func:`draw`.
+
+    Returns:
+        The ``meshcat.Visualizer``.
+    """
+    meshcat = _meshcat()
+    vis = meshcat.Visualizer(zmq_url=zmq_url)
+    draw(vis, scene, result, **options)
+    print(f"meshcat viewer: {vis.url()}", flush=True)
+    if wait:
+        import time
+
+        print("press Ctrl-C to stop", file=sys.stderr, flush=True)
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    return vis
