@@ -137,17 +137,27 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         from .errors import InputError
 
         raise InputError(f"unknown method(s) {sorted(unknown)}; available: {list(compare.METHODS)}")
-    tty = sys.stderr.isatty()
+    from tqdm import tqdm
+
+    total = len(args.scenes) * args.seeds * len(methods or compare.METHODS)
+    # A bar on a terminal, silence otherwise (logs, CI).
+    bar = tqdm(total=total, unit="plan", disable=not sys.stderr.isatty(), file=sys.stderr)
 
     def progress(row) -> None:
-        if tty:
-            print(
-                f"  {row.scene} {row.method} seed {row.seed}: found={row.found} "
-                f"length={row.path_length:.3f} time={row.time_s:.1f}s",
-                file=sys.stderr,
-            )
+        bar.set_postfix_str(f"{row.scene} {row.method} seed {row.seed}")
+        bar.update()
 
-    rows = compare.run(args.scenes, seeds=args.seeds, methods=methods, progress=progress)
+    kept: dict = {}
+    rows = compare.run(args.scenes, seeds=args.seeds, methods=methods, progress=progress, keep=kept)
+    bar.close()
+    if not args.no_figures:
+        from .viz import comparison_figures
+
+        for (name, method, seed), (scene, r_i) in kept.items():
+            pair = kept.get((name, "II", seed))
+            if method == "I-al" and seed == 0 and pair and r_i.found and pair[1].found:
+                figures = comparison_figures(scene, r_i, pair[1], Path(args.out) / "figures")
+                print(f"wrote {len(figures.paths)} comparison figures for {name}")
     js, md = compare.write(rows, args.out)
     print(compare.markdown(rows))
     print(f"\nwrote {js} and {md}")
@@ -237,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per scene (default 5)")
     c.add_argument("--methods", default=None, help="comma-separated subset of I-al,I-ipopt,II")
     c.add_argument("--out", default="out/compare", help="folder for compare.json / compare.md")
+    c.add_argument("--no-figures", action="store_true", help="skip the Method I vs II figures")
     c.set_defaults(func=_cmd_compare)
     tm = sub.add_parser(
         "export", help="re-verify a saved result, time it within joint limits and export it"

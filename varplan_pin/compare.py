@@ -74,9 +74,18 @@ def _row(result: Result, method: str, seed: int) -> Row:
 
 
 def run(
-    scene_files: list[str], seeds: int = 5, methods: list[str] | None = None, progress=None
+    scene_files: list[str],
+    seeds: int = 5,
+    methods: list[str] | None = None,
+    progress=None,
+    keep: dict | None = None,
 ) -> list[Row]:
-    """Plan every scene with every method and seed; returns one row each."""
+    """Plan every scene with every method and seed; returns one row each.
+
+    Args:
+        progress: Called with each new row (e.g. to advance a progress bar).
+        keep: If given, filled with ``(scene name, method, seed) -> (scene, result)``.
+    """
     rows = []
     for path in scene_files:
         scene = load_scene(path)
@@ -84,6 +93,8 @@ def run(
             for seed in range(seeds):
                 result = METHODS[method](scene, seed)
                 rows.append(_row(result, method, seed))
+                if keep is not None:
+                    keep[(scene.name, method, seed)] = (scene, result)
                 if progress:
                     progress(rows[-1])
     return rows
