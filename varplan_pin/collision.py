@@ -297,6 +297,8 @@ class CollisionWorld:
             self.model, self.data, self.exact_model, self.exact_data, np.asarray(q, float)
         )
         dists = np.array([r.min_distance for r in self.exact_data.distanceResults])
+        if not dists.size:
+            return float("inf"), -1  # nothing to collide with
         k = int(np.argmin(dists))
         # Mesh-mesh contacts have no penetration depth in Coal: report <= 0.
         if self.in_collision(q):
