@@ -91,3 +91,25 @@ def test_unreachable_goal_is_a_result_not_a_crash():
     result = plan(scene, goal=Position(np.array([100.0, 0.0, 0.0])))
     assert not result.found
     assert "out of reach" in result.reason
+
+
+def test_goal_inside_an_obstacle_is_reported_as_such():
+    import pinocchio as pin
+
+    from varplan_pin.scene import Obstacle
+
+    scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
+    goal = np.array([30.0, 10.0, 0.0])
+    scene.obstacles.append(Obstacle("cage", "sphere", {"radius": 2.0}, pin.SE3(np.eye(3), goal)))
+    result = plan(scene)
+    assert not result.found
+    assert "only by colliding configurations" in result.reason
+
+
+@pytest.mark.parametrize("solver", ["al", "ipopt"])
+def test_time_limit_holds_for_both_backends(solver):
+    scene = load_scene(SCENES[0].parent / "shelves.yaml")
+    result = plan(scene, solver=solver, time_limit=2.0)
+    # Solver time is capped; IK and the final verification come on top.
+    assert result.timing.get("solver_s", 0.0) < 2.0 + 1.0
+    assert result.timing["total_s"] < 2.0 + 15.0

@@ -264,8 +264,13 @@ def _initial_guess(
 
 def _unreachable(robot, end: EndCondition, candidates: EndCandidates, label: str) -> str:
     if candidates.configurations:
-        if not any(candidates.collision_free) and isinstance(end, Configuration):
-            return f"{label} configuration is in collision"
+        if not any(candidates.collision_free):
+            if isinstance(end, Configuration):
+                return f"{label} configuration is in collision"
+            return (
+                f"{label} is reached only by colliding configurations: none of "
+                f"{len(candidates.configurations)} IK solutions is collision-free"
+            )
         return ""
     return (
         f"{label} is out of reach: the closest tool position found is "
