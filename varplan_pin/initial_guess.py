@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .collision import CollisionWorld
-from .ends import EndCondition
+from .ends import Configuration, EndCondition
 from .ik import ik_solutions, solve_ik
 from .robot import Robot
 
@@ -50,6 +50,8 @@ def end_candidates(
     found (keeping at most ``count`` solutions in all) or ``attempts`` starts
     were tried: in cluttered scenes most IK solutions collide.
     """
+    if isinstance(end, Configuration):
+        return EndCandidates([end.q.copy()], [not world.in_collision(end.q)])
     found: list[np.ndarray] = []
     free: list[bool] = []
     for _ in range(max(1, attempts // 4)):
@@ -61,7 +63,7 @@ def end_candidates(
             if is_free or len(found) - sum(free) < count:
                 found.append(q)
                 free.append(is_free)
-        if sum(free) >= wanted_free or (len(found) == 1 and len(batch) == 1 and not free):
+        if sum(free) >= wanted_free:
             break
     if not found:
         best = np.inf
