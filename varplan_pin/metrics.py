@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,6 +79,8 @@ class Verification:
         min_distance: Smallest exact distance at each checked configuration [m].
         first_collision: Parameter and pair names of the first collision, if any.
         colliding_s: Parameters of every colliding checked configuration.
+        complete: False if the check stopped at its deadline before s = 1
+            (then the path is not verified).
     """
 
     collision_free: bool
@@ -87,6 +90,7 @@ class Verification:
     min_distance: np.ndarray
     first_collision: tuple[float, str, str] | None
     colliding_s: np.ndarray
+    complete: bool = True
 
 
 def verify_path(
@@ -96,6 +100,7 @@ def verify_path(
     lower: np.ndarray,
     upper: np.ndarray,
     min_clearance: float = 1e-5,
+    deadline: float | None = None,
 ) -> Verification:
     """Certify ``path`` collision-free on the exact geometry (meshes as meshes).
 
@@ -108,7 +113,8 @@ def verify_path(
     ``0.9 d``, the whole continuous path is collision-free when every checked
     configuration has ``d > min_clearance`` [m]; thin obstacles cannot slip
     between checks. A configuration with ``d <= min_clearance`` counts as a
-    collision (touching is not accepted).
+    collision (touching is not accepted). Stops, incomplete, at ``deadline``
+    (a ``time.perf_counter()`` value).
     """
     speeds = speed_bounds(path)
     vmax, vsum = float(np.max(speeds, initial=0.0)), float(np.sum(speeds))
@@ -116,6 +122,7 @@ def verify_path(
     joint_ds = max_step / vmax if vmax > 0 else 1.0
     s_list, q_list, d_list, bad = [], [], [], []
     first = None
+    complete = True
     s = 0.0
     while True:
         q = path(s)
@@ -138,10 +145,20 @@ def verify_path(
             ds = min(ds, 0.45 * d / (radius * vsum))
         if s >= 1.0:
             break
+        if deadline is not None and time.perf_counter() > deadline:
+            complete = False
+            break
         # Near-contacts would need vanishing steps: they already failed above.
         s = min(1.0, s + max(ds, 1e-9))
     qs = np.array(q_list)
     within = bool(np.all(qs >= lower - 1e-9) and np.all(qs <= upper + 1e-9))
     return Verification(
-        first is None, within, np.array(s_list), qs, np.array(d_list), first, np.array(bad)
+        first is None and complete,
+        within,
+        np.array(s_list),
+        qs,
+        np.array(d_list),
+        first,
+        np.array(bad),
+        complete,
     )

@@ -181,7 +181,7 @@ def plan(
                 solver_options.setdefault("max_evaluations", 400 if refinement else 800)
             output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
             solver_time += output.wall_time
-            attempt = _verify(attempt_problem, world, output, options)
+            attempt = _verify(attempt_problem, world, output, options, deadline)
             colliding = attempt.verification.colliding_s
             if attempt.ok or not colliding.size or time.perf_counter() > attempt_deadline:
                 break
@@ -199,6 +199,7 @@ def plan(
 
 
 MAX_REFINEMENTS = 3
+VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
 
 def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
@@ -279,7 +280,11 @@ def _unreachable(robot, end: EndCondition, candidates: EndCandidates, label: str
 
 
 def _verify(
-    problem: Problem, world: CollisionWorld, output: SolverOutput, options: PlannerOptions
+    problem: Problem,
+    world: CollisionWorld,
+    output: SolverOutput,
+    options: PlannerOptions,
+    deadline: float,
 ) -> Attempt:
     p = polish_ends(problem, problem.control_points(output.x))
     path = BSplinePath(p, options.order)
@@ -287,13 +292,22 @@ def _verify(
     goal_err = problem.goal.position_error(problem.robot, p[-1])
     h0 = np.linalg.norm(problem.start.residual(problem.robot, p[0]))
     h1 = np.linalg.norm(problem.goal.residual(problem.robot, p[-1]))
-    ver = verify_path(world, path, options.check_step, problem.robot.lower, problem.robot.upper)
+    ver = verify_path(
+        world,
+        path,
+        options.check_step,
+        problem.robot.lower,
+        problem.robot.upper,
+        deadline=deadline + VERIFICATION_MARGIN,
+    )
     reasons = []
     if max(start_err, goal_err, h0, h1) > options.end_tolerance:
         reasons.append(
             f"end error {max(start_err, goal_err, h0, h1):.3g} above {options.end_tolerance}"
         )
-    if not ver.collision_free:
+    if not ver.complete:
+        reasons.append("verification stopped at the time limit")
+    elif not ver.collision_free:
         s, a, b = ver.first_collision
         reasons.append(f"collision at s={s:.3f} between {a} and {b}")
     if not ver.within_limits:
