@@ -1,14 +1,12 @@
 """Time parameterisation (issue 7): limits, path following, rest at the ends, errors.
 
 The planar scene is planned once for the module. The TOPP-RA against scaling
-comparison plans the planar and staggered-cubes scenes; set
-``VARPLAN_ALL_SCENES=1`` to add shelves and bars (about 30 s more).
+comparison plans all four shipped scenes (about 35 s of planning).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 import sys
 
 import numpy as np
@@ -44,9 +42,7 @@ METHODS = [
     pytest.param("toppra", marks=pytest.mark.skipif(not HAVE_TOPPRA, reason="toppra")),
 ]
 TOL = 1e-6  # relative tolerance on the limits between design grid points
-COMPARE_SCENES = ["planar_three_obstacles", "staggered_cubes"]
-if os.environ.get("VARPLAN_ALL_SCENES"):
-    COMPARE_SCENES += ["shelves", "bars"]
+COMPARE_SCENES = ["planar_three_obstacles", "staggered_cubes", "shelves", "bars"]
 
 
 @pytest.fixture(scope="module")
