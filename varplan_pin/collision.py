@@ -136,7 +136,6 @@ class CollisionWorld:
             self.world_aabb_lo[i], self.world_aabb_hi[i] = world.min(axis=0), world.max(axis=0)
         self.obstacle_pair = self.parent_joint[self.pairs[:, 1]] == 0
         self.motion_radius = self._motion_radius()
-        self.num_evaluations = 0
 
     def _motion_radius(self) -> float:
         """``R`` [m] such that no robot point moves more than ``R sum_j |dq_j|``.
@@ -256,7 +255,6 @@ class CollisionWorld:
                     rec_n.append(np.array(res.normal))
                     rec_p1.append(np.array(res.getNearestPoint1()))
                     rec_p2.append(np.array(res.getNearestPoint2()))
-        self.num_evaluations += num_samples
         if not gradient:
             return values, None
         grads = np.zeros((num_samples, self.num_pairs, nv))

@@ -10,7 +10,7 @@ import numpy as np
 from .bspline import BSplinePath
 from .collision import CollisionWorld
 
-FINE_SAMPLES = 4001
+FINE_SAMPLES = 4001  # samples of the dense path used for lengths
 
 
 def path_length(qs: np.ndarray) -> float:
@@ -126,7 +126,7 @@ def verify_path(
     s = 0.0
     while True:
         q = path(s)
-        d, _ = world.exact_min_distance(q)
+        d, nearest_pair = world.exact_min_distance(q)
         s_list.append(s)
         q_list.append(q)
         d_list.append(d)
@@ -138,8 +138,7 @@ def verify_path(
                 if pairs:
                     first = (float(s), pairs[0].name_a, pairs[0].name_b)
                 else:
-                    k = world.exact_min_distance(q)[1]
-                    info = world.pair_info[k]
+                    info = world.pair_info[nearest_pair]
                     first = (float(s), info.name_a, info.name_b)
         elif vsum > 0:
             ds = min(ds, 0.45 * d / (radius * vsum))

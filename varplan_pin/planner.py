@@ -22,6 +22,8 @@ from .errors import InputError
 from .ik import solve_ik
 from .initial_guess import EndCandidates, end_candidates, interpolate, perturbed, ranked_pairs
 from .metrics import (
+    FINE_SAMPLES,
+    Verification,
     curvature,
     l2_length,
     monotonic_optimum,
@@ -45,7 +47,7 @@ class Attempt:
     control_points: np.ndarray
     reason: str
     ok: bool
-    verification: object
+    verification: Verification
 
 
 def _options(scene: Scene, options: PlannerOptions | None, overrides: dict) -> PlannerOptions:
@@ -149,7 +151,7 @@ def plan(
         # Attempts are bounded by iteration counts (deterministic); the time
         # limit is only the overall safety net.
         attempt_deadline = deadline
-        guess = _initial_guess(
+        guess, seeded = _initial_guess(
             attempt_index,
             initial_control_points,
             starts,
@@ -160,7 +162,6 @@ def plan(
             rng,
             attempt_deadline,
         )
-        guess, seeded = guess
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
             # Only a warm start: a few outer iterations are enough.
@@ -344,7 +345,7 @@ def _result(scene, options, problem, world, best: Attempt, attempts, timing, t0)
     p = best.control_points
     path = BSplinePath(p, options.order)
     ver = best.verification
-    fine = path(np.linspace(0.0, 1.0, 4001))
+    fine = path(np.linspace(0.0, 1.0, FINE_SAMPLES))
     kappa_s = np.linspace(0.0, 1.0, 201)
     kappa = curvature(path, kappa_s)
     metrics = {
