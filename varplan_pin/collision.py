@@ -136,6 +136,19 @@ class CollisionWorld:
             self.world_aabb_lo[i], self.world_aabb_hi[i] = world.min(axis=0), world.max(axis=0)
         self.obstacle_pair = self.parent_joint[self.pairs[:, 1]] == 0
         self.motion_radius = self._motion_radius()
+        self.lever = self._levers()
+        self.pair_lever = self.lever[:, self.pairs[:, 0]] + self.lever[:, self.pairs[:, 1]]
+        # Pairs whose exact geometry differs from the optimiser's (a mesh
+        # replaced by its hull): only these need a BVH query near contact.
+        self.pair_has_mesh = np.array(
+            [
+                isinstance(self.exact_model.geometryObjects[int(a)].geometry, coal.BVHModelBase)
+                or isinstance(self.exact_model.geometryObjects[int(b)].geometry, coal.BVHModelBase)
+                for a, b in self.pairs
+            ],
+            dtype=bool,
+        )
+        self._exact_requests_ready = False
 
     def _motion_radius(self) -> float:
         """``R`` [m] such that no robot point moves more than ``R sum_j |dq_j|``.
@@ -163,6 +176,50 @@ class CollisionWorld:
             reach = chain[j] + np.linalg.norm(self.centres_in_joint[g]) + self.radii[g]
             radius = max(radius, float(reach))
         return radius
+
+    def _chain_lengths(self) -> np.ndarray:
+        """``L[i, j]``: bound [m] on the distance from joint ``i``'s origin to joint ``j``'s.
+
+        Zero unless ``i`` supports ``j``; the sum of the joint offsets (and
+        prismatic travel) along the chain, which holds in every configuration.
+        """
+        model = self.model
+        lengths = np.zeros((model.njoints, model.njoints))
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            step = float(np.linalg.norm(model.jointPlacements[j].translation))
+            if "Prismatic" in joint.shortname() or joint.shortname().startswith("JointModelP"):
+                lo = model.lowerPositionLimit[joint.idx_q]
+                hi = model.upperPositionLimit[joint.idx_q]
+                step += float(max(abs(lo), abs(hi)))
+            parent = model.parents[j]
+            for i in model.supports[parent][1:]:
+                lengths[i, j] = lengths[i, parent] + step
+        return lengths
+
+    def _levers(self) -> np.ndarray:
+        """``lever[v, g]``: bound on the motion of geometry ``g`` per unit of ``q_v`` [m/rad].
+
+        A revolute joint turning by ``dq`` moves a point by at most ``dq``
+        times its distance to the joint's origin, bounded by the chain length
+        to the body plus the body's bounding sphere; a prismatic joint moves
+        points by ``dq``. Zero when joint ``v`` does not carry ``g``, so far
+        links near the base get small bounds (tighter than one global radius).
+        """
+        model = self.model
+        chain = self._chain_lengths()
+        lever = np.zeros((model.nv, len(self.parent_joint)))
+        for g, j in enumerate(self.parent_joint):
+            if j == 0:
+                continue
+            own = float(np.linalg.norm(self.centres_in_joint[g])) + self.radii[g]
+            for i in model.supports[int(j)][1:]:
+                joint = model.joints[i]
+                name = joint.shortname()
+                prismatic = "Prismatic" in name or name.startswith("JointModelP")
+                value = 1.0 if prismatic else chain[i, j] + own
+                lever[joint.idx_v : joint.idx_v + joint.nv, g] = value
+        return lever
 
     @property
     def num_pairs(self) -> int:
@@ -277,13 +334,95 @@ class CollisionWorld:
         return values, grads
 
     # ---------------------------------------------------------- verification
-    def in_collision(self, q: np.ndarray) -> bool:
-        """True if any pair collides on the exact geometry (meshes as meshes)."""
-        return bool(
-            pin.computeCollisions(
-                self.model, self.data, self.exact_model, self.exact_data, np.asarray(q, float), True
+    def clearance_bounds(self, q: np.ndarray, needed: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Certified lower bounds on every pair's exact distance at ``q`` [m].
+
+        Cheap bounds first, exact queries only where a cheap bound is below
+        ``needed`` (per pair, [m]):
+
+        1. bounding sphere / obstacle AABB distance (no Coal call);
+        2. distance between the optimiser geometry (convex hulls contain
+           their meshes, so a hull distance never exceeds the mesh distance;
+           primitives are exact);
+        3. the exact mesh distance (BVH), only for pairs with a mesh whose
+           hull distance is below ``needed / 2``.
+
+        Returns:
+            ``(bounds, exact_collision)``: bounds of shape (P,); the second
+            item is True if a queried pair collides on the exact geometry.
+        """
+        q = np.asarray(q, dtype=float)
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q)
+        bounds = self._sphere_bounds_current()
+        low = np.flatnonzero(bounds < needed)
+        if not low.size:
+            return bounds, False
+        gm, gd = self.opt_model, self.opt_data
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        hull = np.array([pin.computeDistance(gm, gd, int(k)).min_distance for k in low])
+        bounds[low] = np.maximum(bounds[low], hull)
+        # A hull bound of at least half the needed distance costs at most a
+        # halved step: cheaper than a mesh query (about 40x a hull query).
+        refine = low[(hull < 0.5 * needed[low]) & self.pair_has_mesh[low]]
+        colliding = bool(np.any(hull[~self.pair_has_mesh[low]] <= 0.0))
+        if refine.size:
+            em, ed = self.exact_model, self.exact_data
+            pin.updateGeometryPlacements(model, data, em, ed)
+            for k in refine:
+                k = int(k)
+                d = pin.computeDistance(em, ed, k).min_distance
+                if d <= 0.0 or pin.computeCollision(em, ed, k):
+                    # Mesh-mesh contacts have no depth in Coal: report 0.
+                    colliding = True
+                    d = min(d, 0.0)
+                bounds[k] = d
+        return bounds, colliding
+
+    def _sphere_bounds_current(self) -> np.ndarray:
+        """Sphere / AABB lower bounds of every pair at the placements in ``self.data``."""
+        oMi = self.data.oMi
+        rotations = np.empty((len(self.parent_joint), 3, 3))
+        translations = np.empty((len(self.parent_joint), 3))
+        for g, j in enumerate(self.parent_joint):
+            placement = oMi[int(j)]
+            rotations[g] = placement.rotation
+            translations[g] = placement.translation
+        centres = np.einsum("gij,gj->gi", rotations, self.centres_in_joint) + translations
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        bounds = np.linalg.norm(centres[a] - centres[b], axis=1) - self.pair_radius
+        obs = self.obstacle_pair
+        if np.any(obs):
+            c = centres[a[obs]]
+            gap = np.maximum(self.world_aabb_lo[b[obs]] - c, 0.0) + np.maximum(
+                c - self.world_aabb_hi[b[obs]], 0.0
             )
-        )
+            bounds[obs] = np.linalg.norm(gap, axis=1) - self.radii[a[obs]]
+        return bounds
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        """True if any pair collides on the exact geometry (meshes as meshes).
+
+        Same answer as a full exact check, faster: pairs whose bounding
+        spheres (obstacle AABBs) are apart cannot collide, and hulls that do
+        not touch contain meshes that do not; only pairs whose hulls touch
+        are checked on the meshes.
+        """
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, np.asarray(q, dtype=float))
+        near = np.flatnonzero(self._sphere_bounds_current() <= 0.0)
+        if not near.size:
+            return False
+        gm, gd = self.opt_model, self.opt_data
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        touching = [int(k) for k in near if pin.computeCollision(gm, gd, int(k))]
+        if not touching:
+            return False
+        if not all(self.pair_has_mesh[k] for k in touching):
+            return True  # primitives only: the optimiser geometry is exact
+        em, ed = self.exact_model, self.exact_data
+        pin.updateGeometryPlacements(model, data, em, ed)
+        return any(pin.computeCollision(em, ed, k) for k in touching)
 
     def exact_min_distance(self, q: np.ndarray) -> tuple[float, int]:
         """Smallest pair distance on the exact geometry [m] and that pair's index.

@@ -104,44 +104,57 @@ def verify_path(
 ) -> Verification:
     """Certify ``path`` collision-free on the exact geometry (meshes as meshes).
 
-    Walks ``s`` from 0 to 1 by conservative advancement: at each checked
-    configuration with exact clearance ``d``, the next one is chosen so that
-    (a) no joint moves more than ``max_step`` [rad], and (b) no point of the
-    robot moves more than ``0.45 d``, using ``|dx| <= R sum_j |dq_j|`` with
-    ``R = world.motion_radius`` and the rigorous joint speed bounds of
-    :func:`speed_bounds`. Since two moving bodies then close in by less than
-    ``0.9 d``, the whole continuous path is collision-free when every checked
-    configuration has ``d > min_clearance`` [m]; thin obstacles cannot slip
-    between checks. A configuration with ``d <= min_clearance`` counts as a
-    collision (touching is not accepted). Stops, incomplete, at ``deadline``
-    (a ``time.perf_counter()`` value).
+    Walks ``s`` from 0 to 1 by conservative advancement. At each checked
+    configuration every pair ``k`` gets a certified lower bound ``d_k`` of
+    its exact distance (:meth:`CollisionWorld.clearance_bounds`: bounding
+    spheres, then convex hulls, then meshes, each only where the cheaper
+    bound is too small to matter). The next configuration is chosen so that
+    (a) no joint moves more than ``max_step`` [rad], and (b) the two bodies of
+    every pair close in by less than ``0.9 d_k``: a body moves at most
+    ``sum_j |dq_j| lever_j`` (chain-length levers, :attr:`CollisionWorld.lever`)
+    and ``|dq_j| <= V_j ds`` with the rigorous joint speed bounds ``V_j`` of
+    :func:`speed_bounds`. Hence the whole continuous path is collision-free
+    when every checked configuration has all ``d_k > min_clearance`` [m];
+    thin obstacles cannot slip between checks. A configuration with a bound
+    ``<= min_clearance`` that exact meshes confirm counts as a collision
+    (touching is not accepted). Stops, incomplete, at ``deadline`` (a
+    ``time.perf_counter()`` value).
+
+    ``min_distance`` holds, per checked configuration, the smallest certified
+    lower bound: the exact clearance is at least this (exact where the
+    nearest pair needed an exact query, a hull distance otherwise).
     """
     speeds = speed_bounds(path)
-    vmax, vsum = float(np.max(speeds, initial=0.0)), float(np.sum(speeds))
-    radius = world.motion_radius
-    joint_ds = max_step / vmax if vmax > 0 else 1.0
+    vmax = float(np.max(speeds, initial=0.0))
+    closing = speeds @ world.pair_lever  # (P,) [m per unit s] bound on closing speed
+    alpha = 0.9
+    joint_ds = min(1.0, max_step / vmax) if vmax > 0 else 1.0
+    # A pair can limit the step only if its distance is below this.
+    needed = np.maximum(joint_ds * closing / alpha, 2.0 * min_clearance)
+    moving = closing > 0
     s_list, q_list, d_list, bad = [], [], [], []
     first = None
     complete = True
     s = 0.0
     while True:
         q = path(s)
-        d, nearest_pair = world.exact_min_distance(q)
+        bounds, colliding = world.clearance_bounds(q, needed)
+        d = float(np.min(bounds, initial=np.inf))
         s_list.append(s)
         q_list.append(q)
         d_list.append(d)
         ds = joint_ds
-        if d <= min_clearance:
+        if colliding or d <= min_clearance:
             bad.append(s)
             if first is None:
                 pairs = world.colliding_pairs(q)
                 if pairs:
                     first = (float(s), pairs[0].name_a, pairs[0].name_b)
                 else:
-                    info = world.pair_info[nearest_pair]
+                    info = world.pair_info[int(np.argmin(bounds))]
                     first = (float(s), info.name_a, info.name_b)
-        elif vsum > 0:
-            ds = min(ds, 0.45 * d / (radius * vsum))
+        elif np.any(moving):
+            ds = min(ds, alpha * float(np.min(bounds[moving] / closing[moving])))
         if s >= 1.0:
             break
         if deadline is not None and time.perf_counter() > deadline:
