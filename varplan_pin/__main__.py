@@ -80,10 +80,18 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
+    from .errors import InputError
     from .planner import plan
     from .scene import load_scene
 
-    scene = load_scene(args.scene)
+    if (args.scene is None) == (args.mbm is None):
+        raise InputError("give either a scene file or --mbm FAMILY:INDEX", field="plan")
+    if args.mbm is not None:
+        from . import mbm
+
+        scene = mbm.problem_scene(mbm.parse_spec(args.mbm), args.goal)
+    else:
+        scene = load_scene(args.scene)
     overrides = {"seed": args.seed, "time_limit": args.time_limit, "solver": args.solver}
     result = plan(scene, **overrides)
     print(_summary(result))
@@ -103,6 +111,55 @@ def _cmd_plan(args: argparse.Namespace) -> int:
             print(f"wrote      {timed} ({args.rate:g} Hz)")
     _views(scene, result, args)
     return 0 if result.found else 1
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from . import bench, mbm
+    from .batch import dask_executor, plan_many
+
+    families = args.families.split(",") if args.families else None
+    problems = list(mbm.iter_problems(families, args.per_family))
+    methods = [(args.solver, args.time_limit)]
+    methods += [(peer, args.peer_time_limit) for peer in (args.peers or "").split(",") if peer]
+    goals = ["pose", "config"] if args.goal == "both" else [args.goal]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("")
+    session = dask_executor(args.dask, workers=args.workers) if args.dask else None
+    records: list[dict] = []
+    try:
+        for goal in goals:
+            for method, limit in methods:
+                batch = plan_many(
+                    problems,
+                    session.executor if session else None,
+                    workers=args.workers,
+                    goal=goal,
+                    method=method,
+                    seed=args.seed,
+                    time_limit=limit,
+                )
+                label = f"{method} {goal}"
+                records += bench.write_records(out, _progress(batch, len(problems), label))
+    finally:
+        if session:
+            session.close()
+    table = bench.format_summary(bench.summarize(records))
+    print(table)
+    print(f"wrote      {out} ({len(records)} records)")
+    if args.summary:
+        Path(args.summary).write_text(table + "\n")
+        print(f"wrote      {args.summary}")
+    return 0
+
+
+def _progress(records, total: int, label: str):
+    """A tqdm bar on a terminal, the plain iterator otherwise."""
+    if not sys.stderr.isatty():
+        return records
+    from tqdm import tqdm
+
+    return tqdm(records, total=total, desc=label, unit="problem", file=sys.stderr)
 
 
 def _cmd_table(args: argparse.Namespace) -> int:
@@ -225,7 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", help="plan a path for a scene file and print a summary")
-    p.add_argument("scene", help="scene YAML file")
+    p.add_argument("scene", nargs="?", default=None, help="scene YAML file")
+    p.add_argument("--mbm", metavar="FAMILY:INDEX", help="a MotionBenchMaker problem instead")
+    p.add_argument("--goal", choices=["pose", "config"], default="pose", help="MBM goal mode")
     p.add_argument("--out", help="write the result as JSON to this file")
     p.add_argument("--seed", type=int, default=None, help="seed (default: the scene's, else 0)")
     p.add_argument("--time-limit", type=float, default=None, help="wall-clock budget [s]")
@@ -239,6 +298,22 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--scene", required=True, help="the scene YAML the result was planned for")
     _add_view_flags(v, "live meshcat viewer (the default without --html/--figures)")
     v.set_defaults(func=_cmd_show)
+    b = sub.add_parser("bench", help="run a benchmark suite: JSON lines and a summary table")
+    b.add_argument("suite", choices=["mbm"], help="mbm: MotionBenchMaker Panda (699 problems)")
+    b.add_argument("--families", default=None, help="comma-separated families (default all)")
+    b.add_argument("--per-family", type=int, default=None, help="first N problems per family")
+    b.add_argument("--solver", default="al", help="our backend: al (default) or ipopt")
+    b.add_argument("--goal", choices=["pose", "config", "both"], default="pose")
+    b.add_argument("--peers", default=None, help="comma-separated peers to run too, e.g. ompl")
+    b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    b.add_argument("--dask", default=None, metavar="ADDRESS", help="local or tcp://HOST:PORT")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--time-limit", type=float, default=10.0, help="our budget per problem [s]")
+    b.add_argument("--peer-time-limit", type=float, default=5.0, help="peer budget [s]")
+    b.add_argument("--out", default="out/bench_mbm.jsonl", help="JSON lines output")
+    b.add_argument("--summary", default=None, help="also write the summary table here")
+    b.set_defaults(func=_cmd_bench)
+
     t = sub.add_parser("table", help="print result JSON files as a Markdown table")
     t.add_argument("results", nargs="+", help="result JSON files written by `plan --out`")
     t.set_defaults(func=_cmd_table)

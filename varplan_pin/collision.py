@@ -25,6 +25,9 @@ from .robot import Robot
 from .scene import Obstacle
 
 
+NEAR_CONTACT = 1e-4  # [m] hull distances below this are re-checked on the meshes
+
+
 @dataclass(frozen=True)
 class PairInfo:
     """One checked pair: geometry names and whether it is a self-collision pair."""
@@ -148,7 +151,7 @@ class CollisionWorld:
             ],
             dtype=bool,
         )
-        self._exact_requests_ready = False
+        self.mesh_fraction = 0.0
 
     def _motion_radius(self) -> float:
         """``R`` [m] such that no robot point moves more than ``R sum_j |dq_j|``.
@@ -345,7 +348,8 @@ class CollisionWorld:
            their meshes, so a hull distance never exceeds the mesh distance;
            primitives are exact);
         3. the exact mesh distance (BVH), only for pairs with a mesh whose
-           hull distance is below ``needed / 2``.
+           hull distance is below ``mesh_fraction * needed`` (0 by default)
+           or below :data:`NEAR_CONTACT`.
 
         Returns:
             ``(bounds, exact_collision)``: bounds of shape (P,); the second
@@ -362,9 +366,10 @@ class CollisionWorld:
         pin.updateGeometryPlacements(model, data, gm, gd)
         hull = np.array([pin.computeDistance(gm, gd, int(k)).min_distance for k in low])
         bounds[low] = np.maximum(bounds[low], hull)
-        # A hull bound of at least half the needed distance costs at most a
-        # halved step: cheaper than a mesh query (about 40x a hull query).
-        refine = low[(hull < 0.5 * needed[low]) & self.pair_has_mesh[low]]
+        # Meshes only near contact: a smaller step on hull bounds costs less
+        # than mesh queries (about 40x a hull query; measured on the Panda).
+        near = (hull < self.mesh_fraction * needed[low]) | (hull <= NEAR_CONTACT)
+        refine = low[near & self.pair_has_mesh[low]]
         colliding = bool(np.any(hull[~self.pair_has_mesh[low]] <= 0.0))
         if refine.size:
             em, ed = self.exact_model, self.exact_data

@@ -45,7 +45,7 @@ GOAL_MODES = ("pose", "config")
 # Options for the benchmark (documented in the README): a 7-DoF arm in tight
 # shelves needs more control points and collision samples than the paper's
 # planar scenes; the clearance is the optimiser's margin [m].
-MBM_OPTIONS = PlannerOptions()
+MBM_OPTIONS = PlannerOptions(initial_guess="auto", time_limit=10.0, check_step=0.05)
 
 
 @dataclass(frozen=True)

@@ -56,6 +56,24 @@ def speed_bounds(path: BSplinePath) -> np.ndarray:
     return np.max(np.abs(derivative), axis=0)
 
 
+def span_speed_bounds(path: BSplinePath) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of ``|q_j'(s)|`` on each knot span: ``(breaks, V)``.
+
+    ``breaks`` (M + 1,) are the span ends on [0, 1]; ``V[i, j]`` bounds joint
+    ``j``'s speed on span ``i`` (the largest of the derivative's control
+    points that act on that span, by the convex hull property).
+    """
+    p, k, t = path.control_points, path.order, path.knots
+    n = len(p)
+    if n < 2:
+        return np.array([0.0, 1.0]), np.zeros((1, p.shape[1]))
+    spans = t[k : k + n - 1] - t[1:n]
+    derivative = np.abs((k - 1) * np.diff(p, axis=0) / np.where(spans > 0, spans, np.inf)[:, None])
+    breaks = t[k - 1 : n + 1]
+    bounds = np.array([derivative[i : i + k - 1].max(axis=0) for i in range(n - k + 1)])
+    return breaks, bounds
+
+
 def check_parameters(path: BSplinePath, max_step: float) -> np.ndarray:
     """Uniform parameters at which no joint moves more than ``max_step`` between neighbours.
 
@@ -113,7 +131,7 @@ def verify_path(
     every pair close in by less than ``0.9 d_k``: a body moves at most
     ``sum_j |dq_j| lever_j`` (chain-length levers, :attr:`CollisionWorld.lever`)
     and ``|dq_j| <= V_j ds`` with the rigorous joint speed bounds ``V_j`` of
-    :func:`speed_bounds`. Hence the whole continuous path is collision-free
+    the knot spans the step can reach (:func:`span_speed_bounds`). Hence the whole continuous path is collision-free
     when every checked configuration has all ``d_k > min_clearance`` [m];
     thin obstacles cannot slip between checks. A configuration with a bound
     ``<= min_clearance`` that exact meshes confirm counts as a collision
@@ -126,18 +144,25 @@ def verify_path(
     """
     speeds = speed_bounds(path)
     vmax = float(np.max(speeds, initial=0.0))
-    closing = speeds @ world.pair_lever  # (P,) [m per unit s] bound on closing speed
+    breaks, span_speeds = span_speed_bounds(path)
+    # Bounds on how fast each pair's bodies can close in, per knot span [m per unit s].
+    span_closing = span_speeds @ world.pair_lever
     alpha = 0.9
     joint_ds = min(1.0, max_step / vmax) if vmax > 0 else 1.0
-    # A pair can limit the step only if its distance is below this.
-    needed = np.maximum(joint_ds * closing / alpha, 2.0 * min_clearance)
-    moving = closing > 0
+    last_span = len(span_closing) - 1
     s_list, q_list, d_list, bad = [], [], [], []
     first = None
     complete = True
     s = 0.0
     while True:
         q = path(s)
+        # Steps never exceed joint_ds: the spans met before s + joint_ds bound the speed.
+        lo = min(int(np.searchsorted(breaks, s, side="right")) - 1, last_span)
+        hi = min(int(np.searchsorted(breaks, min(1.0, s + joint_ds), side="right")) - 1, last_span)
+        closing = span_closing[max(lo, 0) : hi + 1].max(axis=0)
+        moving = closing > 0
+        # A pair can limit the step only if its distance is below this.
+        needed = np.maximum(joint_ds * closing / alpha, 2.0 * min_clearance)
         bounds, colliding = world.clearance_bounds(q, needed)
         d = float(np.min(bounds, initial=np.inf))
         s_list.append(s)

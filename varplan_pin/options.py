@@ -11,6 +11,7 @@ import numpy as np
 from .errors import InputError
 
 MEASURES = ("signed_distance", "paper")
+INITIAL_GUESSES = ("straight", "auto")
 
 
 @dataclass(frozen=True)
@@ -41,6 +42,12 @@ class PlannerOptions:
         seed: Seed of every random choice (initial guesses, IK restarts).
         end_tolerance: End-effector error accepted at both ends [m].
         check_step: Largest joint step between verified configurations [rad].
+        initial_guess: First guess: ``"straight"`` (the paper: the joint-space
+            line between the best IK pair, optimised through obstacles) or
+            ``"auto"`` (that line only if it is collision-free, otherwise a
+            feasible RRT-Connect path first; for cluttered 3-D scenes).
+        refinement_evaluations: Evaluation budget of each warm-started
+            re-solve after a collision between samples (``al`` backend).
     """
 
     num_control_points: int = 12
@@ -60,6 +67,8 @@ class PlannerOptions:
     seed: int = 0
     end_tolerance: float = 1e-3
     check_step: float = 0.01
+    initial_guess: str = "straight"
+    refinement_evaluations: int = 400
 
     def __post_init__(self) -> None:
         self.validate()
@@ -111,6 +120,8 @@ class PlannerOptions:
             raise bad(
                 "activation_distance", self.activation_distance, f"> clearance ({self.clearance})"
             )
+        if self.initial_guess not in INITIAL_GUESSES:
+            raise bad("initial_guess", self.initial_guess, f"one of {list(INITIAL_GUESSES)}")
         if self.measure not in MEASURES:
             raise bad("measure", self.measure, f"one of {list(MEASURES)}")
         if not isinstance(self.solver, str):

@@ -33,7 +33,7 @@ from .metrics import (
 from .options import PlannerOptions
 from .problem import Problem
 from .result import Result
-from .sampling import fit_control_points, rrt_connect, shortcut
+from .sampling import EDGE_STEP, edge_free, fit_control_points, rrt_connect, shortcut
 from .scene import Scene
 from .solvers import get_solver
 from .solvers.solution import SolverOutput
@@ -179,7 +179,8 @@ def plan(
                 # guess that does not converge quickly is usually stuck on the
                 # wrong side of an obstacle: smaller budgets, so that the
                 # feasible (RRT-seeded) restarts come sooner.
-                solver_options.setdefault("max_evaluations", 400 if refinement else 800)
+                budget = options.refinement_evaluations if refinement else 800
+                solver_options.setdefault("max_evaluations", budget)
             output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
             solver_time += output.wall_time
             attempt = _verify(attempt_problem, world, output, options, deadline)
@@ -252,7 +253,12 @@ def _initial_guess(
         return np.asarray(initial_control_points, dtype=float), True
     i, j = pairs[(attempt_index // 2) % min(len(pairs), 4)]
     q_start, q_goal = starts.configurations[i], goals.configurations[j]
-    if attempt_index % 2 == 1:
+    sample_first = attempt_index % 2 == 1
+    if options.initial_guess == "auto" and attempt_index % 2 == 0:
+        # Cluttered scenes: a line through obstacles is rarely pulled out by
+        # the optimiser; start from a feasible path unless the line is free.
+        sample_first = not edge_free(world, q_start, q_goal, EDGE_STEP)
+    if sample_first:
         budget = max(0.0, deadline - time.perf_counter())
         path = rrt_connect(world, q_start, q_goal, robot.lower, robot.upper, rng, time_limit=budget)
         if path is not None:

@@ -16,7 +16,11 @@ from .bspline import basis_matrix
 from .collision import CollisionWorld
 
 
-def _edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: float) -> bool:
+EDGE_STEP = 0.02  # [rad] default resolution of edge checks
+
+
+def edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: float) -> bool:
+    """True if configurations ``edge_step`` [rad] apart along ``a -> b`` are collision-free."""
     steps = int(np.ceil(np.max(np.abs(b - a)) / edge_step))
     for t in np.linspace(0.0, 1.0, steps + 1)[1:]:
         if world.in_collision(a + t * (b - a)):
@@ -47,7 +51,7 @@ def rrt_connect(
     """
     if world.in_collision(q_start) or world.in_collision(q_goal):
         return None
-    if _edge_free(world, q_start, q_goal, edge_step):
+    if edge_free(world, q_start, q_goal, edge_step):
         return [q_start, q_goal]
     deadline = time.perf_counter() + time_limit
     trees = [([q_start], [-1]), ([q_goal], [-1])]
@@ -64,7 +68,7 @@ def rrt_connect(
     def extend(tree, q):
         i = nearest(tree, q)
         new = steer(tree[0][i], q)
-        if _edge_free(world, tree[0][i], new, edge_step):
+        if edge_free(world, tree[0][i], new, edge_step):
             tree[0].append(new)
             tree[1].append(i)
             return "reached" if np.allclose(new, q) else "advanced"
@@ -115,7 +119,7 @@ def shortcut(
         i, j = sorted(rng.choice(len(path), size=2, replace=False))
         if j - i < 2:
             continue
-        if _edge_free(world, path[i], path[j], edge_step):
+        if edge_free(world, path[i], path[j], edge_step):
             path = path[: i + 1] + path[j:]
     return path
 
