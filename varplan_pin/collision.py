@@ -24,7 +24,6 @@ import pinocchio as pin
 from .robot import Robot
 from .scene import Obstacle
 
-
 NEAR_CONTACT = 1e-4  # [m] hull distances below this are re-checked on the meshes
 
 

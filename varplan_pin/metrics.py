@@ -123,20 +123,21 @@ def verify_path(
     """Certify ``path`` collision-free on the exact geometry (meshes as meshes).
 
     Walks ``s`` from 0 to 1 by conservative advancement. At each checked
-    configuration every pair ``k`` gets a certified lower bound ``d_k`` of
-    its exact distance (:meth:`CollisionWorld.clearance_bounds`: bounding
-    spheres, then convex hulls, then meshes, each only where the cheaper
-    bound is too small to matter). The next configuration is chosen so that
-    (a) no joint moves more than ``max_step`` [rad], and (b) the two bodies of
-    every pair close in by less than ``0.9 d_k``: a body moves at most
+    configuration every pair ``k`` gets a certified lower bound ``d_k`` of its
+    exact distance (:meth:`CollisionWorld.clearance_bounds`: bounding spheres,
+    then convex hulls, then meshes, each only where the cheaper bound is too
+    small to matter). The next configuration is chosen so that (a) no joint
+    moves more than ``max_step`` [rad], and (b) the two bodies of every pair
+    close in by less than ``0.9 d_k``: a body moves at most
     ``sum_j |dq_j| lever_j`` (chain-length levers, :attr:`CollisionWorld.lever`)
     and ``|dq_j| <= V_j ds`` with the rigorous joint speed bounds ``V_j`` of
-    the knot spans the step can reach (:func:`span_speed_bounds`). Hence the whole continuous path is collision-free
-    when every checked configuration has all ``d_k > min_clearance`` [m];
-    thin obstacles cannot slip between checks. A configuration with a bound
-    ``<= min_clearance`` that exact meshes confirm counts as a collision
-    (touching is not accepted). Stops, incomplete, at ``deadline`` (a
-    ``time.perf_counter()`` value).
+    the knot spans the step can reach (:func:`span_speed_bounds`). Hence the
+    whole continuous path is collision-free when every checked configuration
+    has all ``d_k > min_clearance`` [m]; thin obstacles cannot slip between
+    checks. A configuration with a bound ``<= min_clearance`` counts as a
+    collision (touching is not accepted; near contacts are re-checked on the
+    meshes). Stops, incomplete, at ``deadline`` (a ``time.perf_counter()``
+    value).
 
     ``min_distance`` holds, per checked configuration, the smallest certified
     lower bound: the exact clearance is at least this (exact where the

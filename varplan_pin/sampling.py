@@ -15,7 +15,6 @@ import numpy as np
 from .bspline import basis_matrix
 from .collision import CollisionWorld
 
-
 EDGE_STEP = 0.02  # [rad] default resolution of edge checks
 
 
