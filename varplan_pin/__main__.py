@@ -89,7 +89,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.mbm is not None:
         from . import mbm
 
-        scene = mbm.problem_scene(mbm.parse_spec(args.mbm), args.goal)
+        scene = mbm.problem_scene(mbm.parse_spec(args.mbm), args.goal, solver=args.solver or "al")
     else:
         scene = load_scene(args.scene)
     overrides = {"seed": args.seed, "time_limit": args.time_limit, "solver": args.solver}

@@ -171,7 +171,7 @@ def run_problem(
         samples of a spline, exact on a polyline. They are given for every
         path returned, verified or not.
     """
-    scene = problem_scene(problem, goal)
+    scene = problem_scene(problem, goal, solver=method if method in OUR_METHODS else "al")
     if method in OUR_METHODS:
         return _run_ours(problem, scene, goal, method, seed, time_limit)
     return _run_peer(problem, scene, goal, method, seed, time_limit)

@@ -43,19 +43,27 @@ def end_candidates(
     count: int = 12,
     attempts: int = 300,
     wanted_free: int = 4,
+    near: list[np.ndarray] | None = None,
 ) -> EndCandidates:
     """IK solutions of ``end``, collision-free ones first.
 
-    Draws random IK starts until ``wanted_free`` collision-free solutions are
-    found (keeping at most ``count`` solutions in all) or ``attempts`` starts
-    were tried: in cluttered scenes most IK solutions collide.
+    Starts IK from each configuration in ``near`` (e.g. the other end: the
+    solution closest to it usually gives the shortest path), then draws random
+    IK starts until ``wanted_free`` collision-free solutions are found
+    (keeping at most ``count`` solutions in all) or ``attempts`` starts were
+    tried: in cluttered scenes most IK solutions collide.
     """
     if isinstance(end, Configuration):
         return EndCandidates([end.q.copy()], [not world.in_collision(end.q)])
     found: list[np.ndarray] = []
     free: list[bool] = []
-    for _ in range(max(1, attempts // 4)):
-        batch = ik_solutions(robot, end, rng, count=4, attempts=4)
+    seeds = [np.asarray(q, dtype=float) for q in (near or [])]
+    for round_index in range(max(1, attempts // 4) + len(seeds)):
+        if round_index < len(seeds):
+            q, ok = solve_ik(robot, end, seeds[round_index])
+            batch = [q] if ok else []
+        else:
+            batch = ik_solutions(robot, end, rng, count=4, attempts=4)
         for q in batch:
             if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
                 continue

@@ -45,7 +45,13 @@ GOAL_MODES = ("pose", "config")
 # Options for the benchmark (documented in the README): a 7-DoF arm in tight
 # shelves needs more control points and collision samples than the paper's
 # planar scenes; the clearance is the optimiser's margin [m].
-MBM_OPTIONS = PlannerOptions(initial_guess="auto", time_limit=10.0, check_step=0.05)
+MBM_OPTIONS = PlannerOptions(
+    initial_guess="auto", clearance_taper=0.15, time_limit=10.0, check_step=0.05
+)
+# The augmented Lagrangian's primal tolerances for the benchmark: the ends are
+# polished by Newton steps afterwards and the obstacle margin is 1 cm, so
+# 1e-7 (the default) buys nothing but iterations here.
+AL_OPTIONS = {"eq_tol": 1e-6, "ineq_tol": 1e-5}
 
 
 @dataclass(frozen=True)
@@ -195,8 +201,16 @@ def mbm_robot() -> Robot:
     )
 
 
+def _default_options(solver: str) -> PlannerOptions:
+    extra = dict(AL_OPTIONS) if solver == "al" else {}
+    return MBM_OPTIONS.replace(solver=solver, solver_options=extra)
+
+
 def problem_scene(
-    problem: MBMProblem, goal: str = "pose", options: PlannerOptions | None = None
+    problem: MBMProblem,
+    goal: str = "pose",
+    options: PlannerOptions | None = None,
+    solver: str = "al",
 ) -> Scene:
     """``problem`` as a scene: fixed start configuration, goal by ``goal`` mode.
 
@@ -204,7 +218,9 @@ def problem_scene(
         problem: The benchmark problem.
         goal: ``"pose"`` (the ``panda_hand`` pose at the goal configuration)
             or ``"config"`` (the goal configuration itself).
-        options: Planner options (:data:`MBM_OPTIONS` by default).
+        options: Planner options (by default :data:`MBM_OPTIONS` with
+            ``solver``, and :data:`AL_OPTIONS` for the ``al`` backend).
+        solver: Backend of the default options.
     """
     if goal not in GOAL_MODES:
         raise InputError(f"goal mode must be one of {list(GOAL_MODES)}, got {goal!r}", field="goal")
@@ -220,7 +236,7 @@ def problem_scene(
         obstacles=problem.obstacles(),
         start=Configuration(np.array(problem.start)),
         goal=goal_end,
-        options=options or MBM_OPTIONS,
+        options=options or _default_options(solver),
         description=f"MotionBenchMaker Panda {problem.name}, {goal} goal",
         source=None,
     )

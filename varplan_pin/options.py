@@ -46,6 +46,9 @@ class PlannerOptions:
             line between the best IK pair, optimised through obstacles) or
             ``"auto"`` (that line only if it is collision-free, otherwise a
             feasible RRT-Connect path first; for cluttered 3-D scenes).
+        clearance_taper: If > 0, the clearance falls linearly to 0 over this
+            much of ``s`` at each end (end configurations may be closer to
+            obstacles than ``clearance``: grasp poses, given start states).
         refinement_evaluations: Evaluation budget of each warm-started
             re-solve after a collision between samples (``al`` backend).
     """
@@ -68,6 +71,7 @@ class PlannerOptions:
     end_tolerance: float = 1e-3
     check_step: float = 0.01
     initial_guess: str = "straight"
+    clearance_taper: float = 0.0
     refinement_evaluations: int = 400
 
     def __post_init__(self) -> None:
@@ -120,6 +124,9 @@ class PlannerOptions:
             raise bad(
                 "activation_distance", self.activation_distance, f"> clearance ({self.clearance})"
             )
+        taper = self.clearance_taper
+        if isinstance(taper, bool) or not isinstance(taper, int | float) or not 0 <= taper <= 0.5:
+            raise bad("clearance_taper", taper, "a number in [0, 0.5]")
         if self.initial_guess not in INITIAL_GUESSES:
             raise bad("initial_guess", self.initial_guess, f"one of {list(INITIAL_GUESSES)}")
         if self.measure not in MEASURES:

@@ -132,8 +132,13 @@ def plan(
     free_problem = Problem(robot, world, problem.start, problem.goal, options, with_obstacles=False)
     t_setup = time.perf_counter()
 
-    starts = end_candidates(robot, world, problem.start, rng)
-    goals = end_candidates(robot, world, problem.goal, rng)
+    # IK seeded from the other end first: the nearest solution on the end's
+    # manifold usually gives the least joint movement.
+    fixed_goal = [problem.goal.q] if isinstance(problem.goal, Configuration) else None
+    starts = end_candidates(robot, world, problem.start, rng, near=fixed_goal)
+    pairs_free = zip(starts.configurations, starts.collision_free, strict=True)
+    near_start = [q for q, ok in pairs_free if ok][:2]
+    goals = end_candidates(robot, world, problem.goal, rng, near=near_start)
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
     failure = _unreachable(robot, problem.start, starts, "start") or _unreachable(
@@ -144,13 +149,14 @@ def plan(
 
     pairs = ranked_pairs(starts, goals)
     attempts: list[Attempt] = []
-    solver_time = 0.0
+    solver_time = guess_time = verify_time = 0.0
     for attempt_index in range(options.max_restarts + 1):
         if time.perf_counter() > deadline:
             break
         # Attempts are bounded by iteration counts (deterministic); the time
         # limit is only the overall safety net.
         attempt_deadline = deadline
+        t_guess = time.perf_counter()
         guess, seeded = _initial_guess(
             attempt_index,
             initial_control_points,
@@ -162,6 +168,7 @@ def plan(
             rng,
             attempt_deadline,
         )
+        guess_time += time.perf_counter() - t_guess
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
             # Only a warm start: a few outer iterations are enough.
@@ -183,7 +190,9 @@ def plan(
                 solver_options.setdefault("max_evaluations", budget)
             output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
             solver_time += output.wall_time
+            t_verify = time.perf_counter()
             attempt = _verify(attempt_problem, world, output, options, deadline)
+            verify_time += time.perf_counter() - t_verify
             colliding = attempt.verification.colliding_s
             if attempt.ok or not colliding.size or time.perf_counter() > attempt_deadline:
                 break
@@ -193,7 +202,7 @@ def plan(
         attempts.append(attempt)
         if attempt.ok:
             break
-    timing["solver_s"] = solver_time
+    timing.update(solver_s=solver_time, guess_s=guess_time, verify_s=verify_time)
     if not attempts:
         return _failed(scene, options, robot, "time limit reached before any attempt", timing, t0)
     best = next((a for a in attempts if a.ok), attempts[-1])

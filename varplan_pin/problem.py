@@ -137,6 +137,12 @@ class Problem:
             sample_params = np.linspace(0.0, 1.0, options.collision_samples)
         self.sample_params = np.unique(np.clip(np.asarray(sample_params, dtype=float), 0, 1))
         self.sample_basis = basis_matrix(self.sample_params, m, self.order)
+        # Clearance per sample [m]: tapered to 0 at the ends when asked, since
+        # a goal pose may lie closer to an obstacle than the margin (a grasp).
+        taper = options.clearance_taper
+        ramp = np.minimum(self.sample_params, 1.0 - self.sample_params)
+        ramp = np.clip(ramp / taper, 0.0, 1.0) if taper > 0 else np.ones_like(ramp)
+        self.sample_clearance = options.clearance * ramp
         self.lower = np.tile(robot.lower, m)
         self.upper = np.tile(robot.upper, m)
         self.num_equalities = start.size + goal.size
@@ -275,7 +281,7 @@ class Problem:
             point_grads = grads[:, None, :] if gradient else None
         else:
             dist, point_grads = self.world.distances(qs, o.activation_distance, gradient)
-            margin = dist - o.clearance
+            margin = dist - self.sample_clearance[:, None]
         g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
         # The paper's measure is already dimensionless (distances / lengths).
         length = 1.0 if o.measure == "paper" else self.length_scale

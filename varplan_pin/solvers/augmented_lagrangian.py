@@ -64,6 +64,7 @@ def solve(
     eq_tol: float = 1e-7,
     ineq_tol: float = 1e-6,
     dual_tol: float = 1e-3,
+    objective_rtol: float = 1e-5,
     verbose: bool = False,
 ) -> SolverOutput:
     """Minimise ``problem`` from ``x0`` by the augmented Lagrangian method.
@@ -85,6 +86,12 @@ def solve(
         eq_tol: Equality tolerance [m or rad].
         ineq_tol: Inequality tolerance (in penalty units).
         dual_tol: Tolerance on the projected Lagrangian gradient.
+        objective_rtol: Also stop (converged) when the iterate is feasible
+            (``eq_tol``, ``ineq_tol``) and the objective changed by less than
+            this, relatively, over one outer iteration: with distances the
+            Lagrangian is only piecewise smooth (witness features switch),
+            and the dual residual can stall far above ``dual_tol`` at a
+            point that no longer moves.
         verbose: Print one line per outer iteration.
     """
     if inner not in ("newton", "lbfgsb"):
@@ -98,6 +105,7 @@ def solve(
     bounds = list(zip(lo, hi, strict=True))
     evaluations = 0
     previous_infeasibility = np.inf
+    previous_objective = np.inf
     status, message = "max_iterations", f"no convergence in {max_outer} outer iterations"
     history = []
     iteration = 0
@@ -206,6 +214,15 @@ def solve(
         if eq_violation <= eq_tol and ineq_violation <= ineq_tol and dual <= dual_tol:
             status, message = "converged", "primal and dual residuals below tolerance"
             break
+        objective = history[-1]["objective"]
+        if (
+            eq_violation <= eq_tol
+            and ineq_violation <= ineq_tol
+            and abs(objective - previous_objective) <= objective_rtol * max(1.0, abs(objective))
+        ):
+            status, message = "converged", "feasible, objective stationary"
+            break
+        previous_objective = objective
         stalled = stalled + 1 if nit == 0 else 0
         if stalled >= 3:
             status, message = "stalled", "the inner minimisation makes no progress"
@@ -256,6 +273,9 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
     Returns ``(x, iterations, converged, message)``.
     """
     damping = 1e-8
+    # Trust radius [rad]: grows after full steps, shrinks to what the line
+    # search accepted, so the next iteration does not backtrack from scratch.
+    radius = max_step
     value, grad, hess = augmented(x, True)
     scale = max(1.0, float(np.max(np.abs(np.diag(hess)))))
     for iteration in range(max_iterations):
@@ -265,7 +285,8 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
         at_bound = ((x <= lo + 1e-12) & (grad > 0)) | ((x >= hi - 1e-12) & (grad < 0))
         free = ~at_bound
         accepted = False
-        for _ in range(6):
+        evaluated = None
+        for _ in range(4):
             step = np.zeros_like(x)
             reduced = hess[np.ix_(free, free)] + damping * scale * np.eye(int(free.sum()))
             try:
@@ -278,35 +299,54 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
             # Trust region: the distance model is only local (witness features
             # switch, obstacles lie beyond), so no joint moves more than this.
             longest = float(np.max(np.abs(step)))
-            if longest > max_step:
-                step *= max_step / longest
+            if longest > radius:
+                step *= radius / longest
+                longest = radius
+            predicted = -(grad @ step + 0.5 * step @ (hess @ step))
+            if predicted <= 1e-8 * max(1.0, abs(value)):
+                # Converged to the noise level of the distances: line searches
+                # from here only burn evaluations.
+                return x, iteration, True, "predicted decrease below tolerance"
             alpha = 1.0
-            for _ in range(8):
+            for trial in range(6):
                 candidate = np.clip(x + alpha * step, lo, hi)
                 decrease = grad @ (candidate - x)
-                if decrease < 0 and merit(candidate) <= value + 1e-4 * decrease:
+                if decrease >= 0:
+                    alpha *= 0.5
+                    continue
+                if trial == 0:
+                    # Full steps are accepted most of the time: evaluate the
+                    # derivatives with the value, reused by the next iteration.
+                    evaluated = augmented(candidate, True)
+                    trial_value = evaluated[0]
+                else:
+                    evaluated, trial_value = None, merit(candidate)
+                if trial_value <= value + 1e-4 * decrease:
                     accepted = True
                     break
                 alpha *= 0.5
             if accepted:
+                taken = alpha * longest
+                radius = min(max_step, 2.0 * taken) if alpha == 1.0 else max(taken, 1e-6)
                 break
             damping *= 10.0
+        evaluated = evaluated if accepted else None
         if not accepted:
             # Fallback on a nonsmooth spot: projected steepest descent.
             alpha = min(1.0, max_step / max(float(np.max(np.abs(grad))), 1e-300))
-            for _ in range(30):
+            for _ in range(12):
                 candidate = np.clip(x - alpha * grad, lo, hi)
                 decrease = grad @ (candidate - x)
                 if decrease < 0 and merit(candidate) <= value + 1e-4 * decrease:
                     accepted = True
                     break
-                alpha *= 0.5
+                alpha *= 0.25
         if not accepted:
             return x, iteration, False, "line search failed"
         x = candidate
         damping = max(1e-10, damping * 0.1)
-        new_value, grad, hess = augmented(x, True)
-        if value - new_value <= 1e-14 * max(1.0, abs(value)):
+        new_value, grad, hess = evaluated if evaluated is not None else augmented(x, True)
+        if value - new_value <= 1e-8 * max(1.0, abs(value)):
             return x, iteration + 1, True, "no further decrease"
         value = new_value
     return x, max_iterations, False, "iteration limit"
