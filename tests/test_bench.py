@@ -226,29 +226,37 @@ def test_summarize_counts_failures_in_time_but_not_in_lengths():
     assert none_verified["path_length_median"] is None and none_verified["verified_rate"] == 0
 
 
-def test_format_summary_has_a_row_per_family_and_the_peer_ratios():
+def test_format_summary_has_a_row_per_family_and_method_and_the_peer_comparison():
     records = synthetic_records()
     summary = summarize(records)
     text = format_summary(summary)
     lines = text.splitlines()
     assert lines[0] == "### goal: pose"
-    header = lines[2]
-    assert "al verified" in header and "ompl verified" in header
-    assert "al/ompl time" in header and "al-ompl verified" in header
-    rows = {line.split("|")[1].strip(): line for line in lines[4:] if line.startswith("|")}
-    assert set(rows) == {"box", "cage", "table_pick", "**all**"}
+    header = [c.strip() for c in lines[2].split("|")[1:-1]]
+    assert header[:3] == ["family", "method", "verified"]
+    assert "L2 med [rad]" in header and "time p95 [s]" in header
+    rows = {
+        tuple(c.strip() for c in line.split("|")[1:3]): line
+        for line in lines[4:]
+        if line.startswith("|")
+    }
+    families = {"box", "cage", "table_pick", "**all**"}
+    assert set(rows) == {(f, m) for f in families for m in ("al", "ompl")}
     all_al, all_ompl = summary["al"]["pose"]["all"], summary["ompl"]["pose"]["all"]
-    ratio = all_al["time_median"] / all_ompl["time_median"]
-    assert f"{ratio:.2f}x" in rows["**all**"]
-    assert f"({all_al['verified']}/{all_al['n']})" in rows["**all**"]
+    assert f"({all_al['verified']}/{all_al['n']})" in rows[("**all**", "al")]
+    assert f"{all_al['time_p95']:.3f}" in rows[("**all**", "al")]
+    assert f"{all_ompl['l2_length_median']:.2f}" in rows[("**all**", "ompl")]
+    speed = all_ompl["time_median"] / all_al["time_median"]
+    comparison = [line for line in lines if line.startswith("al vs ompl")]
+    assert len(comparison) == 1 and f"= {speed:.2f}x" in comparison[0]
     columns = [len(line.split("|")) for line in lines[2:] if line.startswith("|")]
     assert len(set(columns)) == 1  # a well-formed table
 
 
-def test_format_summary_without_peer_has_no_ratio_columns():
+def test_format_summary_without_peer_has_no_comparison():
     records = [r for r in synthetic_records() if r["method"] == "al"]
     text = format_summary(summarize(records))
-    assert "/" not in text.splitlines()[2].replace("[s]", "").replace("[rad]", "")
+    assert " vs " not in text
 
 
 # ------------------------------------------------------------------ JSON lines

@@ -322,15 +322,29 @@ def _fmt(value: float | None, spec: str) -> str:
 def format_summary(summary: dict) -> str:
     """Markdown tables of :func:`summarize`'s output, one per goal mode.
 
-    One row per family and ``all``; per method: verified successes (rate and
-    count), median and 95th-percentile time [s], median path length [rad] of
-    the verified paths. When both one of our methods and a peer are present:
-    ``ours/peer time`` (ratio of median times) and ``ours-peer verified``
-    (difference of verified success rates, percentage points).
+    One row per family and method (``all`` last): verified successes (rate
+    and count), median / mean / 95th-percentile time [s] (failures included),
+    median / mean total joint movement and L2 length [rad] of the verified
+    paths. When one of our methods and a peer are both present, a line per
+    pair compares them over all families: ``peer median time / ours`` (how
+    many times faster we are), the verified success rates and median L2
+    lengths.
     """
     goals: list[str] = []
     for by_goal in summary.values():
         goals += [g for g in by_goal if g not in goals]
+    header = [
+        "family",
+        "method",
+        "verified",
+        "time med [s]",
+        "time mean [s]",
+        "time p95 [s]",
+        "length med [rad]",
+        "length mean [rad]",
+        "L2 med [rad]",
+        "L2 mean [rad]",
+    ]
     parts = []
     for goal in goals:
         methods = [m for m in summary if goal in summary[m]]
@@ -338,41 +352,44 @@ def format_summary(summary: dict) -> str:
         for m in methods:
             families += [f for f in summary[m][goal] if f not in families and f != ALL_FAMILIES]
         families.append(ALL_FAMILIES)
+        rows = [header, ["---", "---"] + ["---:"] * (len(header) - 2)]
+        for family in families:
+            for m in methods:
+                st = summary[m][goal].get(family)
+                if st is None:
+                    continue
+                name = f"**{family}**" if family == ALL_FAMILIES else family
+                rows.append(
+                    [
+                        name,
+                        m,
+                        f"{_fmt(st['verified_rate'], '.1%')} ({st['verified']}/{st['n']})",
+                        _fmt(st["time_median"], ".3f"),
+                        _fmt(st["time_mean"], ".3f"),
+                        _fmt(st["time_p95"], ".3f"),
+                        _fmt(st["path_length_median"], ".2f"),
+                        _fmt(st["path_length_mean"], ".2f"),
+                        _fmt(st["l2_length_median"], ".2f"),
+                        _fmt(st["l2_length_mean"], ".2f"),
+                    ]
+                )
+        table = "\n".join("| " + " | ".join(row) + " |" for row in rows)
+        lines = [f"### goal: {goal}", "", table, ""]
         ours = [m for m in methods if m in OUR_METHODS]
         peers = [m for m in methods if m not in OUR_METHODS]
-        pairs = [(o, p) for o in ours for p in peers]
-        header = ["family"]
-        for m in methods:
-            header += [f"{m} verified", f"{m} time med [s]", f"{m} time p95 [s]"]
-            header.append(f"{m} length med [rad]")
-        for o, p in pairs:
-            header += [f"{o}/{p} time", f"{o}-{p} verified"]
-        rows = [header, ["---"] + ["---:"] * (len(header) - 1)]
-        for family in families:
-            row = [f"**{family}**" if family == ALL_FAMILIES else family]
-            for m in methods:
-                s = summary[m][goal].get(family)
-                if s is None:
-                    row += ["-"] * 4
-                    continue
-                row += [
-                    f"{_fmt(s['verified_rate'], '.0%')} ({s['verified']}/{s['n']})",
-                    _fmt(s["time_median"], ".2f"),
-                    _fmt(s["time_p95"], ".2f"),
-                    _fmt(s["path_length_median"], ".2f"),
-                ]
-            for o, p in pairs:
-                a, b = summary[o][goal].get(family), summary[p][goal].get(family)
-                if a is None or b is None:
-                    row += ["-", "-"]
-                    continue
+        for o in ours:
+            for peer in peers:
+                a, b = summary[o][goal][ALL_FAMILIES], summary[peer][goal][ALL_FAMILIES]
                 ta, tb = a["time_median"], b["time_median"]
-                ratio = ta / tb if ta is not None and tb else None
-                diff = a["verified_rate"] - b["verified_rate"]
-                row += [_fmt(ratio, ".2f") + ("x" if ratio is not None else ""), f"{diff:+.0%}"]
-            rows.append(row)
-        table = "\n".join("| " + " | ".join(row) + " |" for row in rows)
-        parts.append(f"### goal: {goal}\n\n{table}\n")
+                speed = f"{tb / ta:.2f}x" if ta and tb is not None else "-"
+                la, lb = a["l2_length_median"], b["l2_length_median"]
+                length = f"{la / lb:.2f}" if la is not None and lb else "-"
+                lines.append(
+                    f"{o} vs {peer}: median time {peer}/{o} = {speed}; verified "
+                    f"{_fmt(a['verified_rate'], '.1%')} vs {_fmt(b['verified_rate'], '.1%')}; "
+                    f"median L2 {o}/{peer} = {length}"
+                )
+        parts.append("\n".join(lines).rstrip() + "\n")
     return "\n".join(parts)
 
 
