@@ -48,10 +48,11 @@ GOAL_MODES = ("pose", "config")
 MBM_OPTIONS = PlannerOptions(
     initial_guess="auto", clearance_taper=0.15, time_limit=10.0, check_step=0.05
 )
-# The augmented Lagrangian's primal tolerances for the benchmark: the ends are
-# polished by Newton steps afterwards and the obstacle margin is 1 cm, so
-# 1e-7 (the default) buys nothing but iterations here.
-AL_OPTIONS = {"eq_tol": 1e-6, "ineq_tol": 1e-5}
+# The augmented Lagrangian's primal tolerances for the benchmark (scaled
+# units: 1e-5 is 10 um of end error, 1e-4 is 0.1 mm into the 1 cm margin).
+# The ends are polished by Newton steps afterwards; tighter tolerances (the
+# defaults are 1e-7 and 1e-6) only grind at the noise floor of the distances.
+AL_OPTIONS = {"eq_tol": 1e-5, "ineq_tol": 1e-4, "penalty_init": 10000}
 
 
 @dataclass(frozen=True)

@@ -19,12 +19,33 @@ EDGE_STEP = 0.02  # [rad] default resolution of edge checks
 
 
 def edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: float) -> bool:
-    """True if configurations ``edge_step`` [rad] apart along ``a -> b`` are collision-free."""
+    """True if configurations ``edge_step`` [rad] apart along ``a -> b`` are collision-free.
+
+    The far end first, then by bisection (coarse to fine): a colliding edge
+    is usually rejected after a few checks instead of a walk from ``a``.
+    """
     steps = int(np.ceil(np.max(np.abs(b - a)) / edge_step))
-    for t in np.linspace(0.0, 1.0, steps + 1)[1:]:
+    for t in _bisection_order(steps):
         if world.in_collision(a + t * (b - a)):
             return False
     return True
+
+
+def _bisection_order(steps: int) -> np.ndarray:
+    """``k / steps`` for k = steps, then the midpoints of ever finer halvings."""
+    if steps <= 0:
+        return np.ones(1)
+    order = [steps]
+    seen = {0, steps}
+    width = steps
+    while width > 1:
+        width = (width + 1) // 2
+        for k in range(width, steps, width):
+            if k not in seen:
+                seen.add(k)
+                order.append(k)
+    order += [k for k in range(1, steps) if k not in seen]
+    return np.array(order, dtype=float) / steps
 
 
 def rrt_connect(
