@@ -120,3 +120,25 @@ def test_cli_plans_a_benchmark_problem(tmp_path, capsys):
     assert main(["plan", "--mbm", "box:0"]) == 2
     assert "indices run 1..100" in capsys.readouterr().err
     assert main(["plan"]) == 2
+
+
+def test_cli_bench_writes_json_lines_and_a_summary(tmp_path, capsys):
+    pytest.importorskip("ompl")
+    out, summary = tmp_path / "bench.jsonl", tmp_path / "summary.md"
+    args = ["bench", "mbm", "--families", "table_pick", "--per-family", "1", "--goal", "both"]
+    args += ["--peers", "ompl", "--workers", "1", "--out", str(out), "--summary", str(summary)]
+    assert main(args) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    # Ours in both modes, the peer once (it plans to the goal configuration).
+    assert [(r["method"], r["goal"]) for r in lines] == [
+        ("al", "pose"),
+        ("al", "config"),
+        ("ompl", "pose"),
+    ]
+    for r in lines:
+        assert r["family"] == "table_pick" and r["index"] == 1
+        assert r["time_s"] > 0 and isinstance(r["verified"], bool)
+    assert lines[0]["verified"] and lines[0]["l2_length"] > 0
+    text = summary.read_text()
+    assert "### goal: pose" in text and "### goal: config" in text
+    assert text.count("al vs ompl") == 2

@@ -119,34 +119,42 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     families = args.families.split(",") if args.families else None
     problems = list(mbm.iter_problems(families, args.per_family))
-    methods = [(args.solver, args.time_limit)]
-    methods += [(peer, args.peer_time_limit) for peer in (args.peers or "").split(",") if peer]
+    peers = [peer for peer in (args.peers or "").split(",") if peer]
     goals = ["pose", "config"] if args.goal == "both" else [args.goal]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text("")
     session = dask_executor(args.dask, workers=args.workers) if args.dask else None
     records: list[dict] = []
+
+    def run(goal: str, method: str, limit: float) -> list[dict]:
+        batch = plan_many(
+            problems,
+            session.executor if session else None,
+            workers=args.workers,
+            goal=goal,
+            method=method,
+            seed=args.seed,
+            time_limit=limit,
+        )
+        return bench.write_records(out, _progress(batch, len(problems), f"{method} {goal}"))
+
     try:
         for goal in goals:
-            for method, limit in methods:
-                batch = plan_many(
-                    problems,
-                    session.executor if session else None,
-                    workers=args.workers,
-                    goal=goal,
-                    method=method,
-                    seed=args.seed,
-                    time_limit=limit,
-                )
-                label = f"{method} {goal}"
-                records += bench.write_records(out, _progress(batch, len(problems), label))
+            records += run(goal, args.solver, args.time_limit)
+        for peer in peers:
+            # Peers plan to the goal configuration whatever the goal mode:
+            # one run, listed under every mode for the comparison.
+            runs = run(goals[0], peer, args.peer_time_limit)
+            records += runs
+            for goal in goals[1:]:
+                records += [{**r, "goal": goal} for r in runs]
     finally:
         if session:
             session.close()
     table = bench.format_summary(bench.summarize(records))
     print(table)
-    print(f"wrote      {out} ({len(records)} records)")
+    print(f"wrote      {out}")
     if args.summary:
         Path(args.summary).write_text(table + "\n")
         print(f"wrote      {args.summary}")
