@@ -27,6 +27,27 @@ from .scene import Obstacle
 NEAR_CONTACT = 1e-4  # [m] hull distances below this are re-checked on the meshes
 
 
+def _norm3(v: np.ndarray) -> np.ndarray:
+    """``np.linalg.norm(v, axis=-1)`` for 3-vectors, bit for bit, several times faster.
+
+    Sums the squares in the order NumPy's reduction uses, ``(x^2 + y^2) + z^2``
+    (checked bit for bit on NumPy 2.4), so culling decisions do not change.
+    """
+    v = v * v
+    out = v[..., 0] + v[..., 1]
+    out += v[..., 2]
+    return np.sqrt(out, out=out)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of (K, 3) arrays with NumPy's formula, without its broadcasting overhead."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
 @dataclass(frozen=True)
 class PairInfo:
     """One checked pair: geometry names and whether it is a self-collision pair."""
@@ -151,6 +172,44 @@ class CollisionWorld:
             dtype=bool,
         )
         self.mesh_fraction = 0.0
+        self._init_fast_paths()
+
+    def _init_fast_paths(self) -> None:
+        """Index arrays for the per-call hot paths (see also :meth:`_element_views`)."""
+        self._views_of: tuple = (None, None)
+        parents = self.parent_joint
+        self._moving_list = [int(j) for j in self.moving_joints]
+        # Position of each moving geometry's parent among the moving joints.
+        slot = np.zeros(self.model.njoints, dtype=int)
+        slot[self.moving_joints] = np.arange(len(self.moving_joints))
+        self._moving_geoms = np.flatnonzero(parents > 0)
+        self._moving_slot = slot[parents[self._moving_geoms]]
+        self._moving_centres = self.centres_in_joint[self._moving_geoms]
+        # Fixed geometries' world centres, with the same arithmetic as the
+        # moving ones (identity rotation, zero translation) so bounds match bit for bit.
+        fixed = parents == 0
+        count = int(fixed.sum())
+        self._static_centres = self.centres_in_joint.copy()
+        self._static_centres[fixed] = np.einsum(
+            "gij,gj->gi", np.tile(np.eye(3), (count, 1, 1)), self.centres_in_joint[fixed]
+        ) + np.zeros((count, 3))
+        a, b = self.pairs[:, 0], self.pairs[:, 1]
+        # Pair bounds are computed on one array: the self pairs' centre
+        # differences, then the obstacle pairs' gaps to the AABBs.
+        obs = self.obstacle_pair
+        self._num_self = int(np.count_nonzero(~obs))
+        self._bound_points = np.concatenate([a[~obs], b[~obs], a[obs]])
+        self._bound_radius = np.concatenate([self.pair_radius[~obs], self.radii[a[obs]]])
+        self._bound_order = np.argsort(np.concatenate([np.flatnonzero(~obs), np.flatnonzero(obs)]))
+        self._obs_lo = self.world_aabb_lo[b[obs]]
+        self._obs_hi = self.world_aabb_hi[b[obs]]
+        # Pair activation maps for GeometryData.setActiveCollisionPairs (upper triangle).
+        ngeoms = self.opt_model.ngeoms
+        self._all_pairs_map = np.zeros((ngeoms, ngeoms), dtype=bool)
+        self._all_pairs_map[a, b] = True
+        # Support masks of each pair's two bodies, (2, P, nv).
+        self._pair_mask = self.support_mask[self.parent_joint[self.pairs.T]]
+        self._any_disabled = any(g.disableCollision for g in self.opt_model.geometryObjects)
 
     def _motion_radius(self) -> float:
         """``R`` [m] such that no robot point moves more than ``R sum_j |dq_j|``.
@@ -223,43 +282,80 @@ class CollisionWorld:
                 lever[joint.idx_v : joint.idx_v + joint.nv, g] = value
         return lever
 
+    def _element_views(self) -> tuple[list, list]:
+        """References to the elements of ``data.oMi`` and ``opt_data.distanceResults``.
+
+        Indexing a Pinocchio/Coal vector from Python costs about as much as
+        reading the element, so the element references are kept; they stay
+        valid as the vectors are never resized, and are rebuilt if ``data`` or
+        ``opt_data`` is replaced.
+        """
+        if self._views_of[0] is not self.data or self._views_of[1] is not self.opt_data:
+            self._views_of = (self.data, self.opt_data)
+            self._views = (self.data.oMi.tolist(), list(self.opt_data.distanceResults))
+        return self._views
+
     @property
     def num_pairs(self) -> int:
         return len(self.pairs)
 
     # ------------------------------------------------------------- distances
+    def _gather_placements(self, qs: np.ndarray) -> np.ndarray:
+        """Homogeneous placements of the moving joints at every sample, (S, M, 4, 4)."""
+        model, data, oMi = self.model, self.data, self._element_views()[0]
+        moving, fk = self._moving_list, pin.forwardKinematics
+        rows = []
+        for q in qs:
+            fk(model, data, q)
+            rows += [oMi[j].homogeneous for j in moving]
+        if not rows:
+            return np.empty((len(qs), len(moving), 4, 4))
+        return np.concatenate(rows).reshape(len(qs), len(moving), 4, 4)
+
+    def _centres(self, placements: np.ndarray) -> np.ndarray:
+        """World centres of the bounding spheres from gathered placements.
+
+        ``placements`` of shape (S, M, 4, 4) gives (S, G, 3); (M, 4, 4) gives (G, 3).
+        """
+        if placements.ndim == 3:
+            centres = self._static_centres.copy()
+            subscripts = "gij,gj->gi"
+        else:
+            centres = np.empty((len(placements), *self._static_centres.shape))
+            centres[...] = self._static_centres
+            subscripts = "sgij,gj->sgi"
+        moving = placements.take(self._moving_slot, axis=-3)
+        # The original subscripts and memory layout, so the sums round the same way.
+        rotations = np.ascontiguousarray(moving[..., :3, :3])
+        centres[..., self._moving_geoms, :] = (
+            np.einsum(subscripts, rotations, self._moving_centres) + moving[..., :3, 3]
+        )
+        return centres
+
+    def _pair_bounds(self, centres: np.ndarray) -> np.ndarray:
+        """Sphere (or sphere / obstacle AABB) lower bounds of every pair, (..., P) [m]."""
+        ns = self._num_self
+        ends = centres.take(self._bound_points, axis=-2)
+        vectors = np.empty((*centres.shape[:-2], len(self._bound_radius), 3))
+        np.subtract(ends[..., :ns, :], ends[..., ns : 2 * ns, :], out=vectors[..., :ns, :])
+        # Sphere of the robot geometry against the obstacle's world AABB. The
+        # gap max(lo - c, 0) + max(c - hi, 0) equals max(lo - c, c - hi, 0)
+        # exactly (lo <= hi: at most one term is positive), in fewer passes.
+        c, gap = ends[..., 2 * ns :, :], vectors[..., ns:, :]
+        np.subtract(self._obs_lo, c, out=gap)
+        np.maximum(gap, c - self._obs_hi, out=gap)
+        np.maximum(gap, 0.0, out=gap)
+        bounds = _norm3(vectors)
+        bounds -= self._bound_radius
+        return bounds.take(self._bound_order, axis=-1)
+
     def _sphere_lower_bounds(self, qs: np.ndarray) -> np.ndarray:
         """Lower bounds on every pair's distance at every configuration, (S, P) [m].
 
         Distance between bounding spheres, computed for all samples at once
         from the joint placements (obstacles do not move).
         """
-        model, data = self.model, self.data
-        num_joints = model.njoints
-        rotations = np.tile(np.eye(3), (len(qs), num_joints, 1, 1))
-        translations = np.zeros((len(qs), num_joints, 3))
-        for s, q in enumerate(qs):
-            pin.forwardKinematics(model, data, q)
-            for j in self.moving_joints:
-                placement = data.oMi[int(j)]
-                rotations[s, j] = placement.rotation
-                translations[s, j] = placement.translation
-        parents = self.parent_joint
-        centres = (
-            np.einsum("sgij,gj->sgi", rotations[:, parents], self.centres_in_joint)
-            + translations[:, parents]
-        )
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        bounds = np.linalg.norm(centres[:, a] - centres[:, b], axis=2) - self.pair_radius
-        obs = self.obstacle_pair
-        if np.any(obs):
-            # Sphere of the robot geometry against the obstacle's world AABB.
-            c = centres[:, a[obs]]
-            gap = np.maximum(self.world_aabb_lo[b[obs]] - c, 0.0) + np.maximum(
-                c - self.world_aabb_hi[b[obs]], 0.0
-            )
-            bounds[:, obs] = np.linalg.norm(gap, axis=2) - self.radii[a[obs]]
-        return bounds
+        return self._pair_bounds(self._centres(self._gather_placements(qs)))
 
     def distances(
         self,
@@ -291,48 +387,73 @@ class CollisionWorld:
         # Witness data of the evaluated pairs, turned into gradients in one go.
         rec_s, rec_k, rec_n, rec_p1, rec_p2 = [], [], [], [], []
         jacobians = np.zeros((num_samples, 6, nv)) if gradient else None
-        for s, q in enumerate(qs):
-            active = np.flatnonzero(candidate[s])
-            if not active.size:
-                continue
-            if gradient:
-                pin.computeJointJacobians(model, data, q)
-                jacobians[s] = np.asarray(data.J).reshape(6, nv)
-            else:
-                pin.forwardKinematics(model, data, q)
-            pin.updateGeometryPlacements(model, data, gm, gd)
-            for k in active:
-                res = pin.computeDistance(gm, gd, int(k))
-                d = res.min_distance
-                if d >= activation_distance:
-                    continue
-                values[s, k] = d
-                if gradient:
-                    rec_s.append(s)
-                    rec_k.append(k)
-                    # Copies: the result objects are reused for the next sample.
-                    rec_n.append(np.array(res.normal))
-                    rec_p1.append(np.array(res.getNearestPoint1()))
-                    rec_p2.append(np.array(res.getNearestPoint2()))
+        cand_s, cand_k = np.nonzero(candidate)  # grouped by sample, pairs ascending
+        if cand_s.size:
+            # Each sample's candidate pairs are evaluated by one computeDistances
+            # call on the pairs activated for it: the same per-pair queries, in
+            # the same order, as one computeDistance each, without the Python
+            # calls. The order matters: Coal warm-starts each pair from its last
+            # query. All pairs are active again afterwards (computeCollisions
+            # users of opt_data expect it).
+            maps = np.zeros((num_samples, gm.ngeoms, gm.ngeoms), dtype=bool)
+            maps[cand_s, self.pairs[cand_k, 0], self.pairs[cand_k, 1]] = True
+            starts = np.searchsorted(cand_s, np.arange(num_samples + 1)).tolist()
+            pair_list = cand_k.tolist()
+            results, found = self._element_views()[1], []
+            one_by_one = self._any_disabled  # computeDistances skips disabled geometries
+            try:
+                for s in np.unique(cand_s).tolist():
+                    active = pair_list[starts[s] : starts[s + 1]]
+                    if gradient:
+                        pin.computeJointJacobians(model, data, qs[s])
+                        jacobians[s] = np.asarray(data.J).reshape(6, nv)
+                    else:
+                        pin.forwardKinematics(model, data, qs[s])
+                    pin.updateGeometryPlacements(model, data, gm, gd)
+                    if one_by_one:
+                        for k in active:
+                            pin.computeDistance(gm, gd, k)
+                    else:
+                        gd.setActiveCollisionPairs(gm, maps[s], True)
+                        pin.computeDistances(gm, gd)
+                    dists = [results[k].min_distance for k in active]
+                    found += dists
+                    if not gradient:
+                        continue
+                    hits = [
+                        k
+                        for k, d in zip(active, dists, strict=True)
+                        if not d >= activation_distance
+                    ]
+                    if hits:
+                        hit_results = [results[k] for k in hits]
+                        rec_s += [s] * len(hits)
+                        rec_k += hits
+                        # Copy now: the result objects are reused for the next sample.
+                        rec_n.append(np.array([r.normal for r in hit_results]))
+                        rec_p1 += [r.getNearestPoint1() for r in hit_results]
+                        rec_p2 += [r.getNearestPoint2() for r in hit_results]
+            finally:
+                gd.setActiveCollisionPairs(gm, self._all_pairs_map, True)
+            found = np.array(found)
+            keep = ~(found >= activation_distance)
+            values[cand_s[keep], cand_k[keep]] = found[keep]
         if not gradient:
             return values, None
         grads = np.zeros((num_samples, self.num_pairs, nv))
         if rec_s:
             s_idx, k_idx = np.array(rec_s), np.array(rec_k)
-            normals = np.array(rec_n)
+            normals = np.concatenate(rec_n)
             jac = jacobians[s_idx]  # (K, 6, N)
-            rows = np.zeros((len(s_idx), nv))
-            for points, geoms, sign in (
-                (np.array(rec_p2), self.pairs[k_idx, 1], 1.0),
-                (np.array(rec_p1), self.pairs[k_idx, 0], -1.0),
-            ):
-                # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang.
-                lever = np.cross(points, normals)
-                row = np.einsum("ki,kin->kn", normals, jac[:, :3]) + np.einsum(
-                    "ki,kin->kn", lever, jac[:, 3:]
-                )
-                rows += sign * row * self.support_mask[self.parent_joint[geoms]]
-            grads[s_idx, k_idx] = rows
+            # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang; the
+            # n^T J_lin term is shared by both witness points.
+            linear = np.einsum("ki,kin->kn", normals, jac[:, :3])
+            angular = jac[:, 3:]
+            row2 = linear + np.einsum("ki,kin->kn", _cross(np.array(rec_p2), normals), angular)
+            row1 = linear + np.einsum("ki,kin->kn", _cross(np.array(rec_p1), normals), angular)
+            grads[s_idx, k_idx] = (
+                row2 * self._pair_mask[1][k_idx] - row1 * self._pair_mask[0][k_idx]
+            )
         return values, grads
 
     # ---------------------------------------------------------- verification
@@ -363,18 +484,19 @@ class CollisionWorld:
             return bounds, False
         gm, gd = self.opt_model, self.opt_data
         pin.updateGeometryPlacements(model, data, gm, gd)
-        hull = np.array([pin.computeDistance(gm, gd, int(k)).min_distance for k in low])
+        compute = pin.computeDistance
+        hull = np.array([compute(gm, gd, k).min_distance for k in low.tolist()])
         bounds[low] = np.maximum(bounds[low], hull)
         # Meshes only near contact: a smaller step on hull bounds costs less
         # than mesh queries (about 40x a hull query; measured on the Panda).
         near = (hull < self.mesh_fraction * needed[low]) | (hull <= NEAR_CONTACT)
-        refine = low[near & self.pair_has_mesh[low]]
-        colliding = bool(np.any(hull[~self.pair_has_mesh[low]] <= 0.0))
-        if refine.size:
+        has_mesh = self.pair_has_mesh[low]
+        refine = low[near & has_mesh].tolist()
+        colliding = bool((hull[~has_mesh] <= 0.0).any())
+        if refine:
             em, ed = self.exact_model, self.exact_data
             pin.updateGeometryPlacements(model, data, em, ed)
             for k in refine:
-                k = int(k)
                 d = pin.computeDistance(em, ed, k).min_distance
                 if d <= 0.0 or pin.computeCollision(em, ed, k):
                     # Mesh-mesh contacts have no depth in Coal: report 0.
@@ -385,24 +507,9 @@ class CollisionWorld:
 
     def _sphere_bounds_current(self) -> np.ndarray:
         """Sphere / AABB lower bounds of every pair at the placements in ``self.data``."""
-        oMi = self.data.oMi
-        rotations = np.empty((len(self.parent_joint), 3, 3))
-        translations = np.empty((len(self.parent_joint), 3))
-        for g, j in enumerate(self.parent_joint):
-            placement = oMi[int(j)]
-            rotations[g] = placement.rotation
-            translations[g] = placement.translation
-        centres = np.einsum("gij,gj->gi", rotations, self.centres_in_joint) + translations
-        a, b = self.pairs[:, 0], self.pairs[:, 1]
-        bounds = np.linalg.norm(centres[a] - centres[b], axis=1) - self.pair_radius
-        obs = self.obstacle_pair
-        if np.any(obs):
-            c = centres[a[obs]]
-            gap = np.maximum(self.world_aabb_lo[b[obs]] - c, 0.0) + np.maximum(
-                c - self.world_aabb_hi[b[obs]], 0.0
-            )
-            bounds[obs] = np.linalg.norm(gap, axis=1) - self.radii[a[obs]]
-        return bounds
+        oMi = self._element_views()[0]
+        placements = np.array([oMi[j].homogeneous for j in self._moving_list]).reshape(-1, 4, 4)
+        return self._pair_bounds(self._centres(placements))
 
     def in_collision(self, q: np.ndarray) -> bool:
         """True if any pair collides on the exact geometry (meshes as meshes).
@@ -419,10 +526,11 @@ class CollisionWorld:
             return False
         gm, gd = self.opt_model, self.opt_data
         pin.updateGeometryPlacements(model, data, gm, gd)
-        touching = [int(k) for k in near if pin.computeCollision(gm, gd, int(k))]
+        collide = pin.computeCollision
+        touching = [k for k in near.tolist() if collide(gm, gd, k)]
         if not touching:
             return False
-        if not all(self.pair_has_mesh[k] for k in touching):
+        if not self.pair_has_mesh[touching].all():
             return True  # primitives only: the optimiser geometry is exact
         em, ed = self.exact_model, self.exact_data
         pin.updateGeometryPlacements(model, data, em, ed)

@@ -1,0 +1,249 @@
+"""The optimised hot paths of CollisionWorld against straightforward references.
+
+Coal warm-starts each pair's GJK/EPA from that pair's previous query, so two
+computations agree bit for bit only if every pair has seen the same queries.
+The tight comparisons therefore use fresh worlds and fresh reference data with
+the same history: no culling (every pair at every sample, in order) or one
+sample per fresh world (every pair queried at most once). A batch with culling
+is compared at the solvers' tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import box, cylinder, dh_robot, random_configurations, sphere
+
+from varplan_pin import mbm
+from varplan_pin.collision import CollisionWorld
+
+ACTIVATION = 0.1
+TIGHT = 1e-9
+
+SPATIAL = {
+    "width": 0.1,
+    "joints": [
+        {"a": 0.0, "d": 0.5, "alpha": np.pi / 2},
+        {"a": 0.6},
+        {"a": 0.5, "alpha": np.pi / 2, "d": 0.1},
+        {"a": 0.0, "d": 0.4, "alpha": -np.pi / 2},
+        {"a": 0.3},
+    ],
+}
+
+
+def spatial_obstacles():
+    return [
+        sphere("ball", 0.2, [0.6, 0.3, 0.6]),
+        box("crate", [0.3, 0.4, 0.2], [0.2, -0.6, 0.5], rpy=(0.3, 0.2, 0.1)),
+        cylinder("pole", 0.1, 0.8, [-0.5, 0.2, 0.4], rpy=(1.0, 0.0, 0.4)),
+    ]
+
+
+@pytest.fixture(scope="module")
+def setups():
+    """Per robot: (robot, obstacles); worlds are built fresh by the tests."""
+    scene = mbm.problem_scene(mbm.get_problem("bookshelf_small", 2), "pose")
+    return {
+        "spatial": (dh_robot(SPATIAL), spatial_obstacles()),
+        "panda": (scene.robot, scene.obstacles),
+    }
+
+
+def fresh_world(setups, which) -> CollisionWorld:
+    robot, obstacles = setups[which]
+    return CollisionWorld(robot, obstacles)
+
+
+def fresh_opt_data(world: CollisionWorld) -> pin.GeometryData:
+    """A new GeometryData of the optimiser geometry, with the world's request settings."""
+    data = pin.GeometryData(world.opt_model)
+    for mine, theirs in zip(data.distanceRequests, world.opt_data.distanceRequests, strict=True):
+        mine.enable_signed_distance = theirs.enable_signed_distance
+        mine.gjk_tolerance = theirs.gjk_tolerance
+        mine.epa_tolerance = theirs.epa_tolerance
+    return data
+
+
+def reference_distances(world: CollisionWorld, qs: np.ndarray, activation: float):
+    """Every pair at every sample, one computeDistance each, clipped at ``activation``.
+
+    Gradient ``n^T (J_p2 - J_p1)`` with ``J_p = J_lin - [p]x J_ang`` from the
+    world-frame joint Jacobian of each witness point's body.
+    """
+    model, data, gm = world.model, world.model.createData(), world.opt_model
+    gd = fresh_opt_data(world)
+    num_samples, nv = qs.shape
+    values = np.full((num_samples, world.num_pairs), activation)
+    grads = np.zeros((num_samples, world.num_pairs, nv))
+
+    def point_jacobian(point, geometry):
+        joint = int(gm.geometryObjects[int(geometry)].parentJoint)
+        if joint == 0:
+            return np.zeros((3, nv))
+        jac = pin.getJointJacobian(model, data, joint, pin.ReferenceFrame.WORLD)
+        return jac[:3] - pin.skew(point) @ jac[3:]
+
+    for s, q in enumerate(qs):
+        pin.computeJointJacobians(model, data, q)
+        pin.updateGeometryPlacements(model, data, gm, gd)
+        for k, (a, b) in enumerate(world.pairs):
+            res = pin.computeDistance(gm, gd, k)
+            if res.min_distance >= activation:
+                continue
+            values[s, k] = res.min_distance
+            normal = np.array(res.normal)
+            p1, p2 = np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2())
+            grads[s, k] = normal @ (point_jacobian(p2, b) - point_jacobian(p1, a))
+    return values, grads
+
+
+def sample_configurations(setups, which, seed, count):
+    return random_configurations(setups[which][0], seed, count)
+
+
+# ------------------------------------------------------------ distances
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_batch_without_culling_equals_reference(setups, which):
+    qs = sample_configurations(setups, which, 21, 12)
+    world = fresh_world(setups, which)
+    values, grads = world.distances(qs, np.inf, gradient=True)
+    ref_values, ref_grads = reference_distances(world, qs, np.inf)
+    np.testing.assert_allclose(values, ref_values, rtol=0, atol=TIGHT)
+    np.testing.assert_allclose(grads, ref_grads, rtol=0, atol=TIGHT)
+    assert np.abs(grads).max() > 0.1  # not vacuous
+    only, none = fresh_world(setups, which).distances(qs, np.inf, gradient=False)
+    assert none is None
+    np.testing.assert_allclose(only, ref_values, rtol=0, atol=TIGHT)
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_single_samples_with_culling_equal_reference(setups, which):
+    """One sample per fresh world: culled pairs report the activation distance exactly."""
+    active = clipped = 0
+    for q in sample_configurations(setups, which, 22, 15):
+        world = fresh_world(setups, which)
+        values, grads = world.distances(q[None], ACTIVATION, gradient=True)
+        only, _ = fresh_world(setups, which).distances(q[None], ACTIVATION, gradient=False)
+        ref_values, ref_grads = reference_distances(world, q[None], ACTIVATION)
+        near = ref_values < ACTIVATION
+        np.testing.assert_allclose(values[near], ref_values[near], rtol=0, atol=TIGHT)
+        np.testing.assert_allclose(grads[near], ref_grads[near], rtol=0, atol=TIGHT)
+        np.testing.assert_allclose(only[near], ref_values[near], rtol=0, atol=TIGHT)
+        assert np.all(values[~near] == ACTIVATION) and np.all(only[~near] == ACTIVATION)
+        assert np.all(grads[~near] == 0.0)
+        active += int(near.sum())
+        clipped += int((~near).sum())
+    assert active > 20 and clipped > 100
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_batch_with_culling_matches_reference(setups, which):
+    """All samples in one call: same pairs below the activation distance, same values.
+
+    Warm starts differ from the reference's (culled pairs are not queried), so
+    values agree to the solvers' tolerance and gradients only loosely (witness
+    points of touching faces are not unique).
+    """
+    qs = sample_configurations(setups, which, 23, 32)
+    world = fresh_world(setups, which)
+    values, grads = world.distances(qs, ACTIVATION, gradient=True)
+    ref_values, ref_grads = reference_distances(world, qs, ACTIVATION)
+    near = ref_values < ACTIVATION
+    clear = np.abs(ref_values - ACTIVATION) > 1e-6
+    assert np.array_equal((values < ACTIVATION)[clear], near[clear])
+    np.testing.assert_allclose(values[near], ref_values[near], rtol=0, atol=1e-6)
+    assert np.all(grads[~(values < ACTIVATION)] == 0.0)
+    separated = near & (ref_values > 1e-3)
+    np.testing.assert_allclose(grads[separated], ref_grads[separated], rtol=0, atol=1e-3)
+    assert near.sum() > 30
+
+
+def test_distances_leave_every_pair_active(setups):
+    """Other users of opt_data (e.g. computeCollisions in the OMPL peer) check all pairs."""
+    world = fresh_world(setups, "panda")
+    world.distances(sample_configurations(setups, "panda", 27, 8), ACTIVATION)
+    assert all(world.opt_data.activeCollisionPairs)
+
+
+def test_replaced_pinocchio_data_is_used(setups):
+    qs = sample_configurations(setups, "spatial", 28, 6)
+    world = fresh_world(setups, "spatial")
+    world.distances(qs, ACTIVATION)
+    world.data = world.model.createData()
+    world.opt_data = fresh_opt_data(world)
+    values, grads = world.distances(qs, np.inf)
+    ref_values, ref_grads = reference_distances(world, qs, np.inf)
+    np.testing.assert_allclose(values, ref_values, rtol=0, atol=TIGHT)
+    np.testing.assert_allclose(grads, ref_grads, rtol=0, atol=TIGHT)
+    pin.forwardKinematics(world.model, world.data, qs[0])
+    np.testing.assert_array_equal(world._sphere_bounds_current(), world._sphere_lower_bounds(qs)[0])
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_sphere_bounds_are_lower_bounds_and_agree(setups, which):
+    qs = sample_configurations(setups, which, 24, 20)
+    world = fresh_world(setups, which)
+    batch = world._sphere_lower_bounds(qs)
+    ref_values, _ = reference_distances(world, qs, np.inf)
+    assert np.all(batch <= ref_values + 1e-9)
+    for s, q in enumerate(qs):
+        pin.forwardKinematics(world.model, world.data, q)
+        np.testing.assert_array_equal(world._sphere_bounds_current(), batch[s])
+    # The straightforward formula: bounding spheres, obstacle AABBs for obstacle pairs.
+    data = world.model.createData()
+    a, b = world.pairs[:, 0], world.pairs[:, 1]
+    for s, q in enumerate(qs):
+        pin.forwardKinematics(world.model, data, q)
+        placements = [data.oMi[int(j)] for j in world.parent_joint]
+        centres = np.array(
+            [m.act(c) for m, c in zip(placements, world.centres_in_joint, strict=True)]
+        )
+        expected = np.linalg.norm(centres[a] - centres[b], axis=1) - world.pair_radius
+        obs = world.obstacle_pair
+        c = centres[a[obs]]
+        gap = np.maximum(world.world_aabb_lo[b[obs]] - c, 0.0) + np.maximum(
+            c - world.world_aabb_hi[b[obs]], 0.0
+        )
+        expected[obs] = np.linalg.norm(gap, axis=1) - world.radii[a[obs]]
+        np.testing.assert_allclose(batch[s], expected, rtol=0, atol=1e-12)
+
+
+# ---------------------------------------------------------- verification
+def exact_truth(world, q):
+    """Per pair: exact-geometry distance (<= 0 if the pair collides) and collision flags."""
+    data = world.model.createData()
+    em, ed = world.exact_model, pin.GeometryData(world.exact_model)
+    pin.forwardKinematics(world.model, data, q)
+    pin.updateGeometryPlacements(world.model, data, em, ed)
+    dists = np.array([pin.computeDistance(em, ed, k).min_distance for k in range(world.num_pairs)])
+    hits = np.array([pin.computeCollision(em, ed, k) for k in range(world.num_pairs)], dtype=bool)
+    return np.where(hits, np.minimum(dists, 0.0), dists), hits
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_clearance_bounds_never_exceed_exact_distances(setups, which):
+    world = fresh_world(setups, which)
+    needed = np.full(world.num_pairs, 0.05)
+    colliding_seen = 0
+    for q in sample_configurations(setups, which, 25, 40):
+        bounds, colliding = world.clearance_bounds(q, needed)
+        truth, hits = exact_truth(world, q)
+        assert np.all(bounds <= truth + 1e-6), f"q={q.tolist()}"
+        assert colliding == bool(hits.any()), f"q={q.tolist()}"
+        colliding_seen += colliding
+    assert 0 < colliding_seen < 40
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_in_collision_equals_full_exact_check(setups, which):
+    world = fresh_world(setups, which)
+    data = world.model.createData()
+    exact_data = pin.GeometryData(world.exact_model)
+    hits = 0
+    for q in sample_configurations(setups, which, 26, 200):
+        expected = pin.computeCollisions(world.model, data, world.exact_model, exact_data, q, True)
+        assert world.in_collision(q) == bool(expected), f"q={q.tolist()}"
+        hits += bool(expected)
+    assert 10 < hits < 190
