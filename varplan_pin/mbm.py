@@ -46,7 +46,10 @@ GOAL_MODES = ("pose", "config")
 # shelves needs more control points and collision samples than the paper's
 # planar scenes; the clearance is the optimiser's margin [m].
 MBM_OPTIONS = PlannerOptions(
-    initial_guess="auto", clearance_taper=0.15, time_limit=10.0, check_step=0.05
+    initial_guess="auto",
+    clearance_taper=0.15,
+    time_limit=10.0,
+    check_step=0.05,
 )
 # The augmented Lagrangian's primal tolerances for the benchmark (scaled
 # units: 1e-5 is 10 um of end error, 1e-4 is 0.1 mm into the 1 cm margin).

@@ -46,9 +46,11 @@ class PlannerOptions:
             line between the best IK pair, optimised through obstacles) or
             ``"auto"`` (that line only if it is collision-free, otherwise a
             feasible RRT-Connect path first; for cluttered 3-D scenes).
-        clearance_taper: If > 0, the clearance falls linearly to 0 over this
-            much of ``s`` at each end (end configurations may be closer to
+        clearance_taper: If > 0, the clearance falls linearly to a fifth over
+            this much of ``s`` at each end (end configurations may be closer to
             obstacles than ``clearance``: grasp poses, given start states).
+        ik_candidates: Collision-free IK solutions searched per free end
+            (restarts draw their end pairs from them).
         refinement_evaluations: Evaluation budget of each warm-started
             re-solve after a collision between samples (``al`` backend).
     """
@@ -72,6 +74,7 @@ class PlannerOptions:
     check_step: float = 0.01
     initial_guess: str = "straight"
     clearance_taper: float = 0.0
+    ik_candidates: int = 4
     refinement_evaluations: int = 400
 
     def __post_init__(self) -> None:

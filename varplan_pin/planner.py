@@ -135,10 +135,11 @@ def plan(
     # IK seeded from the other end first: the nearest solution on the end's
     # manifold usually gives the least joint movement.
     fixed_goal = [problem.goal.q] if isinstance(problem.goal, Configuration) else None
-    starts = end_candidates(robot, world, problem.start, rng, near=fixed_goal)
+    wanted = options.ik_candidates
+    starts = end_candidates(robot, world, problem.start, rng, near=fixed_goal, wanted_free=wanted)
     pairs_free = zip(starts.configurations, starts.collision_free, strict=True)
     near_start = [q for q, ok in pairs_free if ok][:2]
-    goals = end_candidates(robot, world, problem.goal, rng, near=near_start)
+    goals = end_candidates(robot, world, problem.goal, rng, near=near_start, wanted_free=wanted)
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
     failure = _unreachable(robot, problem.start, starts, "start") or _unreachable(

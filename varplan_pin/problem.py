@@ -137,12 +137,13 @@ class Problem:
             sample_params = np.linspace(0.0, 1.0, options.collision_samples)
         self.sample_params = np.unique(np.clip(np.asarray(sample_params, dtype=float), 0, 1))
         self.sample_basis = basis_matrix(self.sample_params, m, self.order)
-        # Clearance per sample [m]: tapered to 0 at the ends when asked, since
-        # a goal pose may lie closer to an obstacle than the margin (a grasp).
+        # Clearance per sample [m]: tapered to a fifth at the ends when asked,
+        # since a goal pose may lie closer to an obstacle than the margin (a
+        # grasp); not to 0, which the tolerance of the solver would let touch.
         taper = options.clearance_taper
         ramp = np.minimum(self.sample_params, 1.0 - self.sample_params)
         ramp = np.clip(ramp / taper, 0.0, 1.0) if taper > 0 else np.ones_like(ramp)
-        self.sample_clearance = options.clearance * ramp
+        self.sample_clearance = options.clearance * (0.2 + 0.8 * ramp)
         self.lower = np.tile(robot.lower, m)
         self.upper = np.tile(robot.upper, m)
         self.num_equalities = start.size + goal.size
