@@ -7,6 +7,8 @@ import numpy as np
 from .ends import Configuration, EndCondition
 from .robot import Robot
 
+STALL_ITERATIONS = 20  # give up after this many steps without a 10 % gain
+
 
 def solve_ik(
     robot: Robot,
@@ -16,6 +18,7 @@ def solve_ik(
     tolerance: float = 1e-9,
     max_iterations: int = 200,
     damping: float = 1e-6,
+    stall_iterations: int | None = None,
 ) -> tuple[np.ndarray, bool]:
     """Damped least-squares IK from ``q0``, clipped to the joint limits.
 
@@ -26,6 +29,9 @@ def solve_ik(
         tolerance: Stop when ``|h(q)|`` is below this [m or rad].
         max_iterations: Newton steps at most.
         damping: Levenberg damping (scaled by the residual).
+        stall_iterations: Give up after this many steps without a 10 % gain
+            (None, the default: never, which also finds the closest point to
+            an unreachable target); random restarts use :data:`STALL_ITERATIONS`.
 
     Returns:
         ``(q, converged)``.
@@ -34,11 +40,16 @@ def solve_ik(
         return end.q.copy(), True
     lo, hi = robot.lower, robot.upper
     q = np.clip(np.asarray(q0, dtype=float), lo, hi)
-    for _ in range(max_iterations):
+    best, best_at = np.inf, 0
+    for iteration in range(max_iterations):
         r = end.residual(robot, q)
         err = float(np.linalg.norm(r))
         if err < tolerance:
             return q, True
+        if err < 0.9 * best:
+            best, best_at = err, iteration
+        elif stall_iterations is not None and iteration - best_at >= stall_iterations:
+            break  # stuck (a joint limit, a singularity): a new start is cheaper
         jac = end.jacobian(robot, q)
         lam = damping + 1e-3 * err**2
         step = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(jac.shape[0]), r)
@@ -71,7 +82,7 @@ def ik_solutions(
     found: list[np.ndarray] = []
     for i in range(attempts):
         q0 = near if (i == 0 and near is not None) else robot.random_configuration(rng)
-        q, ok = solve_ik(robot, end, q0, tolerance=tolerance)
+        q, ok = solve_ik(robot, end, q0, tolerance=tolerance, stall_iterations=STALL_ITERATIONS)
         if ok and all(np.max(np.abs(q - f)) > 1e-3 for f in found):
             found.append(q)
             if len(found) >= count:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .collision import CollisionWorld
 from .ends import Configuration, EndCondition
-from .ik import ik_solutions, solve_ik
+from .ik import STALL_ITERATIONS, ik_solutions, solve_ik
 from .robot import Robot
 
 
@@ -60,7 +60,7 @@ def end_candidates(
     seeds = [np.asarray(q, dtype=float) for q in (near or [])]
     for round_index in range(max(1, attempts // 4) + len(seeds)):
         if round_index < len(seeds):
-            q, ok = solve_ik(robot, end, seeds[round_index])
+            q, ok = solve_ik(robot, end, seeds[round_index], stall_iterations=STALL_ITERATIONS)
             batch = [q] if ok else []
         else:
             batch = ik_solutions(robot, end, rng, count=4, attempts=4)
@@ -76,7 +76,13 @@ def end_candidates(
     if not found:
         best = np.inf
         for _ in range(8):
-            q, _ = solve_ik(robot, end, robot.random_configuration(rng), max_iterations=500)
+            q, _ = solve_ik(
+                robot,
+                end,
+                robot.random_configuration(rng),
+                max_iterations=500,
+                stall_iterations=None,
+            )
             best = min(best, float(np.linalg.norm(end.residual(robot, q))))
         return EndCandidates([], [], best)
     order = sorted(range(len(found)), key=lambda i: not free[i])
