@@ -36,6 +36,9 @@ from .errors import InputError, SolverNotFound
 DASK_HINT = "pip install 'varplan_pin[dask]'"
 
 
+BLAS_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def available_cpus() -> int:
     """CPUs this process may run on (the affinity mask where there is one)."""
     try:
@@ -55,7 +58,13 @@ def process_pool(workers: int | None = None) -> cf.ProcessPoolExecutor:
     starts in milliseconds instead of re-importing them. As with ``spawn``,
     a script that calls this must guard its entry point with
     ``if __name__ == "__main__":``.
+
+    Workers get one BLAS thread each (``OMP_NUM_THREADS`` and friends, unless
+    set): the workers already fill the cores, and the planner's matrices are
+    small.
     """
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
         context.set_forkserver_preload(["varplan_pin.bench"])
