@@ -142,3 +142,14 @@ def test_cli_bench_writes_json_lines_and_a_summary(tmp_path, capsys):
     text = summary.read_text()
     assert "### goal: pose" in text and "### goal: config" in text
     assert text.count("al vs ompl") == 2
+
+
+def test_cli_bench_runs_on_a_local_dask_cluster(tmp_path):
+    pytest.importorskip("distributed")
+    out = tmp_path / "bench.jsonl"
+    args = ["bench", "mbm", "--families", "box", "--per-family", "2", "--goal", "config"]
+    args += ["--dask", "local", "--workers", "2", "--time-limit", "10", "--out", str(out)]
+    assert main(args) == 0
+    lines = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [(r["family"], r["index"]) for r in lines] == [("box", 1), ("box", 2)]
+    assert all(r["method"] == "al" and r["time_s"] > 0 for r in lines)

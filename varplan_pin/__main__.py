@@ -24,7 +24,7 @@ def _summary(result) -> str:
         lines += [
             f"length     {m['path_length']:.4f} rad total joint movement "
             f"(monotonic optimum {m['optimal_length']:.4f} rad, L2 {m['l2_length']:.4f} rad)",
-            f"clearance  {m['min_distance']:.4f} m minimum distance on the exact geometry",
+            f"clearance  {m['min_distance']:.4f} m certified minimum distance (exact geometry)",
             f"ends       start error {m['start_error']:.2e} m, goal error {m['goal_error']:.2e} m",
             f"curvature  max {m['curvature_max']:.3f}, mean {m['curvature_mean']:.3f}",
         ]

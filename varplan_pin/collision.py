@@ -438,6 +438,12 @@ class CollisionWorld:
             found = np.array(found)
             keep = ~(found >= activation_distance)
             values[cand_s[keep], cand_k[keep]] = found[keep]
+        # EPA occasionally returns garbage depths (seen: -1.8e308 on Panda
+        # hulls): no overlap is deeper than the bounding spheres' diameters.
+        floor = -2.0 * self.pair_radius
+        bogus = ~(values >= floor)
+        if np.any(bogus):
+            values = np.where(bogus, floor, values)
         if not gradient:
             return values, None
         grads = np.zeros((num_samples, self.num_pairs, nv))
@@ -454,6 +460,8 @@ class CollisionWorld:
             grads[s_idx, k_idx] = (
                 row2 * self._pair_mask[1][k_idx] - row1 * self._pair_mask[0][k_idx]
             )
+        if np.any(bogus):
+            grads[bogus] = 0.0  # the witness points of a failed EPA mean nothing
         return values, grads
 
     # ---------------------------------------------------------- verification
