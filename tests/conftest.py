@@ -57,6 +57,27 @@ def cylinder(name: str, radius: float, length: float, xyz, rpy=(0.0, 0.0, 0.0)) 
     )
 
 
+# A spatial 5-DOF chain (thin box links) among a sphere, a tilted box and a tilted cylinder.
+SPATIAL_TABLE = {
+    "width": 0.1,
+    "joints": [
+        {"a": 0.0, "d": 0.5, "alpha": np.pi / 2},
+        {"a": 0.6, "alpha": 0.0},
+        {"a": 0.5, "alpha": np.pi / 2, "d": 0.1},
+        {"a": 0.0, "d": 0.4, "alpha": -np.pi / 2},
+        {"a": 0.3},
+    ],
+}
+
+
+def spatial_obstacles() -> list[Obstacle]:
+    return [
+        sphere("ball", 0.2, [0.6, 0.3, 0.6]),
+        box("crate", [0.3, 0.4, 0.2], [0.2, -0.6, 0.5], rpy=(0.3, 0.2, 0.1)),
+        cylinder("pole", 0.1, 0.8, [-0.5, 0.2, 0.4], rpy=(1.0, 0.0, 0.4)),
+    ]
+
+
 def pair_index(world: CollisionWorld, a: str, b: str) -> int:
     """Index of the pair named (a, b) in either order."""
     for k, info in enumerate(world.pair_info):

@@ -6,40 +6,22 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import (
+    SPATIAL_TABLE,
     box,
     cylinder,
     dh_robot,
     pair_index,
     planar_chain_dict,
     random_configurations,
+    spatial_obstacles,
     sphere,
 )
 
 from varplan_pin.collision import CollisionWorld
 from varplan_pin.robot import _pair_key
 
+
 # ------------------------------------------------------------------ fixtures
-# A spatial 5-DOF chain (thin box links) among a sphere, a tilted box and a tilted cylinder.
-SPATIAL_TABLE = {
-    "width": 0.1,
-    "joints": [
-        {"a": 0.0, "d": 0.5, "alpha": np.pi / 2},
-        {"a": 0.6, "alpha": 0.0},
-        {"a": 0.5, "alpha": np.pi / 2, "d": 0.1},
-        {"a": 0.0, "d": 0.4, "alpha": -np.pi / 2},
-        {"a": 0.3},
-    ],
-}
-
-
-def spatial_obstacles():
-    return [
-        sphere("ball", 0.2, [0.6, 0.3, 0.6]),
-        box("crate", [0.3, 0.4, 0.2], [0.2, -0.6, 0.5], rpy=(0.3, 0.2, 0.1)),
-        cylinder("pole", 0.1, 0.8, [-0.5, 0.2, 0.4], rpy=(1.0, 0.0, 0.4)),
-    ]
-
-
 def panda_obstacles():
     return [
         sphere("ball", 0.15, [0.45, 0.1, 0.45]),

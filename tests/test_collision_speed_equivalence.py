@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import box, cylinder, dh_robot, random_configurations, sphere
+from conftest import SPATIAL_TABLE, dh_robot, random_configurations, spatial_obstacles
 
 from varplan_pin import mbm
 from varplan_pin.collision import CollisionWorld
@@ -21,32 +21,13 @@ from varplan_pin.collision import CollisionWorld
 ACTIVATION = 0.1
 TIGHT = 1e-9
 
-SPATIAL = {
-    "width": 0.1,
-    "joints": [
-        {"a": 0.0, "d": 0.5, "alpha": np.pi / 2},
-        {"a": 0.6},
-        {"a": 0.5, "alpha": np.pi / 2, "d": 0.1},
-        {"a": 0.0, "d": 0.4, "alpha": -np.pi / 2},
-        {"a": 0.3},
-    ],
-}
-
-
-def spatial_obstacles():
-    return [
-        sphere("ball", 0.2, [0.6, 0.3, 0.6]),
-        box("crate", [0.3, 0.4, 0.2], [0.2, -0.6, 0.5], rpy=(0.3, 0.2, 0.1)),
-        cylinder("pole", 0.1, 0.8, [-0.5, 0.2, 0.4], rpy=(1.0, 0.0, 0.4)),
-    ]
-
 
 @pytest.fixture(scope="module")
 def setups():
     """Per robot: (robot, obstacles); worlds are built fresh by the tests."""
     scene = mbm.problem_scene(mbm.get_problem("bookshelf_small", 2), "pose")
     return {
-        "spatial": (dh_robot(SPATIAL), spatial_obstacles()),
+        "spatial": (dh_robot(SPATIAL_TABLE), spatial_obstacles()),
         "panda": (scene.robot, scene.obstacles),
     }
 

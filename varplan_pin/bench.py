@@ -35,6 +35,7 @@ from .errors import InputError
 from .mbm import MBMProblem, problem_scene
 from .metrics import FINE_SAMPLES, l2_length, path_length, verify_path
 from .planner import plan
+from .result import _jsonable
 from .robot import Robot
 
 OUR_METHODS = ("al", "ipopt")
@@ -394,20 +395,6 @@ def format_summary(summary: dict) -> str:
 
 
 # ------------------------------------------------------------------ JSON lines
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value
-
-
 def write_records(path: str | Path, records: Iterable[dict]) -> list[dict]:
     """Append each record to ``path`` as one JSON line, as it comes; returns them.
 
@@ -420,7 +407,8 @@ def write_records(path: str | Path, records: Iterable[dict]) -> list[dict]:
     written = []
     with path.open("a") as stream:
         for record in records:
-            stream.write(json.dumps(_jsonable(record), allow_nan=False) + "\n")
+            line = json.dumps(_jsonable(record, nonfinite_as_none=True), allow_nan=False)
+            stream.write(line + "\n")
             stream.flush()
             written.append(record)
     return written

@@ -158,7 +158,6 @@ class CollisionWorld:
             world = corners @ geom.placement.rotation.T + geom.placement.translation
             self.world_aabb_lo[i], self.world_aabb_hi[i] = world.min(axis=0), world.max(axis=0)
         self.obstacle_pair = self.parent_joint[self.pairs[:, 1]] == 0
-        self.motion_radius = self._motion_radius()
         self.lever = self._levers()
         self.pair_lever = self.lever[:, self.pairs[:, 0]] + self.lever[:, self.pairs[:, 1]]
         # Pairs whose exact geometry differs from the optimiser's (a mesh
@@ -171,7 +170,6 @@ class CollisionWorld:
             ],
             dtype=bool,
         )
-        self.mesh_fraction = 0.0
         self._init_fast_paths()
 
     def _init_fast_paths(self) -> None:
@@ -210,33 +208,6 @@ class CollisionWorld:
         # Support masks of each pair's two bodies, (2, P, nv).
         self._pair_mask = self.support_mask[self.parent_joint[self.pairs.T]]
         self._any_disabled = any(g.disableCollision for g in self.opt_model.geometryObjects)
-
-    def _motion_radius(self) -> float:
-        """``R`` [m] such that no robot point moves more than ``R sum_j |dq_j|``.
-
-        A revolute joint turning by ``dq`` moves a point by at most ``dq``
-        times its distance to the joint origin, which is at most the chain
-        length from the base to the point's body (joint offsets, prismatic
-        travel at its largest, plus the body's bounding sphere). A prismatic
-        joint moves points by ``dq`` itself, hence ``R >= 1``.
-        """
-        model = self.model
-        chain = np.zeros(model.njoints)
-        for j in range(1, model.njoints):
-            joint = model.joints[j]
-            offset = float(np.linalg.norm(model.jointPlacements[j].translation))
-            travel = 0.0
-            if "Prismatic" in joint.shortname() or joint.shortname().startswith("JointModelP"):
-                lo = model.lowerPositionLimit[joint.idx_q]
-                hi = model.upperPositionLimit[joint.idx_q]
-                travel = float(max(abs(lo), abs(hi)))
-            chain[j] = chain[model.parents[j]] + offset + travel
-        radius = 1.0
-        for g in range(self.num_robot_geometries):
-            j = self.parent_joint[g]
-            reach = chain[j] + np.linalg.norm(self.centres_in_joint[g]) + self.radii[g]
-            radius = max(radius, float(reach))
-        return radius
 
     def _chain_lengths(self) -> np.ndarray:
         """``L[i, j]``: bound [m] on the distance from joint ``i``'s origin to joint ``j``'s.
@@ -476,8 +447,7 @@ class CollisionWorld:
            their meshes, so a hull distance never exceeds the mesh distance;
            primitives are exact);
         3. the exact mesh distance (BVH), only for pairs with a mesh whose
-           hull distance is below ``mesh_fraction * needed`` (0 by default)
-           or below :data:`NEAR_CONTACT`.
+           hull distance is below :data:`NEAR_CONTACT`.
 
         Returns:
             ``(bounds, exact_collision)``: bounds of shape (P,); the second
@@ -497,7 +467,7 @@ class CollisionWorld:
         bounds[low] = np.maximum(bounds[low], hull)
         # Meshes only near contact: a smaller step on hull bounds costs less
         # than mesh queries (about 40x a hull query; measured on the Panda).
-        near = (hull < self.mesh_fraction * needed[low]) | (hull <= NEAR_CONTACT)
+        near = hull <= NEAR_CONTACT
         has_mesh = self.pair_has_mesh[low]
         refine = low[near & has_mesh].tolist()
         colliding = bool((hull[~has_mesh] <= 0.0).any())

@@ -42,9 +42,10 @@ PROBLEMS_FILE = ROOT / "benchmarks" / "mbm_panda_problems.json.gz"
 ROBOT_FOLDER = ROOT / "robots" / "mbm_panda"
 GOAL_FRAME = "panda_hand"
 GOAL_MODES = ("pose", "config")
-# Options for the benchmark (documented in the README): a 7-DoF arm in tight
-# shelves needs more control points and collision samples than the paper's
-# planar scenes; the clearance is the optimiser's margin [m].
+# Options for the benchmark, the same for every problem (documented in the
+# README): a feasible RRT seed when the straight line collides, a clearance
+# tapered at the ends (grasp poses lie close to objects), a 10 s budget, and
+# the certified check with joint steps of at most 0.05 rad.
 MBM_OPTIONS = PlannerOptions(
     initial_guess="auto",
     clearance_taper=0.15,

@@ -98,13 +98,15 @@ class Result:
             raise InputError(f"not a varplan result JSON ({exc})", source=str(path)) from None
 
 
-def _jsonable(value: Any) -> Any:
+def _jsonable(value: Any, nonfinite_as_none: bool = False) -> Any:
+    """``value`` with numpy types turned into Python ones (and NaN / inf into None if asked)."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): _jsonable(v, nonfinite_as_none) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
+        return [_jsonable(v, nonfinite_as_none) for v in value]
+    if isinstance(value, np.ndarray | np.generic):
+        plain = value.tolist()
+        return _jsonable(plain, True) if nonfinite_as_none else plain
+    if nonfinite_as_none and isinstance(value, float) and not np.isfinite(value):
+        return None
     return value
