@@ -253,7 +253,9 @@ def test_toppra_is_no_slower_than_scaling(compared, name):
     for traj in (scale, topp):
         vel, acc = traj.limit_usage(2000)
         assert np.all(vel <= 1 + TOL) and np.all(acc <= 1 + TOL), (name, traj.method)
-        np.testing.assert_array_equal(traj.velocities(np.array([0.0, traj.duration])), 0.0)
+        # Rest at both ends (to rounding: the end derivatives are sums of products).
+        ends = traj.velocities(np.array([0.0, traj.duration]))
+        np.testing.assert_allclose(ends, 0.0, atol=1e-12)
         s = traj.path_parameter(dense_times(traj))
         assert np.all(np.diff(s) >= 0) and s[-1] == pytest.approx(1.0, abs=1e-12)
     assert topp.info["stretch"] < 1.001  # the grid check barely had to slow it down

@@ -483,6 +483,51 @@ class CollisionWorld:
                 bounds[k] = d
         return bounds, colliding
 
+    def clearance_bounds_many(
+        self, qs: np.ndarray, needed: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`clearance_bounds` at every configuration of ``qs`` (S, N).
+
+        ``needed`` is (S, P) or broadcasts to it. The sphere bounds of all
+        configurations are computed at once; Coal is called only for the
+        configurations that have a pair below its ``needed``.
+
+        Returns:
+            ``(bounds, exact_collision)`` of shapes (S, P) and (S,).
+        """
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        bounds = self._sphere_lower_bounds(qs)
+        low_mask = bounds < needed
+        colliding = np.zeros(len(qs), dtype=bool)
+        rows = np.flatnonzero(low_mask.any(axis=1))
+        if not rows.size:
+            return bounds, colliding
+        model, data = self.model, self.data
+        gm, gd = self.opt_model, self.opt_data
+        compute = pin.computeDistance
+        for i in rows.tolist():
+            low = np.flatnonzero(low_mask[i])
+            pin.forwardKinematics(model, data, qs[i])
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            hull = np.array([compute(gm, gd, k).min_distance for k in low.tolist()])
+            row = bounds[i]
+            row[low] = np.maximum(row[low], hull)
+            near = hull <= NEAR_CONTACT
+            has_mesh = self.pair_has_mesh[low]
+            refine = low[near & has_mesh].tolist()
+            hit = bool((hull[~has_mesh] <= 0.0).any())
+            if refine:
+                em, ed = self.exact_model, self.exact_data
+                pin.updateGeometryPlacements(model, data, em, ed)
+                for k in refine:
+                    d = pin.computeDistance(em, ed, k).min_distance
+                    if d <= 0.0 or pin.computeCollision(em, ed, k):
+                        hit = True  # mesh-mesh contacts have no depth in Coal: report 0
+                        d = min(d, 0.0)
+                    row[k] = d
+            colliding[i] = hit
+        return bounds, colliding
+
     def _sphere_bounds_current(self) -> np.ndarray:
         """Sphere / AABB lower bounds of every pair at the placements in ``self.data``."""
         oMi = self._element_views()[0]

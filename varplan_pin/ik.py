@@ -61,6 +61,64 @@ def solve_ik(
     return q, bool(np.linalg.norm(end.residual(robot, q)) < tolerance)
 
 
+def closest_solution(
+    robot: Robot,
+    end: EndCondition,
+    q: np.ndarray,
+    reference: np.ndarray,
+    *,
+    is_free=None,
+    max_step: float = 0.1,
+    max_iterations: int = 60,
+    tolerance: float = 1e-9,
+) -> np.ndarray:
+    """Slide an IK solution ``q`` along its self-motion manifold toward ``reference``.
+
+    Sequential quadratic programming on ``min |q - reference|^2 s.t. h(q) = 0``
+    from ``q`` (a solution of ``end``), with steps capped at ``max_step``
+    [rad] per joint so that it follows the nearby manifold instead of jumping
+    to another branch. A redundant arm reaches the same pose with many
+    configurations; the one nearest to the other end of the path is the
+    shortest straight path, and it is the free end the planner's objective
+    (least joint movement) asks for.
+
+    Args:
+        is_free: Optional predicate on configurations (e.g. not
+            ``CollisionWorld.in_collision``): the slide stops at the last
+            iterate for which it holds.
+
+    Returns:
+        A solution at least as close to ``reference`` as ``q`` is, or ``q``
+        itself when the slide does not end on a solution.
+    """
+    if isinstance(end, Configuration):
+        return np.asarray(q, dtype=float).copy()
+    lo, hi = robot.lower, robot.upper
+    reference = np.asarray(reference, dtype=float)
+    current = np.asarray(q, dtype=float).copy()
+    last_good = current
+    for _ in range(max_iterations):
+        r = end.residual(robot, current)
+        jac = end.jacobian(robot, current)
+        e = current - reference
+        gram = jac @ jac.T + 1e-9 * np.eye(jac.shape[0])
+        step = -e + jac.T @ np.linalg.solve(gram, jac @ e - r)
+        biggest = float(np.max(np.abs(step)))
+        if biggest > max_step:
+            step *= max_step / biggest
+        current = np.clip(current + step, lo, hi)
+        if is_free is not None and not is_free(current):
+            break
+        last_good = current
+        if biggest < 1e-6:
+            break
+    solution, ok = solve_ik(robot, end, last_good, tolerance=tolerance, max_iterations=50)
+    closer = np.linalg.norm(solution - reference) <= np.linalg.norm(q - reference)
+    if ok and closer and (is_free is None or is_free(solution)):
+        return solution
+    return np.asarray(q, dtype=float).copy()
+
+
 def ik_solutions(
     robot: Robot,
     end: EndCondition,

@@ -16,7 +16,7 @@ import numpy as np
 
 from .collision import CollisionWorld
 from .ends import Configuration, EndCondition
-from .ik import STALL_ITERATIONS, ik_solutions, solve_ik
+from .ik import STALL_ITERATIONS, closest_solution, ik_solutions, solve_ik
 from .robot import Robot
 
 
@@ -51,13 +51,20 @@ def end_candidates(
     solution closest to it usually gives the shortest path), then draws random
     IK starts until ``wanted_free`` collision-free solutions are found
     (keeping at most ``count`` solutions in all) or ``attempts`` starts were
-    tried: in cluttered scenes most IK solutions collide.
+    tried: in cluttered scenes most IK solutions collide. Each collision-free
+    solution then slides along its self-motion manifold toward ``near[0]``
+    while it stays collision-free (:func:`closest_solution`): the free end
+    the least-movement objective wants, and a shorter straight guess.
     """
     if isinstance(end, Configuration):
         return EndCandidates([end.q.copy()], [not world.in_collision(end.q)])
     found: list[np.ndarray] = []
     free: list[bool] = []
     seeds = [np.asarray(q, dtype=float) for q in (near or [])]
+
+    def free_at(q: np.ndarray) -> bool:
+        return not world.in_collision(q)
+
     for round_index in range(max(1, attempts // 4) + len(seeds)):
         if round_index < len(seeds):
             q, ok = solve_ik(robot, end, seeds[round_index], stall_iterations=STALL_ITERATIONS)
@@ -68,6 +75,8 @@ def end_candidates(
             if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
                 continue
             is_free = not world.in_collision(q)
+            if is_free and seeds:
+                q = closest_solution(robot, end, q, seeds[0], is_free=free_at)
             if is_free or len(found) - sum(free) < count:
                 found.append(q)
                 free.append(is_free)

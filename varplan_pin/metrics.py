@@ -122,22 +122,27 @@ def verify_path(
 ) -> Verification:
     """Certify ``path`` collision-free on the exact geometry (meshes as meshes).
 
-    Walks ``s`` from 0 to 1 by conservative advancement. At each checked
+    Checks configurations on a grid of ``s`` that is refined where needed,
+    until every interval between neighbours is certified. At each checked
     configuration every pair ``k`` gets a certified lower bound ``d_k`` of its
     exact distance (:meth:`CollisionWorld.clearance_bounds`: bounding spheres,
     then convex hulls, then meshes, each only where the cheaper bound is too
-    small to matter). The next configuration is chosen so that (a) no joint
-    moves more than ``max_step`` [rad], and (b) the two bodies of every pair
-    close in by less than ``0.9 d_k``: a body moves at most
-    ``sum_j |dq_j| lever_j`` (chain-length levers, :attr:`CollisionWorld.lever`)
-    and ``|dq_j| <= V_j ds`` with the rigorous joint speed bounds ``V_j`` of
-    the knot spans the step can reach (:func:`span_speed_bounds`). Hence the
-    whole continuous path is collision-free when every checked configuration
-    has all ``d_k > min_clearance`` [m]; thin obstacles cannot slip between
-    checks. A configuration with a bound ``<= min_clearance`` counts as a
-    collision (touching is not accepted; near contacts are re-checked on the
-    meshes). Stops, incomplete, at ``deadline`` (a ``time.perf_counter()``
-    value).
+    small to matter). A body moves at most ``sum_j |dq_j| lever_j``
+    (chain-length levers, :attr:`CollisionWorld.lever`) and
+    ``|dq_j| <= V_j ds`` with the rigorous joint speed bounds ``V_j`` of the
+    knot spans an interval meets (:func:`span_speed_bounds`), so the two
+    bodies of pair ``k`` close in at a rate of at most ``c_k`` per unit ``s``
+    there; on an interval ``[a, b]`` the exact distance is then at least
+    ``(d_k(a) + d_k(b) - c_k (b - a)) / 2``. An interval is certified when
+    that is above ``min_clearance`` [m] for every pair; otherwise it is cut
+    into as many pieces as the worst pair needs. Checked configurations are
+    also at most ``max_step`` [rad] apart in every joint. Hence the whole
+    continuous path is collision-free when every interval is certified; thin
+    obstacles cannot slip between checks. A configuration with a bound
+    ``<= min_clearance`` counts as a collision (touching is not accepted;
+    near contacts are re-checked on the meshes), and the intervals next to it
+    are not refined further. Stops, incomplete, at ``deadline`` (a
+    ``time.perf_counter()`` value).
 
     ``min_distance`` holds, per checked configuration, the smallest certified
     lower bound: the exact clearance is at least this (exact where the
@@ -148,55 +153,72 @@ def verify_path(
     breaks, span_speeds = span_speed_bounds(path)
     # Bounds on how fast each pair's bodies can close in, per knot span [m per unit s].
     span_closing = span_speeds @ world.pair_lever
-    alpha = 0.9
-    joint_ds = min(1.0, max_step / vmax) if vmax > 0 else 1.0
     last_span = len(span_closing) - 1
-    s_list, q_list, d_list, bad = [], [], [], []
-    first = None
+
+    def closing_on(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Closing-speed bounds (len(a), P) over the intervals [a, b]."""
+        lo = np.clip(np.searchsorted(breaks, a, side="right") - 1, 0, last_span)
+        hi = np.clip(np.searchsorted(breaks, b, side="right") - 1, 0, last_span)
+        out = span_closing[lo]
+        for step in range(1, int(np.max(hi - lo, initial=0)) + 1):
+            out = np.maximum(out, span_closing[np.minimum(lo + step, hi)])
+        return out
+
+    def check(points: np.ndarray, spacing: float) -> tuple:
+        qs = path(points)
+        # Cheap bounds suffice where they certify both neighbouring intervals alone.
+        closing = closing_on(np.maximum(points - spacing, 0.0), np.minimum(points + spacing, 1.0))
+        needed = np.maximum(0.6 * spacing * closing, 2.0 * min_clearance)
+        bounds, colliding = world.clearance_bounds_many(qs, needed)
+        bad = colliding | (np.min(bounds, axis=1, initial=np.inf) <= min_clearance)
+        return qs, bounds, bad
+
+    count = max(1, int(np.ceil(vmax / max_step))) if vmax > 0 else 1
+    s_all = np.linspace(0.0, 1.0, count + 1)
+    qs, bounds, bad = check(s_all, 1.0 / count)
     complete = True
-    s = 0.0
     while True:
-        q = path(s)
-        # Steps never exceed joint_ds: the spans met before s + joint_ds bound the speed.
-        lo = min(int(np.searchsorted(breaks, s, side="right")) - 1, last_span)
-        hi = min(int(np.searchsorted(breaks, min(1.0, s + joint_ds), side="right")) - 1, last_span)
-        closing = span_closing[max(lo, 0) : hi + 1].max(axis=0)
-        moving = closing > 0
-        # A pair can limit the step only if its distance is below this.
-        needed = np.maximum(joint_ds * closing / alpha, 2.0 * min_clearance)
-        bounds, colliding = world.clearance_bounds(q, needed)
-        d = float(np.min(bounds, initial=np.inf))
-        s_list.append(s)
-        q_list.append(q)
-        d_list.append(d)
-        ds = joint_ds
-        if colliding or d <= min_clearance:
-            bad.append(s)
-            if first is None:
-                pairs = world.colliding_pairs(q)
-                if pairs:
-                    first = (float(s), pairs[0].name_a, pairs[0].name_b)
-                else:
-                    info = world.pair_info[int(np.argmin(bounds))]
-                    first = (float(s), info.name_a, info.name_b)
-        elif np.any(moving):
-            ds = min(ds, alpha * float(np.min(bounds[moving] / closing[moving])))
-        if s >= 1.0:
+        a, b = s_all[:-1], s_all[1:]
+        slack = bounds[:-1] + bounds[1:] - 2.0 * min_clearance
+        need = closing_on(a, b) * (b - a)[:, None]
+        open_ = ~(bad[:-1] | bad[1:]) & ~np.all(need < slack, axis=1)
+        if not open_.any():
             break
         if deadline is not None and time.perf_counter() > deadline:
             complete = False
             break
-        # Near-contacts would need vanishing steps: they already failed above.
-        s = min(1.0, s + max(ds, 1e-9))
-    qs = np.array(q_list)
+        # As many equal pieces as the worst pair needs, with a little room.
+        ratio = np.max(need[open_] / np.maximum(slack[open_], 1e-12), axis=1)
+        pieces = np.clip(np.ceil(1.1 * ratio), 2, 64).astype(int)
+        lo, hi = a[open_], b[open_]
+        new = np.concatenate(
+            [np.linspace(x, y, k + 1)[1:-1] for x, y, k in zip(lo, hi, pieces, strict=True)]
+        )
+        new_q, new_bounds, new_bad = check(new, float(np.min((hi - lo) / pieces)))
+        order = np.argsort(np.concatenate([s_all, new]), kind="stable")
+        s_all = np.concatenate([s_all, new])[order]
+        qs = np.concatenate([qs, new_q])[order]
+        bounds = np.concatenate([bounds, new_bounds])[order]
+        bad = np.concatenate([bad, new_bad])[order]
+    d_all = np.min(bounds, axis=1, initial=np.inf)
+    colliding_s = s_all[bad]
+    first = None
+    if colliding_s.size:
+        i = int(np.flatnonzero(bad)[0])
+        pairs = world.colliding_pairs(qs[i])
+        if pairs:
+            first = (float(s_all[i]), pairs[0].name_a, pairs[0].name_b)
+        else:
+            info = world.pair_info[int(np.argmin(bounds[i]))]
+            first = (float(s_all[i]), info.name_a, info.name_b)
     within = bool(np.all(qs >= lower - 1e-9) and np.all(qs <= upper + 1e-9))
     return Verification(
         first is None and complete,
         within,
-        np.array(s_list),
+        s_all,
         qs,
-        np.array(d_list),
+        d_all,
         first,
-        np.array(bad),
+        colliding_s,
         complete,
     )
