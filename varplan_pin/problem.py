@@ -233,10 +233,11 @@ class Problem:
         s0 = self.start.residual_scale(self.length_scale)
         s1 = self.goal.residual_scale(self.length_scale)
         h0, j0, h1, j1 = h0 * s0, j0 * s0[:, None], h1 * s1, j1 * s1[:, None]
-        jac = sp.lil_matrix((self.num_equalities, nx))
+        # Dense then CSR: assembling a LIL matrix cost more than the kinematics.
+        jac = np.zeros((self.num_equalities, nx))
         jac[: h0.size, :n] = j0
         jac[h0.size :, nx - n :] = j1
-        return np.concatenate([h0, h1]), jac.tocsr()
+        return np.concatenate([h0, h1]), sp.csr_matrix(jac)
 
     def equality_curvature(self, x: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """``sum_m w_m Hess h_m(x)`` (nx x nx), by central differences of the
