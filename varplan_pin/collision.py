@@ -71,6 +71,7 @@ class CollisionWorld:
         self.robot = robot
         self.model = robot.model
         self.data = self.model.createData()
+        self._sample_pool: list = []
         self.exact_model = pin.GeometryModel()
         self.opt_model = pin.GeometryModel()
         self.num_robot_geometries = 0
@@ -266,6 +267,14 @@ class CollisionWorld:
             self._views = (self.data.oMi.tolist(), list(self.opt_data.distanceResults))
         return self._views
 
+    def _sample_data(self, count: int) -> list:
+        """``count`` Pinocchio data objects (one per sample) with views of their ``oMi``."""
+        pool = self._sample_pool
+        while len(pool) < count:
+            extra = self.model.createData()
+            pool.append((extra, extra.oMi.tolist()))
+        return pool[:count]
+
     @property
     def num_pairs(self) -> int:
         return len(self.pairs)
@@ -350,9 +359,21 @@ class CollisionWorld:
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         num_samples, nv = qs.shape
         values = np.full((num_samples, self.num_pairs), float(activation_distance))
-        model, data, gm, gd = self.model, self.data, self.opt_model, self.opt_data
+        model, gm, gd = self.model, self.opt_model, self.opt_data
+        # One kinematics pass per sample, into that sample's own data, serves
+        # both the sphere bounds and (below) the geometry placements and Jacobians.
+        sample_data = self._sample_data(num_samples)
+        kinematics = pin.computeJointJacobians if gradient else pin.forwardKinematics
+        moving, rows = self._moving_list, []
+        for (sdata, oMi), q in zip(sample_data, qs, strict=False):
+            kinematics(model, sdata, q)
+            rows += [oMi[j].homogeneous for j in moving]
         if np.isfinite(activation_distance):
-            candidate = self._sphere_lower_bounds(qs) < activation_distance
+            if rows:
+                placements = np.concatenate(rows).reshape(num_samples, len(moving), 4, 4)
+            else:
+                placements = np.empty((num_samples, 0, 4, 4))
+            candidate = self._pair_bounds(self._centres(placements)) < activation_distance
         else:
             candidate = np.ones((num_samples, self.num_pairs), dtype=bool)
         # Witness data of the evaluated pairs, turned into gradients in one go.
@@ -375,12 +396,10 @@ class CollisionWorld:
             try:
                 for s in np.unique(cand_s).tolist():
                     active = pair_list[starts[s] : starts[s + 1]]
+                    sdata = sample_data[s][0]
                     if gradient:
-                        pin.computeJointJacobians(model, data, qs[s])
-                        jacobians[s] = np.asarray(data.J).reshape(6, nv)
-                    else:
-                        pin.forwardKinematics(model, data, qs[s])
-                    pin.updateGeometryPlacements(model, data, gm, gd)
+                        jacobians[s] = np.asarray(sdata.J).reshape(6, nv)
+                    pin.updateGeometryPlacements(model, sdata, gm, gd)
                     if one_by_one:
                         for k in active:
                             pin.computeDistance(gm, gd, k)

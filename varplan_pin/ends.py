@@ -37,6 +37,10 @@ class EndCondition(ABC):
     def to_dict(self) -> dict:
         """JSON-friendly form, the inverse of :func:`end_from_dict`."""
 
+    def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(h(q), dh/dq)`` together (one kinematics pass where possible)."""
+        return self.residual(robot, q), self.jacobian(robot, q)
+
     def residual_scale(self, length_scale: float) -> np.ndarray:
         """Factors applied to the residual rows by the problem's scaling."""
         return np.ones(self.size)
@@ -96,13 +100,16 @@ class Pose(EndCondition):
         return pin.log6(self.target.actInv(robot.tool_placement(q))).vector
 
     def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return self.residual_and_jacobian(robot, q)[1]
+
+    def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q = np.asarray(q, dtype=float)
         pin.computeJointJacobians(robot.model, robot.data, q)
         pin.updateFramePlacements(robot.model, robot.data)
-        current = robot.data.oMf[robot.tool_frame_id]
+        error = self.target.actInv(robot.data.oMf[robot.tool_frame_id])
         j_local = pin.getFrameJacobian(robot.model, robot.data, robot.tool_frame_id, pin.LOCAL)
         j_local = np.asarray(j_local).reshape(6, robot.model.nv)  # (6,) when nv == 1
-        return pin.Jlog6(self.target.actInv(current)) @ j_local
+        return pin.log6(error).vector, pin.Jlog6(error) @ j_local
 
     def target_position(self, robot: Robot) -> np.ndarray:
         return self.target.translation.copy()

@@ -41,8 +41,9 @@ def solve_ik(
     lo, hi = robot.lower, robot.upper
     q = np.clip(np.asarray(q0, dtype=float), lo, hi)
     best, best_at = np.inf, 0
+    eye = np.eye(end.size)
     for iteration in range(max_iterations):
-        r = end.residual(robot, q)
+        r, jac = end.residual_and_jacobian(robot, q)
         err = float(np.linalg.norm(r))
         if err < tolerance:
             return q, True
@@ -50,9 +51,8 @@ def solve_ik(
             best, best_at = err, iteration
         elif stall_iterations is not None and iteration - best_at >= stall_iterations:
             break  # stuck (a joint limit, a singularity): a new start is cheaper
-        jac = end.jacobian(robot, q)
         lam = damping + 1e-3 * err**2
-        step = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(jac.shape[0]), r)
+        step = jac.T @ np.linalg.solve(jac @ jac.T + lam * eye, r)
         # Cap the step so Newton does not jump across the workspace.
         norm = np.linalg.norm(step)
         if norm > 0.5:
@@ -98,8 +98,7 @@ def closest_solution(
     current = np.asarray(q, dtype=float).copy()
     last_good = current
     for _ in range(max_iterations):
-        r = end.residual(robot, current)
-        jac = end.jacobian(robot, current)
+        r, jac = end.residual_and_jacobian(robot, current)
         e = current - reference
         gram = jac @ jac.T + 1e-9 * np.eye(jac.shape[0])
         step = -e + jac.T @ np.linalg.solve(gram, jac @ e - r)

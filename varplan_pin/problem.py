@@ -226,10 +226,8 @@ class Problem:
         self.counters["equalities"] += 1
         p = self.control_points(x)
         n, nx = self.num_joints, self.num_variables
-        h0 = self.start.residual(self.robot, p[0])
-        h1 = self.goal.residual(self.robot, p[-1])
-        j0 = self.start.jacobian(self.robot, p[0])
-        j1 = self.goal.jacobian(self.robot, p[-1])
+        h0, j0 = self.start.residual_and_jacobian(self.robot, p[0])
+        h1, j1 = self.goal.residual_and_jacobian(self.robot, p[-1])
         s0 = self.start.residual_scale(self.length_scale)
         s1 = self.goal.residual_scale(self.length_scale)
         h0, j0, h1, j1 = h0 * s0, j0 * s0[:, None], h1 * s1, j1 * s1[:, None]
