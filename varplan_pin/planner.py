@@ -217,18 +217,19 @@ VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time
 def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
     """``problem`` with extra collision samples over each colliding stretch of ``s``.
 
-    The colliding parameters themselves become samples (the configurations
+    The ends and middle of each stretch become samples (configurations
     found in collision get a constraint), and each stretch between the
     existing samples around it gets samples four times denser than there.
     Local spacings, so that a second refinement of the same stretch adds new
     samples instead of repeating the first one's.
     """
     params = problem.sample_params
-    extra = [np.asarray(colliding_s, dtype=float)]
+    extra = []
     s_sorted = np.sort(colliding_s)
     spacing = float(np.max(np.diff(params)))
     breaks = np.flatnonzero(np.diff(s_sorted) > spacing) + 1
     for stretch in np.split(s_sorted, breaks):
+        extra.append(stretch[[0, len(stretch) // 2, -1]])
         left = params[max(int(np.searchsorted(params, stretch[0], side="right")) - 1, 0)]
         right = params[min(int(np.searchsorted(params, stretch[-1], side="left")), len(params) - 1)]
         local = float(np.max(np.diff(params[(params >= left) & (params <= right)]), initial=0.0))
