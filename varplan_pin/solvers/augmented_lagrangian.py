@@ -324,7 +324,14 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
                 if trial_value <= value + 1e-4 * decrease:
                     accepted = True
                     break
-                alpha *= 0.5
+                # Backtrack to the minimiser of the quadratic through the value,
+                # the slope and the rejected value (safeguarded): a step into an
+                # obstacle costs orders of magnitude more than predicted, and
+                # halving would spend several evaluations to get back out.
+                slope = decrease / alpha
+                excess = trial_value - value - decrease
+                quadratic = -slope * alpha * alpha / (2.0 * excess) if excess > 0 else 0.5 * alpha
+                alpha = float(np.clip(quadratic, 0.1 * alpha, 0.5 * alpha))
             if accepted:
                 taken = alpha * longest
                 radius = min(max_step, 2.0 * taken) if alpha == 1.0 else max(taken, 1e-6)
