@@ -138,6 +138,33 @@ def test_obstacle_constraints_hold_at_the_samples():
     np.testing.assert_allclose(p[-1], q1, atol=1e-6)
 
 
+def test_warm_started_multipliers_resume_a_converged_solve():
+    """Restarting from a solution with its multipliers and penalty converges at once,
+    to the same point; wrong multiplier shapes are refused."""
+    robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
+    world = CollisionWorld(robot, [sphere("ball", 0.1, [1.6, 0.0, 0.0])])
+    opts = PlannerOptions(
+        num_control_points=8, collision_samples=32, clearance=0.02, activation_distance=0.3
+    )
+    q0, q1 = np.array([-0.6, 0.0]), np.array([0.6, 0.0])
+    problem = Problem(robot, world, Configuration(q0), Configuration(q1), opts)
+    cold = solve(problem, np.linspace(q0, q1, 8).ravel())
+    assert_converged(cold, problem)
+    assert np.max(cold.extra["inequality_multipliers"]) > 0  # the ball is active
+    warm = solve(
+        problem,
+        cold.x,
+        equality_multipliers=cold.extra["equality_multipliers"],
+        inequality_multipliers=cold.extra["inequality_multipliers"],
+        penalty_init=cold.extra["final_penalty"],
+    )
+    assert_converged(warm, problem)
+    assert warm.function_evaluations < cold.function_evaluations / 2
+    np.testing.assert_allclose(warm.x, cold.x, atol=1e-4)
+    with pytest.raises(ValueError, match="inequality_multipliers"):
+        solve(problem, cold.x, inequality_multipliers=np.zeros(3))
+
+
 # ------------------------------------------------ free ends (the paper's Method I)
 LINKS = [1.0, 0.7]
 Q_REF = np.array([-0.4, 1.1])

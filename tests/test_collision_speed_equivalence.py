@@ -228,3 +228,42 @@ def test_in_collision_equals_full_exact_check(setups, which):
         assert world.in_collision(q) == bool(expected), f"q={q.tolist()}"
         hits += bool(expected)
     assert 10 < hits < 190
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+@pytest.mark.parametrize("chunk", [1, 3])
+def test_any_in_collision_equals_in_collision_on_every_prefix(setups, which, chunk):
+    """The batched check answers ``any(in_collision)`` for batches of every length."""
+    world = fresh_world(setups, which)
+    qs = sample_configurations(setups, which, 27, 120)
+    single = np.array([world.in_collision(q) for q in qs])
+    assert 0 < single.sum() < len(qs)
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        begin = int(rng.integers(0, len(qs)))
+        length = int(rng.integers(1, 25))
+        block = qs[begin : begin + length]
+        expected = bool(single[begin : begin + length].any())
+        assert world.any_in_collision(block, chunk=chunk) == expected
+    free = qs[~single]
+    assert not world.any_in_collision(free, chunk=chunk)
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_witness_points_are_a_signed_distance_apart_along_the_normal(setups, which):
+    """``p2 = p1 + d n`` for separated and penetrating pairs alike: the distance
+    gradient uses one witness point for both bodies because of it."""
+    world = fresh_world(setups, which)
+    gm, gd = world.opt_model, world.opt_data
+    data = world.model.createData()
+    signs = set()
+    for q in sample_configurations(setups, which, 28, 100):
+        pin.computeDistances(world.model, data, gm, gd, q)
+        for result in gd.distanceResults:
+            d = result.min_distance
+            if d > 0.2 or not d > -1.0:
+                continue
+            signs.add(d > 0)
+            gap = result.getNearestPoint2() - result.getNearestPoint1() - d * result.normal
+            assert np.linalg.norm(gap) <= 1e-9
+    assert signs == {True, False}

@@ -60,7 +60,8 @@ RECORD_KEYS = (
     "time_s",  # float [s] | None
     "path_length",  # float [rad] | None
     "l2_length",  # float [rad] | None
-    "iterations",  # int | None (None for peers)
+    "iterations",  # int | None: outer iterations over all solves (None for peers)
+    "evaluations",  # int | None: objective/constraint evaluations (None for peers)
     "reason",  # str
 )
 
@@ -193,6 +194,7 @@ def _run_ours(problem, scene, goal, method, seed, time_limit) -> dict:
         planner=result.solver,
         found=bool(result.found),
         iterations=int(result.solver_stats.get("iterations", 0)),
+        evaluations=int(result.solver_stats.get("function_evaluations", 0)),
         reason=result.reason,
     )
     p = np.asarray(result.control_points, dtype=float)

@@ -377,7 +377,7 @@ class CollisionWorld:
         else:
             candidate = np.ones((num_samples, self.num_pairs), dtype=bool)
         # Witness data of the evaluated pairs, turned into gradients in one go.
-        rec_s, rec_k, rec_n, rec_p1, rec_p2 = [], [], [], [], []
+        rec_s, rec_k, rec_n, rec_p1 = [], [], [], []
         jacobians = np.zeros((num_samples, 6, nv)) if gradient else None
         cand_s, cand_k = np.nonzero(candidate)  # grouped by sample, pairs ascending
         if cand_s.size:
@@ -422,7 +422,6 @@ class CollisionWorld:
                         # Copy now: the result objects are reused for the next sample.
                         rec_n.append(np.array([r.normal for r in hit_results]))
                         rec_p1 += [r.getNearestPoint1() for r in hit_results]
-                        rec_p2 += [r.getNearestPoint2() for r in hit_results]
             finally:
                 gd.setActiveCollisionPairs(gm, self._all_pairs_map, True)
             found = np.array(found)
@@ -441,15 +440,14 @@ class CollisionWorld:
             s_idx, k_idx = np.array(rec_s), np.array(rec_k)
             normals = np.concatenate(rec_n)
             jac = jacobians[s_idx]  # (K, 6, N)
-            # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang; the
-            # n^T J_lin term is shared by both witness points.
-            linear = np.einsum("ki,kin->kn", normals, jac[:, :3])
-            angular = jac[:, 3:]
-            row2 = linear + np.einsum("ki,kin->kn", _cross(np.array(rec_p2), normals), angular)
-            row1 = linear + np.einsum("ki,kin->kn", _cross(np.array(rec_p1), normals), angular)
-            grads[s_idx, k_idx] = (
-                row2 * self._pair_mask[1][k_idx] - row1 * self._pair_mask[0][k_idx]
+            # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang,
+            # the world-frame joint Jacobian restricted to the body's support.
+            # Coal's witness points satisfy p2 = p1 + d n (signed d, checked in
+            # the tests), so p2 x n = p1 x n: one row serves both bodies.
+            row = np.einsum("ki,kin->kn", normals, jac[:, :3]) + np.einsum(
+                "ki,kin->kn", _cross(np.array(rec_p1), normals), jac[:, 3:]
             )
+            grads[s_idx, k_idx] = row * (self._pair_mask[1][k_idx] - self._pair_mask[0][k_idx])
         if np.any(bogus):
             grads[bogus] = 0.0  # the witness points of a failed EPA mean nothing
         return values, grads
@@ -577,6 +575,40 @@ class CollisionWorld:
         em, ed = self.exact_model, self.exact_data
         pin.updateGeometryPlacements(model, data, em, ed)
         return any(pin.computeCollision(em, ed, k) for k in touching)
+
+    def any_in_collision(self, qs: np.ndarray, chunk: int = 1) -> bool:
+        """True if any configuration of ``qs`` (S, N) collides, in the order given.
+
+        The same answer as ``any(in_collision(q) for q in qs)``, about twice as
+        fast on long batches: the sphere bounds of a chunk of configurations
+        are computed at once, and chunks grow geometrically from ``chunk`` so
+        that a batch whose first configurations collide stops early.
+        """
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        model, data = self.model, self.data
+        gm, gd = self.opt_model, self.opt_data
+        collide = pin.computeCollision
+        begin, size = 0, max(1, int(chunk))
+        while begin < len(qs):
+            block = qs[begin : begin + size]
+            near = self._sphere_lower_bounds(block) <= 0.0
+            for q, row in zip(block, near, strict=True):
+                if not row.any():
+                    continue
+                pin.forwardKinematics(model, data, q)
+                pin.updateGeometryPlacements(model, data, gm, gd)
+                touching = [k for k in np.flatnonzero(row).tolist() if collide(gm, gd, k)]
+                if not touching:
+                    continue
+                if not self.pair_has_mesh[touching].all():
+                    return True  # primitives only: the optimiser geometry is exact
+                em, ed = self.exact_model, self.exact_data
+                pin.updateGeometryPlacements(model, data, em, ed)
+                if any(collide(em, ed, k) for k in touching):
+                    return True
+            begin += len(block)
+            size *= 2
+        return False
 
     def exact_min_distance(self, q: np.ndarray) -> tuple[float, int]:
         """Smallest pair distance on the exact geometry [m] and that pair's index.

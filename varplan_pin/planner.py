@@ -33,7 +33,7 @@ from .metrics import (
 from .options import PlannerOptions
 from .problem import Problem
 from .result import Result
-from .sampling import EDGE_STEP, edge_free, fit_control_points, rrt_connect, shortcut
+from .sampling import edge_free, fit_control_points, rrt_connect, shortcut
 from .scene import Scene
 from .solvers import get_solver
 from .solvers.solution import SolverOutput
@@ -151,6 +151,7 @@ def plan(
     pairs = ranked_pairs(starts, goals)
     attempts: list[Attempt] = []
     solver_time = guess_time = verify_time = 0.0
+    solves: list[SolverOutput] = []  # every solve: warm-up, refinements, restarts
     for attempt_index in range(options.max_restarts + 1):
         if time.perf_counter() > deadline:
             break
@@ -178,8 +179,10 @@ def plan(
                 free_options.setdefault("max_outer", 8)
             free = solve(free_problem, guess.ravel(), attempt_deadline, **free_options)
             solver_time += free.wall_time
+            solves.append(free)
             guess = free_problem.control_points(free.x)
         attempt_problem = problem
+        warm: dict = {}
         for refinement in range(MAX_REFINEMENTS + 1):
             solver_options = dict(options.solver_options)
             if options.solver == "al" and (refinement or not seeded):
@@ -189,8 +192,11 @@ def plan(
                 # feasible (RRT-seeded) restarts come sooner.
                 budget = options.refinement_evaluations if refinement else 800
                 solver_options.setdefault("max_evaluations", budget)
+            for key, value in warm.items():
+                solver_options.setdefault(key, value)
             output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
             solver_time += output.wall_time
+            solves.append(output)
             t_verify = time.perf_counter()
             attempt = _verify(attempt_problem, world, output, options, deadline)
             verify_time += time.perf_counter() - t_verify
@@ -198,7 +204,10 @@ def plan(
             if attempt.ok or not colliding.size or time.perf_counter() > attempt_deadline:
                 break
             # Collisions between collision samples: add samples there, warm start.
-            attempt_problem = _refined(attempt_problem, colliding)
+            refined = _refined(attempt_problem, colliding)
+            if options.solver == "al":
+                warm = _warm_start(attempt_problem, refined, output)
+            attempt_problem = refined
             guess = attempt.control_points
         attempts.append(attempt)
         if attempt.ok:
@@ -207,10 +216,15 @@ def plan(
     if not attempts:
         return _failed(scene, options, robot, "time limit reached before any attempt", timing, t0)
     best = next((a for a in attempts if a.ok), attempts[-1])
-    return _result(scene, options, problem, world, best, attempts, timing, t0)
+    return _result(scene, options, problem, world, best, attempts, solves, timing, t0)
 
 
 MAX_REFINEMENTS = 3
+# [rad] Edge resolution of the seeds' validity checks. Twice the sampling
+# module's default: a seed only has to be on the right side of the obstacles
+# (the optimiser removes shallow contacts and the certified check has the last
+# word), and the coarser checks halve the seeding time in cages and shelves.
+SEED_EDGE_STEP = 0.04
 VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
 
@@ -247,6 +261,29 @@ def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
     )
 
 
+def _warm_start(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+    """Augmented Lagrangian options resuming ``output`` on ``refined`` (more samples).
+
+    The old samples keep their multipliers (they are the same constraints),
+    the new ones start at zero, and the penalty resumes where it ended: a
+    refined re-solve then only has to settle the new samples instead of
+    rebuilding every multiplier over the first outer iterations.
+    """
+    extra = output.extra
+    if "inequality_multipliers" not in extra:
+        return {}
+    columns = previous.num_inequality_columns
+    old = np.asarray(extra["inequality_multipliers"]).reshape(-1, columns)
+    mu = np.zeros((len(refined.sample_params), columns))
+    rows = np.searchsorted(refined.sample_params, previous.sample_params)
+    mu[rows] = old
+    return {
+        "equality_multipliers": extra["equality_multipliers"],
+        "inequality_multipliers": mu.ravel(),
+        "penalty_init": extra["final_penalty"],
+    }
+
+
 def _initial_guess(
     attempt_index: int,
     initial_control_points: np.ndarray | None,
@@ -275,12 +312,21 @@ def _initial_guess(
     if options.initial_guess == "auto" and attempt_index % 2 == 0:
         # Cluttered scenes: a line through obstacles is rarely pulled out by
         # the optimiser; start from a feasible path unless the line is free.
-        sample_first = not edge_free(world, q_start, q_goal, EDGE_STEP)
+        sample_first = not edge_free(world, q_start, q_goal, SEED_EDGE_STEP)
     if sample_first:
         budget = max(0.0, deadline - time.perf_counter())
-        path = rrt_connect(world, q_start, q_goal, robot.lower, robot.upper, rng, time_limit=budget)
+        path = rrt_connect(
+            world,
+            q_start,
+            q_goal,
+            robot.lower,
+            robot.upper,
+            rng,
+            edge_step=SEED_EDGE_STEP,
+            time_limit=budget,
+        )
         if path is not None:
-            path = shortcut(world, path, rng)
+            path = shortcut(world, path, rng, edge_step=SEED_EDGE_STEP)
             fitted = fit_control_points(path, m, options.order)
             return np.clip(fitted, robot.lower, robot.upper), True
     scale = 0.0 if attempt_index == 0 else 0.1 * attempt_index
@@ -364,7 +410,7 @@ def _failed(scene, options, robot, reason, timing, t0) -> Result:
     )
 
 
-def _result(scene, options, problem, world, best: Attempt, attempts, timing, t0) -> Result:
+def _result(scene, options, problem, world, best: Attempt, attempts, solves, timing, t0) -> Result:
     robot = problem.robot
     p = best.control_points
     path = BSplinePath(p, options.order)
@@ -390,8 +436,10 @@ def _result(scene, options, problem, world, best: Attempt, attempts, timing, t0)
         "attempts": len(attempts),
         "status": out.status,
         "message": out.message,
-        "iterations": int(sum(a.output.iterations for a in attempts)),
-        "function_evaluations": int(sum(a.output.function_evaluations for a in attempts)),
+        # Totals over every solve (obstacle-free warm-ups and refinements too).
+        "solves": len(solves),
+        "iterations": int(sum(o.iterations for o in solves)),
+        "function_evaluations": int(sum(o.function_evaluations for o in solves)),
         "primal_residual": out.primal_residual,
         "dual_residual": out.dual_residual,
         "checked_configurations": len(ver.s),

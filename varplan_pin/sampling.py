@@ -25,10 +25,8 @@ def edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: fl
     is usually rejected after a few checks instead of a walk from ``a``.
     """
     steps = int(np.ceil(np.max(np.abs(b - a)) / edge_step))
-    for t in _bisection_order(steps):
-        if world.in_collision(a + t * (b - a)):
-            return False
-    return True
+    t = _bisection_order(steps)
+    return not world.any_in_collision(a + t[:, None] * (b - a))
 
 
 def _bisection_order(steps: int) -> np.ndarray:

@@ -65,6 +65,8 @@ def solve(
     ineq_tol: float = 1e-6,
     dual_tol: float = 1e-3,
     objective_rtol: float = 1e-5,
+    equality_multipliers: np.ndarray | None = None,
+    inequality_multipliers: np.ndarray | None = None,
     verbose: bool = False,
 ) -> SolverOutput:
     """Minimise ``problem`` from ``x0`` by the augmented Lagrangian method.
@@ -92,6 +94,10 @@ def solve(
             Lagrangian is only piecewise smooth (witness features switch),
             and the dual residual can stall far above ``dual_tol`` at a
             point that no longer moves.
+        equality_multipliers: Initial ``lambda`` (warm start), default zeros.
+        inequality_multipliers: Initial ``mu >= 0`` (warm start), default zeros.
+            The final ones are in ``extra["equality_multipliers"]`` and
+            ``extra["inequality_multipliers"]``.
         verbose: Print one line per outer iteration.
     """
     if inner not in ("newton", "lbfgsb"):
@@ -99,8 +105,10 @@ def solve(
     t0 = time.perf_counter()
     lo, hi = problem.lower, problem.upper
     x = np.clip(np.asarray(x0, dtype=float).copy(), lo, hi)
-    lam = np.zeros(problem.num_equalities)
-    mu = np.zeros(problem.num_inequalities)
+    lam = _initial_multipliers(equality_multipliers, problem.num_equalities, "equality")
+    mu = np.maximum(
+        _initial_multipliers(inequality_multipliers, problem.num_inequalities, "inequality"), 0.0
+    )
     penalty = penalty_init
     bounds = list(zip(lo, hi, strict=True))
     evaluations = 0
@@ -249,8 +257,25 @@ def solve(
         primal_residual=primal,
         dual_residual=_projected_lagrangian_gradient(problem, x, lam, mu),
         wall_time=time.perf_counter() - t0,
-        extra={"history": history, "final_penalty": penalty, "inner_converged": inner_ok},
+        extra={
+            "history": history,
+            "final_penalty": penalty,
+            "inner_converged": inner_ok,
+            "equality_multipliers": lam,
+            "inequality_multipliers": mu,
+        },
     )
+
+
+def _initial_multipliers(values: np.ndarray | None, size: int, kind: str) -> np.ndarray:
+    if values is None:
+        return np.zeros(size)
+    out = np.asarray(values, dtype=float).ravel()
+    if out.shape != (size,) or not np.all(np.isfinite(out)):
+        raise ValueError(
+            f"{kind}_multipliers: expected {size} finite values, got shape {out.shape}"
+        )
+    return out.copy()
 
 
 def _projected_lagrangian_gradient(
