@@ -86,6 +86,40 @@ def test_plan_is_deterministic_under_a_seed():
     np.testing.assert_array_equal(a.control_points, b.control_points)
 
 
+def test_blas_runs_single_threaded_while_planning_and_is_restored(monkeypatch):
+    """Small dense solves under a process pool: one BLAS thread inside plan(), the
+    caller's setting outside it."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    from varplan_pin import planner
+
+    def blas_threads() -> set[int]:
+        return {
+            pool["num_threads"]
+            for pool in threadpoolctl.threadpool_info()
+            if pool["user_api"] == "blas"
+        }
+
+    seen: list[set[int]] = []
+    real = planner.get_solver
+
+    def spying_get_solver(name):
+        solve = real(name)
+
+        def spy(*args, **kwargs):
+            seen.append(blas_threads())
+            return solve(*args, **kwargs)
+
+        return spy
+
+    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+    scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        before = blas_threads()
+        assert plan(scene, seed=0).found
+        assert blas_threads() == before
+    assert seen and all(threads == {1} for threads in seen)
+
+
 def test_unreachable_goal_is_a_result_not_a_crash():
     scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
     result = plan(scene, goal=Position(np.array([100.0, 0.0, 0.0])))

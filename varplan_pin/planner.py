@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from .bspline import BSplinePath
 from .collision import CollisionWorld
@@ -121,6 +122,29 @@ def plan(
         A :class:`Result`; ``found`` is False (with the reason) when no
         verified path was found within ``time_limit`` and ``max_restarts``.
     """
+    with _one_blas_thread():
+        return _plan(scene, options, start, goal, initial_control_points, overrides)
+
+
+_BLAS_CONTROLLER: ThreadpoolController | None = None
+
+
+def _one_blas_thread():
+    """A context limiting BLAS to one thread while planning.
+
+    The planner's matrices are small (up to a few hundred rows), where
+    OpenBLAS's threads only add synchronisation, and several planners in a
+    process pool oversubscribe the cores: measured on the shelves scene, a
+    dense solve of 108 unknowns took ten times longer with two threads while
+    another process was busy.
+    """
+    global _BLAS_CONTROLLER
+    if _BLAS_CONTROLLER is None:
+        _BLAS_CONTROLLER = ThreadpoolController()
+    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
+
+
+def _plan(scene, options, start, goal, initial_control_points, overrides) -> Result:
     t0 = time.perf_counter()
     options = _options(scene, options, overrides)
     solve = get_solver(options.solver)
@@ -202,6 +226,11 @@ def plan(
             verify_time += time.perf_counter() - t_verify
             colliding = attempt.verification.colliding_s
             if attempt.ok or not colliding.size or time.perf_counter() > attempt_deadline:
+                break
+            if not seeded and not output.converged:
+                # A straight-line guess that did not converge is stuck on the
+                # wrong side of an obstacle, not clipping one between samples:
+                # the next (RRT-seeded) attempt does better than refining it.
                 break
             # Collisions between collision samples: add samples there, warm start.
             refined = _refined(attempt_problem, colliding)

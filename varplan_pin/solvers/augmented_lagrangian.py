@@ -35,6 +35,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.linalg import cho_solve
 from scipy.optimize import minimize
 
 from ..problem import Problem
@@ -320,7 +321,8 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
             except np.linalg.LinAlgError:
                 damping *= 10.0
                 continue
-            step[free] = -np.linalg.solve(factor.T, np.linalg.solve(factor, grad[free]))
+            # Two triangular solves (O(n^2)), not two general ones (LU, O(n^3)).
+            step[free] = -cho_solve((factor, True), grad[free], check_finite=False)
             # Trust region: the distance model is only local (witness features
             # switch, obstacles lie beyond), so no joint moves more than this.
             longest = float(np.max(np.abs(step)))
