@@ -115,15 +115,24 @@ def test_far_obstacle_changes_nothing(planar3):
     )
 
 
-def test_obstacle_constraints_hold_at_the_samples():
-    """A ball on the straight sweep of a 2-link arm: the solution clears it at every sample."""
+BALL_Q0, BALL_Q1 = np.array([-0.6, 0.0]), np.array([0.6, 0.0])
+
+
+def ball_on_the_sweep():
+    """A 2-link arm between fixed ends whose straight sweep crosses a ball."""
     robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
     world = CollisionWorld(robot, [sphere("ball", 0.1, [1.6, 0.0, 0.0])])
     opts = PlannerOptions(
         num_control_points=8, collision_samples=32, clearance=0.02, activation_distance=0.3
     )
-    q0, q1 = np.array([-0.6, 0.0]), np.array([0.6, 0.0])
-    problem = Problem(robot, world, Configuration(q0), Configuration(q1), opts)
+    problem = Problem(robot, world, Configuration(BALL_Q0), Configuration(BALL_Q1), opts)
+    return world, opts, problem
+
+
+def test_obstacle_constraints_hold_at_the_samples():
+    """A ball on the straight sweep of a 2-link arm: the solution clears it at every sample."""
+    world, opts, problem = ball_on_the_sweep()
+    q0, q1 = BALL_Q0, BALL_Q1
     x0 = np.linspace(q0, q1, 8).ravel()  # straight through the ball
     assert problem.inequalities(x0, gradient=False)[0].max() > 0
     out = solve(problem, x0)
@@ -141,14 +150,8 @@ def test_obstacle_constraints_hold_at_the_samples():
 def test_warm_started_multipliers_resume_a_converged_solve():
     """Restarting from a solution with its multipliers and penalty converges at once,
     to the same point; wrong multiplier shapes are refused."""
-    robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
-    world = CollisionWorld(robot, [sphere("ball", 0.1, [1.6, 0.0, 0.0])])
-    opts = PlannerOptions(
-        num_control_points=8, collision_samples=32, clearance=0.02, activation_distance=0.3
-    )
-    q0, q1 = np.array([-0.6, 0.0]), np.array([0.6, 0.0])
-    problem = Problem(robot, world, Configuration(q0), Configuration(q1), opts)
-    cold = solve(problem, np.linspace(q0, q1, 8).ravel())
+    _, _, problem = ball_on_the_sweep()
+    cold = solve(problem, np.linspace(BALL_Q0, BALL_Q1, 8).ravel())
     assert_converged(cold, problem)
     assert np.max(cold.extra["inequality_multipliers"]) > 0  # the ball is active
     warm = solve(
