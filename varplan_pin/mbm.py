@@ -56,7 +56,10 @@ MBM_OPTIONS = PlannerOptions(
 # units: 1e-5 is 10 um of end error, 1e-4 is 0.1 mm into the 1 cm margin).
 # The ends are polished by Newton steps afterwards; tighter tolerances (the
 # defaults are 1e-7 and 1e-6) only grind at the noise floor of the distances.
-AL_OPTIONS = {"eq_tol": 1e-5, "ineq_tol": 1e-4, "penalty_init": 10000}
+# Initial penalty 3e3: against 1e4, median evaluations 87 -> 61 (pose) and
+# 75 -> 68 (config) on problems 2-11 of every family, and 72 -> 59 on
+# problems 40-47 (pose), with slightly shorter paths; 1e3 has a longer tail.
+AL_OPTIONS = {"eq_tol": 1e-5, "ineq_tol": 1e-4, "penalty_init": 3000}
 
 
 @dataclass(frozen=True)
