@@ -559,11 +559,17 @@ class CollisionWorld:
         not touch contain meshes that do not; only pairs whose hulls touch
         are checked on the meshes.
         """
-        model, data = self.model, self.data
-        pin.forwardKinematics(model, data, np.asarray(q, dtype=float))
+        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         near = np.flatnonzero(self._sphere_bounds_current() <= 0.0)
-        if not near.size:
-            return False
+        return bool(near.size) and self._near_pairs_collide(near)
+
+    def _near_pairs_collide(self, near: np.ndarray) -> bool:
+        """Whether any of the pairs ``near`` collides at the kinematics in ``self.data``.
+
+        Hulls first: hulls that do not touch contain meshes that do not; only
+        pairs whose hulls touch are checked on the meshes.
+        """
+        model, data = self.model, self.data
         gm, gd = self.opt_model, self.opt_data
         pin.updateGeometryPlacements(model, data, gm, gd)
         collide = pin.computeCollision
@@ -574,7 +580,7 @@ class CollisionWorld:
             return True  # primitives only: the optimiser geometry is exact
         em, ed = self.exact_model, self.exact_data
         pin.updateGeometryPlacements(model, data, em, ed)
-        return any(pin.computeCollision(em, ed, k) for k in touching)
+        return any(collide(em, ed, k) for k in touching)
 
     def any_in_collision(self, qs: np.ndarray, chunk: int = 1) -> bool:
         """True if any configuration of ``qs`` (S, N) collides, in the order given.
@@ -585,26 +591,15 @@ class CollisionWorld:
         that a batch whose first configurations collide stops early.
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        model, data = self.model, self.data
-        gm, gd = self.opt_model, self.opt_data
-        collide = pin.computeCollision
         begin, size = 0, max(1, int(chunk))
         while begin < len(qs):
             block = qs[begin : begin + size]
-            near = self._sphere_lower_bounds(block) <= 0.0
-            for q, row in zip(block, near, strict=True):
-                if not row.any():
+            for q, bounds in zip(block, self._sphere_lower_bounds(block), strict=True):
+                near = np.flatnonzero(bounds <= 0.0)
+                if not near.size:
                     continue
-                pin.forwardKinematics(model, data, q)
-                pin.updateGeometryPlacements(model, data, gm, gd)
-                touching = [k for k in np.flatnonzero(row).tolist() if collide(gm, gd, k)]
-                if not touching:
-                    continue
-                if not self.pair_has_mesh[touching].all():
-                    return True  # primitives only: the optimiser geometry is exact
-                em, ed = self.exact_model, self.exact_data
-                pin.updateGeometryPlacements(model, data, em, ed)
-                if any(collide(em, ed, k) for k in touching):
+                pin.forwardKinematics(self.model, self.data, q)
+                if self._near_pairs_collide(near):
                     return True
             begin += len(block)
             size *= 2

@@ -294,13 +294,13 @@ def _warm_start(previous: Problem, refined: Problem, output: SolverOutput) -> di
     """Augmented Lagrangian options resuming ``output`` on ``refined`` (more samples).
 
     The old samples keep their multipliers (they are the same constraints),
-    the new ones start at zero, and the penalty resumes where it ended: a
-    refined re-solve then only has to settle the new samples instead of
-    rebuilding every multiplier over the first outer iterations.
+    the new ones start at zero: a refined re-solve then only has to settle
+    the new samples instead of rebuilding every multiplier over the first
+    outer iterations. The penalty resumes where it ended unless the options
+    set ``penalty_init`` (the caller applies these as defaults; the
+    MotionBenchMaker options do set it).
     """
     extra = output.extra
-    if "inequality_multipliers" not in extra:
-        return {}
     columns = previous.num_inequality_columns
     old = np.asarray(extra["inequality_multipliers"]).reshape(-1, columns)
     mu = np.zeros((len(refined.sample_params), columns))

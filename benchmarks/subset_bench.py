@@ -1,0 +1,74 @@
+"""Development benchmark: a few MotionBenchMaker problems per family, with evaluation counts.
+
+Usage::
+
+    python benchmarks/subset_bench.py MODE COUNT [OPTIONS_JSON] [--start K] [--workers N]
+
+plans problems ``K .. K+COUNT-1`` of every family (``MODE`` is ``pose`` or
+``config``) with the benchmark's options plus ``OPTIONS_JSON`` (planner
+option overrides, e.g. ``'{"time_limit": 60}'``), and prints success, time
+median / mean / p95, the median and total of the solver evaluations over
+every solve, the median L2 length and the median timing split. Evaluation
+counts are deterministic (with a time limit that is not reached), so they
+compare two versions of the code better than the wall-clock times of this
+noisy machine. The README's speed notes quote it for problems 2-11
+(``--start 2``, COUNT 10) and 40-47.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import time
+
+import numpy as np
+
+
+def run(spec: str, mode: str, overrides: dict) -> dict:
+    from varplan_pin.mbm import parse_spec, problem_scene
+    from varplan_pin.planner import plan
+
+    scene = problem_scene(parse_spec(spec), goal=mode)
+    t0 = time.perf_counter()
+    result = plan(scene, **overrides)
+    return {
+        "spec": spec,
+        "found": bool(result.found),
+        "time": time.perf_counter() - t0,
+        "evaluations": int(result.solver_stats.get("function_evaluations", 0)),
+        "l2": float(result.metrics.get("l2_length", np.nan)),
+        "timing": result.timing,
+    }
+
+
+def main() -> None:
+    from varplan_pin.mbm import families
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("mode", choices=["pose", "config"])
+    parser.add_argument("count", type=int)
+    parser.add_argument("options", nargs="?", default="{}")
+    parser.add_argument("--start", type=int, default=2)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    overrides = json.loads(args.options)
+    specs = [f"{f}:{i}" for f in families() for i in range(args.start, args.start + args.count)]
+    with cf.ProcessPoolExecutor(args.workers) as pool:
+        rows = list(pool.map(run, specs, [args.mode] * len(specs), [overrides] * len(specs)))
+    times = np.array([r["time"] for r in rows])
+    evals = np.array([r["evaluations"] for r in rows])
+    print(
+        f"found {sum(r['found'] for r in rows)}/{len(rows)}  "
+        f"time median {np.median(times):.3f} mean {times.mean():.3f} "
+        f"p95 {np.percentile(times, 95):.3f} s  "
+        f"evaluations median {np.median(evals):.1f} total {evals.sum()}  "
+        f"L2 median {np.nanmedian([r['l2'] for r in rows]):.3f} rad"
+    )
+    keys = rows[0]["timing"].keys()
+    split = {k: round(float(np.median([r["timing"].get(k, 0.0) for r in rows])), 4) for k in keys}
+    print("timing medians [s]:", split)
+
+
+if __name__ == "__main__":
+    main()
