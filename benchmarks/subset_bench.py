@@ -51,11 +51,15 @@ def main() -> None:
     parser.add_argument("options", nargs="?", default="{}")
     parser.add_argument("--start", type=int, default=2)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", help="also write one JSON line per problem here")
     args = parser.parse_args()
     overrides = json.loads(args.options)
     specs = [f"{f}:{i}" for f in families() for i in range(args.start, args.start + args.count)]
     with cf.ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, specs, [args.mode] * len(specs), [overrides] * len(specs)))
+    if args.out:
+        with open(args.out, "w") as stream:
+            stream.writelines(json.dumps(r) + "\n" for r in rows)
     times = np.array([r["time"] for r in rows])
     evals = np.array([r["evaluations"] for r in rows])
     print(

@@ -277,3 +277,42 @@ def test_iteration_limit_is_reported(planar8):
 
 def test_registered_as_al():
     assert get_solver("al") is solve
+
+
+def test_a_fixed_end_closer_than_the_clearance_does_not_block_the_solve():
+    """A given start configuration 5 mm from a ball, with a 2 cm clearance: the
+    constraints at s = 0 are constants the solver cannot change, so they are
+    dropped, and the path still moves away from the ball."""
+    robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
+    q0, q1 = np.array([0.0, 0.0]), np.array([1.2, -0.4])
+    tip = robot.tool_position(q0)
+    # The ball beyond the stretched arm's tip, 5 mm from its geometry.
+    probe = CollisionWorld(robot, [sphere("ball", 0.1, tip + [1.0, 0.0, 0.0])])
+    d_far, _ = probe.distances(q0[None], gradient=False)
+    centre = tip + np.array([1.0 - (float(d_far.min()) - 0.005), 0.0, 0.0])
+    world = CollisionWorld(robot, [sphere("ball", 0.1, centre)])
+    d0, _ = world.distances(q0[None], gradient=False)
+    assert d0.min() == pytest.approx(0.005, abs=1e-4)
+    opts = PlannerOptions(num_control_points=8, clearance=0.02, activation_distance=0.3)
+    problem = Problem(robot, world, Configuration(q0), Configuration(q1), opts)
+    g, _ = problem.inequalities(np.linspace(q0, q1, 8).ravel(), gradient=False)
+    assert np.all(g.reshape(len(problem.sample_params), -1)[0] < 0)
+    out = solve(problem, np.linspace(q0, q1, 8).ravel())
+    assert_converged(out, problem)
+
+
+def test_an_infeasible_end_stops_early_as_infeasible():
+    """A free goal whose only tool position is inside a ball: no penalty makes it
+    feasible, and the solver says so instead of idling to max_outer."""
+    robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
+    q0, q_goal = np.array([0.0, 0.0]), np.array([1.0, -0.5])
+    target = robot.tool_position(q_goal)
+    world = CollisionWorld(robot, [sphere("ball", 0.3, target)])
+    opts = PlannerOptions(num_control_points=6, clearance=0.01, activation_distance=0.5)
+    problem = Problem(robot, world, Configuration(q0), Position(target), opts)
+    out = solve(problem, np.linspace(q0, q_goal, 6).ravel(), max_outer=25)
+    assert not out.converged
+    # "infeasible" (the largest penalty makes no progress) or "stalled" (no
+    # inner step at all), whichever comes first: either way well before max_outer.
+    assert out.status in ("infeasible", "stalled"), out.message
+    assert out.iterations < 25

@@ -144,7 +144,9 @@ def test_one_problem_evaluation_per_point(planar, x_near):
         functions[kind](x_near)
         casadi_jacobian(functions[kind], x_near)
     assert evaluator.evaluations == 1
-    assert problem.counters["inequalities"] - before["inequalities"] == 1
+    # At most one distance computation (none when the problem's own memo of
+    # its last points already holds x_near).
+    assert problem.counters["inequalities"] - before["inequalities"] <= 1
     assert evaluator.calls["g"] >= 1 and evaluator.calls["jac_g"] >= 1
 
 

@@ -395,3 +395,30 @@ def test_penalty_follows_the_paper_in_free_space():
     m = np.array([0.5, 5.0, 50.0])
     value, _ = penalty(m, 100.0, 5.0)
     np.testing.assert_allclose(value, -100.0 * (1.0 - np.exp(-m / 5.0)))
+
+
+def test_repeated_queries_are_answered_from_the_memo(problem, x_bent):
+    g, jac = problem.inequalities(x_bent)
+    before = dict(problem.counters)
+    again, jac_again = problem.inequalities(x_bent)
+    values_only, none = problem.inequalities(x_bent, gradient=False)
+    h, jh = problem.equalities(x_bent)
+    h2, jh2 = problem.equalities(x_bent, dense=True)
+    assert problem.counters["inequalities"] == before["inequalities"]
+    np.testing.assert_array_equal(again, g)
+    np.testing.assert_array_equal(values_only, g)
+    assert none is None and jac_again is jac
+    np.testing.assert_array_equal(jh.toarray(), jh2)
+    # A values-only memo does not answer a query that needs the gradient.
+    x_other = x_bent + 1e-3
+    problem.inequalities(x_other, gradient=False)
+    count = problem.counters["inequalities"]
+    _, jac_other = problem.inequalities(x_other)
+    assert jac_other is not None and problem.counters["inequalities"] == count + 1
+    # The memo is keyed on the values of x, not on the array object.
+    x_mutated = x_other.copy()
+    problem.inequalities(x_mutated)
+    assert problem.counters["inequalities"] == count + 1
+    x_mutated[0] += 0.01
+    problem.inequalities(x_mutated)
+    assert problem.counters["inequalities"] == count + 2

@@ -206,6 +206,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             solves.append(free)
             guess = free_problem.control_points(free.x)
         attempt_problem = problem
+        seed_guess = guess
         warm: dict = {}
         for refinement in range(MAX_REFINEMENTS + 1):
             solver_options = dict(options.solver_options)
@@ -232,6 +233,14 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
                 # wrong side of an obstacle, not clipping one between samples:
                 # the next (RRT-seeded) attempt does better than refining it.
                 break
+            if not output.converged and _free_end_blocked(attempt_problem, output):
+                # A free end slid along its end manifold into an obstacle and
+                # the end condition holds it there. The seed's ends are
+                # collision-free IK solutions: solve again from the seed with
+                # the free ends fixed there (always feasible from a feasible seed).
+                attempt_problem = _with_fixed_ends(attempt_problem, seed_guess)
+                guess, warm = seed_guess, {}
+                continue
             # Collisions between collision samples: add samples there, warm start.
             refined = _refined(attempt_problem, colliding)
             if options.solver == "al":
@@ -287,6 +296,36 @@ def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
         problem.options,
         measure=problem.measure,
         sample_params=np.concatenate([params, *extra]),
+    )
+
+
+def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
+    """Whether ``output`` violates an obstacle constraint at a free end (s = 0 or 1)."""
+    if not problem.with_obstacles or problem.options.measure != "signed_distance":
+        return False
+    g, _ = problem.inequalities(output.x, gradient=False)
+    g = g.reshape(len(problem.sample_params), -1)
+    tolerance = problem.options.solver_options.get("ineq_tol", 1e-6)
+    blocked = False
+    for end, row in ((problem.start, 0), (problem.goal, -1)):
+        if not isinstance(end, Configuration) and float(np.max(g[row])) > tolerance:
+            blocked = True
+    return blocked
+
+
+def _with_fixed_ends(problem: Problem, control_points: np.ndarray) -> Problem:
+    """``problem`` with its free end conditions replaced by ``control_points``' ends."""
+    p = np.asarray(control_points, dtype=float)
+    start = problem.start if isinstance(problem.start, Configuration) else Configuration(p[0])
+    goal = problem.goal if isinstance(problem.goal, Configuration) else Configuration(p[-1])
+    return Problem(
+        problem.robot,
+        problem.world,
+        start,
+        goal,
+        problem.options,
+        measure=problem.measure,
+        sample_params=problem.sample_params,
     )
 
 

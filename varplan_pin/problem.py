@@ -36,10 +36,11 @@ import scipy.sparse as sp
 
 from .bspline import basis_matrix, gauss_legendre_nodes
 from .collision import CollisionWorld
-from .ends import EndCondition
+from .ends import Configuration, EndCondition
 from .options import PlannerOptions
 from .robot import Robot
 
+MEMO_SIZE = 2  # points remembered per kind of evaluation
 SLOPE_EPS = 2e-2  # [rad] smoothing of |r| in the slope deviation (quasi-Newton friendly)
 
 
@@ -144,6 +145,13 @@ class Problem:
         ramp = np.minimum(self.sample_params, 1.0 - self.sample_params)
         ramp = np.clip(ramp / taper, 0.0, 1.0) if taper > 0 else np.ones_like(ramp)
         self.sample_clearance = options.clearance * (0.2 + 0.8 * ramp)
+        # At a fixed end configuration the constraints are constants the
+        # optimiser cannot change (a given start state or goal may lie closer
+        # to an obstacle than the clearance): they are dropped (never active).
+        if isinstance(start, Configuration):
+            self.sample_clearance[self.sample_params == 0.0] = -np.inf
+        if isinstance(goal, Configuration):
+            self.sample_clearance[self.sample_params == 1.0] = -np.inf
         self.lower = np.tile(robot.lower, m)
         self.upper = np.tile(robot.upper, m)
         self.num_equalities = start.size + goal.size
@@ -157,7 +165,15 @@ class Problem:
             len(self.sample_params) if with_obstacles else 0
         )
         self.length_scale = robot.reach
+        # Evaluations actually computed (repeated queries at the last point are
+        # answered from a one-entry memo and not counted).
         self.counters = {"objective": 0, "equalities": 0, "inequalities": 0}
+        self._memo: dict[str, list] = {}
+        self._action_hessian = np.kron(self.hessian_action, np.diag(self.joint_weights))
+        slope_rows = self.quad_basis_d1.copy()
+        slope_rows[:, -1] -= 1.0
+        slope_rows[:, 0] += 1.0
+        self._slope_rows = slope_rows
 
     # ----------------------------------------------------------------- helpers
     def control_points(self, x: np.ndarray) -> np.ndarray:
@@ -167,9 +183,32 @@ class Problem:
         """Configurations at the collision samples, shape (S, N)."""
         return self.sample_basis @ self.control_points(x)
 
+    def _recall(self, kind: str, x: np.ndarray, need: int):
+        """The memo of ``kind`` at ``x`` if it holds at least ``need`` outputs.
+
+        Solvers query the same point several times (the end of one inner
+        solve is the start of the next, the multiplier update and the
+        stopping test read it too, often after a rejected trial point), and
+        the obstacle distances dominate the cost. Two points are kept. The
+        returned arrays are shared: callers must not modify them.
+        """
+        for point, have, value in self._memo.get(kind, ()):
+            if have >= need and np.array_equal(point, x):
+                return value
+        return None
+
+    def _remember(self, kind: str, x: np.ndarray, have: int, value: tuple) -> tuple:
+        entries = self._memo.setdefault(kind, [])
+        entries.insert(0, (np.array(x, dtype=float, copy=True), have, value))
+        del entries[MEMO_SIZE:]
+        return value
+
     # --------------------------------------------------------------- objective
     def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """``f(x)`` and its gradient."""
+        cached = self._recall("objective", x, 1)
+        if cached is not None:
+            return cached
         self.counters["objective"] += 1
         p = self.control_points(x)
         w = self.joint_weights
@@ -189,7 +228,7 @@ class Problem:
             g_phi[0] += total
             action += lam * phi
             grad = grad + lam * g_phi
-        return action, grad.ravel()
+        return self._remember("objective", x, 1, (action, grad.ravel()))
 
     def objective_hessian(self, x: np.ndarray) -> np.ndarray:
         """Gauss-Newton approximation of the Hessian of ``f`` (exact for ``A``).
@@ -198,18 +237,17 @@ class Problem:
         reweighted least-squares majoriser ``r^2 / (2 sqrt(r^2 + eps^2))``.
         """
         p = self.control_points(x)
-        m, n = p.shape
-        hess = np.kron(self.hessian_action, np.diag(self.joint_weights))
+        n = p.shape[1]
+        hess = self._action_hessian.copy()
         lam = self.options.slope_weight
         if lam > 0:
-            c = self.quad_basis_d1.copy()
-            c[:, -1] -= 1.0
-            c[:, 0] += 1.0
+            c = self._slope_rows
             r = c @ p
             weights = self.quad_weights[:, None] / np.sqrt(r * r + SLOPE_EPS**2)
+            # One (M, M) block c^T diag(w_j) c per joint j, all at once.
+            blocks = np.einsum("qa,qj,qb->jab", c, weights, c)
             for j in range(n):
-                block = c.T @ (weights[:, j : j + 1] * c)
-                hess[j::n, j::n] += lam * block
+                hess[j::n, j::n] += lam * blocks[j]
         return hess
 
     def action(self, x: np.ndarray) -> float:
@@ -217,25 +255,31 @@ class Problem:
         return 0.5 * float(np.sum(p * (self.hessian_action @ p) * self.joint_weights))
 
     # --------------------------------------------------------------- equalities
-    def equalities(self, x: np.ndarray) -> tuple[np.ndarray, sp.csr_matrix]:
-        """Scaled ``h(x)`` and its sparse Jacobian (rows: start then goal).
+    def equalities(
+        self, x: np.ndarray, dense: bool = False
+    ) -> tuple[np.ndarray, sp.csr_matrix | np.ndarray]:
+        """Scaled ``h(x)`` and its Jacobian (rows: start then goal).
 
         Position rows are divided by ``length_scale``; configuration rows [rad]
-        and the rotation rows of a pose are not.
+        and the rotation rows of a pose are not. The Jacobian is sparse (CSR)
+        unless ``dense`` (an ndarray, for dense solvers: a dozen rows).
         """
-        self.counters["equalities"] += 1
-        p = self.control_points(x)
-        n, nx = self.num_joints, self.num_variables
-        h0, j0 = self.start.residual_and_jacobian(self.robot, p[0])
-        h1, j1 = self.goal.residual_and_jacobian(self.robot, p[-1])
-        s0 = self.start.residual_scale(self.length_scale)
-        s1 = self.goal.residual_scale(self.length_scale)
-        h0, j0, h1, j1 = h0 * s0, j0 * s0[:, None], h1 * s1, j1 * s1[:, None]
-        # Dense then CSR: assembling a LIL matrix cost more than the kinematics.
-        jac = np.zeros((self.num_equalities, nx))
-        jac[: h0.size, :n] = j0
-        jac[h0.size :, nx - n :] = j1
-        return np.concatenate([h0, h1]), sp.csr_matrix(jac)
+        cached = self._recall("equalities", x, 1)
+        if cached is None:
+            self.counters["equalities"] += 1
+            p = self.control_points(x)
+            n, nx = self.num_joints, self.num_variables
+            h0, j0 = self.start.residual_and_jacobian(self.robot, p[0])
+            h1, j1 = self.goal.residual_and_jacobian(self.robot, p[-1])
+            s0 = self.start.residual_scale(self.length_scale)
+            s1 = self.goal.residual_scale(self.length_scale)
+            h0, j0, h1, j1 = h0 * s0, j0 * s0[:, None], h1 * s1, j1 * s1[:, None]
+            jac = np.zeros((self.num_equalities, nx))
+            jac[: h0.size, :n] = j0
+            jac[h0.size :, nx - n :] = j1
+            cached = self._remember("equalities", x, 1, (np.concatenate([h0, h1]), jac))
+        h, jac = cached
+        return h, (jac if dense else sp.csr_matrix(jac))
 
     def equality_curvature(self, x: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """``sum_m w_m Hess h_m(x)`` (nx x nx), by central differences of the
@@ -252,6 +296,8 @@ class Problem:
         )
         step = 1e-6
         for end, q, w, offset in blocks:
+            if isinstance(end, Configuration):
+                continue  # a linear residual has no curvature
             scale = end.residual_scale(self.length_scale)
             hess = np.zeros((n, n))
             for i in range(n):
@@ -268,6 +314,9 @@ class Problem:
         self, x: np.ndarray, gradient: bool = True
     ) -> tuple[np.ndarray, ConstraintJacobian | None]:
         """Obstacle constraints ``g(x)`` (<= 0 when clear) and their Jacobian."""
+        cached = self._recall("inequalities", x, 2 if gradient else 1)
+        if cached is not None:
+            return cached if gradient else (cached[0], None)
         self.counters["inequalities"] += 1
         if not self.with_obstacles:
             return np.zeros(0), ConstraintJacobian(
@@ -288,5 +337,6 @@ class Problem:
         scale = o.penalty_c2 / (o.penalty_c1 * length)
         g, dg = g * scale, dg * scale
         if not gradient:
-            return g.ravel(), None
-        return g.ravel(), ConstraintJacobian(self.sample_basis, dg[:, :, None] * point_grads)
+            return self._remember("inequalities", x, 1, (g.ravel(), None))
+        jacobian = ConstraintJacobian(self.sample_basis, dg[:, :, None] * point_grads)
+        return self._remember("inequalities", x, 2, (g.ravel(), jacobian))

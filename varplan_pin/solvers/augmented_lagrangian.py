@@ -27,7 +27,8 @@ may be infeasible; the initial guess need not be feasible.
 
 Stops when ``|h|_inf <= eq_tol``, ``max(g) <= ineq_tol`` and the projected
 gradient of the Lagrangian is below ``dual_tol``; or at ``max_outer``
-iterations, or at the deadline.
+iterations, or at the deadline, or (status ``"infeasible"``) when even the
+largest penalty makes no progress on the infeasibility.
 """
 
 from __future__ import annotations
@@ -130,7 +131,7 @@ def solve(
         _check_budget()
         evaluations += 1
         f, grad = problem.objective(xv)
-        h, jh = problem.equalities(xv)
+        h, jh = problem.equalities(xv, dense=True)
         g, jg = problem.inequalities(xv)
         shifted = np.maximum(0.0, mu + penalty * g)
         value = (
@@ -141,8 +142,7 @@ def solve(
             grad = grad + jg.rmatvec(shifted)
         if not want_hessian:
             return float(value), grad
-        jh_dense = jh.toarray()
-        hess = problem.objective_hessian(xv) + penalty * (jh_dense.T @ jh_dense)
+        hess = problem.objective_hessian(xv) + penalty * (jh.T @ jh)
         # Curvature of the end conditions (forward kinematics) weighted by the
         # current multiplier estimate: without it Gauss-Newton stalls on the
         # free-end constraints once the multipliers grow.
@@ -166,7 +166,7 @@ def solve(
         )
 
     inner_ok = False
-    stalled = 0
+    stalled = at_max = 0
     for iteration in range(1, max_outer + 1):
         # Loose early, tight once the multipliers settle.
         gtol = max(inner_gtol, 1e-3 * 0.1 ** (iteration - 1))
@@ -238,12 +238,24 @@ def solve(
             break
         # Raise the penalty only after an inner solve that converged: an
         # unfinished one says nothing about the penalty being too small.
-        if (
-            inner_ok
-            and max(eq_violation / eq_tol, ineq_violation / ineq_tol) > 1.0
+        slow = (
+            max(eq_violation / eq_tol, ineq_violation / ineq_tol) > 1.0
             and infeasibility > feasibility_ratio * previous_infeasibility
-        ):
+        )
+        if inner_ok and slow:
+            if penalty >= penalty_max:
+                # The largest penalty no longer buys feasibility: a local
+                # minimiser of the infeasibility (e.g. a free end pushed
+                # into an obstacle by its own end condition). Measured on
+                # MotionBenchMaker, such runs idled to max_outer with one
+                # inner step per outer iteration.
+                at_max += 1
+                if at_max >= 2:
+                    status, message = "infeasible", "stuck at an infeasible point"
+                    break
             penalty = min(penalty * penalty_growth, penalty_max)
+        else:
+            at_max = 0
         previous_infeasibility = infeasibility
     h, _ = problem.equalities(x)
     g, _ = problem.inequalities(x, gradient=False)
@@ -284,7 +296,7 @@ def _projected_lagrangian_gradient(
 ) -> float:
     """Infinity norm of the Lagrangian gradient projected on the bounds."""
     _, grad = problem.objective(x)
-    _, jh = problem.equalities(x)
+    _, jh = problem.equalities(x, dense=True)
     g, jg = problem.inequalities(x)
     grad = grad + jh.T @ lam
     if g.size:

@@ -220,8 +220,8 @@ class _Evaluator:
         self.evaluations += 1
         problem = self.problem
         f, grad = problem.objective(x)
-        h, jh = problem.equalities(x)
-        h_values = np.asarray(jh.toarray())[self.h_rows, self.h_cols][self.h_perm]
+        h, jh = problem.equalities(x, dense=True)
+        h_values = jh[self.h_rows, self.h_cols][self.h_perm]
         g_raw, jg = problem.inequalities(x, gradient=True)
         if self.num_g == 0:
             return _Point(float(f), grad, h, h_values, g_raw, g_raw, np.zeros(0))
