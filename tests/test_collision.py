@@ -356,3 +356,22 @@ def test_panda_self_collision_pairs_skip_adjacent_and_srdf_pairs(panda_world, pa
     for obstacle in ("ball", "crate", "pole"):
         count = sum(1 for p in panda_world.pair_info if p.name_b == obstacle)
         assert count == len(geoms)
+
+
+def test_worlds_of_one_robot_share_its_hulls_and_pickles_drop_them(panda):
+    import pickle
+
+    first = CollisionWorld(panda, panda_obstacles())
+    assert panda.hull_cache  # built by the first world
+    cached = dict(panda.hull_cache)
+    second = CollisionWorld(panda, panda_obstacles())
+    assert all(panda.hull_cache[name] is hull for name, hull in cached.items())
+    copy = pickle.loads(pickle.dumps(panda))
+    assert copy.hull_cache == {}
+    third = CollisionWorld(copy, panda_obstacles())
+    qs = np.random.default_rng(5).uniform(panda.lower, panda.upper, (12, panda.num_joints))
+    d1, _ = first.distances(qs, gradient=False)
+    d2, _ = second.distances(qs, gradient=False)
+    d3, _ = third.distances(qs, gradient=False)
+    np.testing.assert_allclose(d2, d1, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(d3, d1, rtol=0, atol=1e-9)

@@ -153,16 +153,3 @@ def test_cli_bench_runs_on_a_local_dask_cluster(tmp_path):
     lines = [json.loads(line) for line in out.read_text().splitlines()]
     assert [(r["family"], r["index"]) for r in lines] == [("box", 1), ("box", 2)]
     assert all(r["method"] == "al" and r["time_s"] > 0 for r in lines)
-
-
-def test_a_free_goal_pushed_into_an_obstacle_is_solved_again_with_fixed_ends():
-    """bookshelf_small 2, pose goal: the optimiser slides the free goal configuration
-    along its end manifold until panda_link6 touches a can, and the end condition
-    holds it there (measured: 13 solves over 12 s before the fixed-end retry). The
-    retry solves from the RRT seed with the goal fixed at its collision-free IK
-    solution: found after two solves."""
-    scene = mbm.problem_scene(mbm.get_problem("bookshelf_small", 2), "pose")
-    result = plan(scene, seed=0)
-    assert result.found, result.reason
-    assert result.solver_stats["solves"] <= 3
-    assert np.linalg.norm(scene.goal.residual(scene.robot, result.control_points[-1])) < 1e-3

@@ -147,3 +147,89 @@ def test_time_limit_holds_for_both_backends(solver):
     # Solver time is capped; IK and the final verification come on top.
     assert result.timing.get("solver_s", 0.0) < 2.0 + 1.0
     assert result.timing["total_s"] < 2.0 + 15.0
+
+
+def _planar_line():
+    scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    rng = np.random.default_rng(0)
+    starts = end_candidates(scene.robot, world, scene.start, rng)
+    goals = end_candidates(scene.robot, world, scene.goal, rng)
+    i, j = ranked_pairs(starts, goals)[0]
+    line = interpolate(starts.configurations[i], goals.configurations[j], 12)
+    return scene, line
+
+
+def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
+    import pinocchio as pin
+
+    from varplan_pin.ends import Configuration
+    from varplan_pin.planner import _free_end_blocked, _with_fixed_ends, make_problem
+    from varplan_pin.scene import Obstacle
+    from varplan_pin.solvers.solution import SolverOutput
+
+    scene, line = _planar_line()
+
+    def output(problem):
+        return SolverOutput(line.ravel(), False, "max_iterations", "", 1, 1, 0.0, 0.0, 0.0)
+
+    problem = make_problem(scene, scene.options)
+    assert not _free_end_blocked(problem, output(problem))  # collision-free IK ends
+    # A ball on the last link at the goal configuration: the free goal end collides.
+    robot = scene.robot
+    data = robot.model.createData()
+    pin.forwardKinematics(robot.model, data, line[-1])
+    elbow = data.oMi[robot.model.njoints - 1].translation
+    ball = Obstacle("ball", "sphere", {"radius": 1.0}, pin.SE3(np.eye(3), elbow))
+    blocked_scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
+    blocked_scene.obstacles.append(ball)
+    blocked = make_problem(blocked_scene, blocked_scene.options)
+    assert _free_end_blocked(blocked, output(blocked))
+    fixed = _with_fixed_ends(blocked, line)
+    assert isinstance(fixed.start, Configuration) and isinstance(fixed.goal, Configuration)
+    np.testing.assert_array_equal(fixed.start.q, line[0])
+    np.testing.assert_array_equal(fixed.goal.q, line[-1])
+    np.testing.assert_array_equal(fixed.sample_params, blocked.sample_params)
+    # Fixed ends are never "blocked": their constant constraints are dropped.
+    assert not _free_end_blocked(fixed, output(fixed))
+
+
+def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed_ends(
+    monkeypatch,
+):
+    import dataclasses
+
+    from varplan_pin import planner
+    from varplan_pin.ends import Configuration
+
+    scene, line = _planar_line()
+    real = planner.get_solver
+    problems = []
+
+    def spying_get_solver(name):
+        solve = real(name)
+
+        def spy(problem, x0, *args, **kwargs):
+            problems.append((problem, np.array(x0)))
+            out = solve(problem, x0, *args, **kwargs)
+            # The first solve "fails" at a blocked free end (and its check, below).
+            return dataclasses.replace(out, converged=False) if len(problems) == 1 else out
+
+        return spy
+
+    real_verify = planner._verify
+
+    def failing_first_verify(*args, **kwargs):
+        attempt = real_verify(*args, **kwargs)
+        return dataclasses.replace(attempt, ok=False) if len(problems) == 1 else attempt
+
+    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+    monkeypatch.setattr(planner, "_verify", failing_first_verify)
+    monkeypatch.setattr(planner, "_free_end_blocked", lambda problem, output: True)
+    result = plan(scene, initial_control_points=line, seed=0)
+    assert result.found, result.reason
+    assert len(problems) >= 2
+    retry, x0 = problems[1]
+    assert isinstance(retry.goal, Configuration) and isinstance(retry.start, Configuration)
+    np.testing.assert_array_equal(retry.goal.q, line[-1])
+    np.testing.assert_array_equal(x0, line.ravel())  # from the seed, not the failed answer

@@ -80,9 +80,12 @@ class CollisionWorld:
             self.exact_model.addGeometryObject(exact)
             opt = pin.GeometryObject(geom)
             if convex_hulls and isinstance(geom.geometry, coal.BVHModelBase):
-                hull_source = geom.geometry.clone()
-                hull_source.buildConvexHull(True, "Qt")
-                opt.geometry = hull_source.convex
+                hull = robot.hull_cache.get(geom.name)
+                if hull is None:
+                    hull_source = geom.geometry.clone()
+                    hull_source.buildConvexHull(True, "Qt")
+                    hull = robot.hull_cache[geom.name] = hull_source.convex
+                opt.geometry = hull
             self.opt_model.addGeometryObject(opt)
             self.num_robot_geometries += 1
         for obstacle in obstacles:

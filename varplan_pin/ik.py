@@ -7,7 +7,13 @@ import numpy as np
 from .ends import Configuration, EndCondition
 from .robot import Robot
 
-STALL_ITERATIONS = 20  # give up after this many steps without a 10 % gain
+STALL_ITERATIONS = 10  # give up after this many steps without a 10 % gain
+# Newton steps at most from a random start: a start that has not converged by
+# then rarely does, and a fresh start is cheaper. Measured on MotionBenchMaker
+# pose goals (random starts, Panda): 31 % converge, half of them within 16
+# steps; with (stall 20, 200 steps) a solution cost 178 steps on average, with
+# (10, 50) 114, and the IK of a plan 42 -> 33 ms (median, 42 problems).
+RANDOM_START_ITERATIONS = 50
 
 
 def solve_ik(
@@ -139,7 +145,14 @@ def ik_solutions(
     found: list[np.ndarray] = []
     for i in range(attempts):
         q0 = near if (i == 0 and near is not None) else robot.random_configuration(rng)
-        q, ok = solve_ik(robot, end, q0, tolerance=tolerance, stall_iterations=STALL_ITERATIONS)
+        q, ok = solve_ik(
+            robot,
+            end,
+            q0,
+            tolerance=tolerance,
+            max_iterations=RANDOM_START_ITERATIONS,
+            stall_iterations=STALL_ITERATIONS,
+        )
         if ok and all(np.max(np.abs(q - f)) > 1e-3 for f in found):
             found.append(q)
             if len(found) >= count:

@@ -53,13 +53,15 @@ MBM_OPTIONS = PlannerOptions(
     check_step=0.05,
 )
 # The augmented Lagrangian's primal tolerances for the benchmark (scaled
-# units: 1e-5 is 10 um of end error, 1e-4 is 0.1 mm into the 1 cm margin).
+# units: 1e-4 is 0.1 mm of end error or 0.1 mm into the 1 cm margin).
 # The ends are polished by Newton steps afterwards; tighter tolerances (the
-# defaults are 1e-7 and 1e-6) only grind at the noise floor of the distances.
+# defaults are 1e-7 and 1e-6) only grind at the noise floor of the distances:
+# eq_tol 1e-5 -> 1e-4 took the evaluations of problems 2-11 of every family
+# (pose) from 10013 to 9221 in total (median 61 -> 56.5), same paths.
 # Initial penalty 3e3: against 1e4, median evaluations 87 -> 61 (pose) and
 # 75 -> 68 (config) on problems 2-11 of every family, and 72 -> 59 on
 # problems 40-47 (pose), with slightly shorter paths; 1e3 has a longer tail.
-AL_OPTIONS = {"eq_tol": 1e-5, "ineq_tol": 1e-4, "penalty_init": 3000}
+AL_OPTIONS = {"eq_tol": 1e-4, "ineq_tol": 1e-4, "penalty_init": 3000}
 
 
 @dataclass(frozen=True)

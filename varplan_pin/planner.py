@@ -226,21 +226,23 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             attempt = _verify(attempt_problem, world, output, options, deadline)
             verify_time += time.perf_counter() - t_verify
             colliding = attempt.verification.colliding_s
-            if attempt.ok or not colliding.size or time.perf_counter() > attempt_deadline:
+            if attempt.ok or time.perf_counter() > attempt_deadline:
+                break
+            if seeded and not output.converged and _free_end_blocked(attempt_problem, output):
+                # A free end slid along its end manifold into an obstacle and
+                # the end condition holds it there. The seed's ends are
+                # collision-free IK solutions: solve again from the seed with
+                # the free ends fixed there (feasible from a feasible seed).
+                attempt_problem = _with_fixed_ends(attempt_problem, seed_guess)
+                guess, warm = seed_guess, {}
+                continue
+            if not colliding.size:
                 break
             if not seeded and not output.converged:
                 # A straight-line guess that did not converge is stuck on the
                 # wrong side of an obstacle, not clipping one between samples:
                 # the next (RRT-seeded) attempt does better than refining it.
                 break
-            if not output.converged and _free_end_blocked(attempt_problem, output):
-                # A free end slid along its end manifold into an obstacle and
-                # the end condition holds it there. The seed's ends are
-                # collision-free IK solutions: solve again from the seed with
-                # the free ends fixed there (always feasible from a feasible seed).
-                attempt_problem = _with_fixed_ends(attempt_problem, seed_guess)
-                guess, warm = seed_guess, {}
-                continue
             # Collisions between collision samples: add samples there, warm start.
             refined = _refined(attempt_problem, colliding)
             if options.solver == "al":

@@ -71,6 +71,14 @@ class Robot:
     tool_offset: np.ndarray
     disabled_pairs: set[tuple[str, str]] = field(default_factory=set)
     link_lengths: dict[str, float] = field(default_factory=dict)
+    # Convex hulls of the collision meshes by geometry name, built on first
+    # use (Qhull, several milliseconds a plan otherwise) and shared read-only.
+    hull_cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["hull_cache"] = {}  # a cache does not travel (rebuilt on first use)
+        return state
 
     def __post_init__(self) -> None:
         self.tool_offset = np.asarray(self.tool_offset, dtype=float).reshape(3)

@@ -58,6 +58,8 @@ def solve(
     inner: str = "newton",
     inner_max_iterations: int = 50,
     inner_gtol: float = 1e-7,
+    first_inner_gtol: float = 1e-3,
+    max_step: float = 0.25,
     max_evaluations: int = 1500,
     penalty_init: float = 1000.0,
     penalty_growth: float = 10.0,
@@ -81,6 +83,10 @@ def solve(
         inner: ``"newton"`` (projected Gauss-Newton) or ``"lbfgsb"``.
         inner_max_iterations: Inner iterations per outer iteration.
         inner_gtol: Inner projected-gradient tolerance (tightest).
+        first_inner_gtol: Inner tolerance of the first outer iteration; it
+            tightens tenfold per outer iteration down to ``inner_gtol``.
+        max_step: Largest step of any variable in one Newton iteration
+            (trust radius) [rad].
         max_evaluations: Function evaluations at most (a deterministic budget;
             the deadline is the wall-clock one).
         penalty_init: Initial penalty ``D``.
@@ -169,11 +175,11 @@ def solve(
     stalled = at_max = 0
     for iteration in range(1, max_outer + 1):
         # Loose early, tight once the multipliers settle.
-        gtol = max(inner_gtol, 1e-3 * 0.1 ** (iteration - 1))
+        gtol = max(inner_gtol, first_inner_gtol * 0.1 ** (iteration - 1))
         try:
             if inner == "newton":
                 x, nit, inner_ok, inner_message = _projected_newton(
-                    augmented, merit, x, lo, hi, inner_max_iterations, gtol
+                    augmented, merit, x, lo, hi, inner_max_iterations, gtol, max_step
                 )
             else:
                 res = minimize(
