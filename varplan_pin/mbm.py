@@ -61,7 +61,20 @@ MBM_OPTIONS = PlannerOptions(
 # Initial penalty 3e3: against 1e4, median evaluations 87 -> 61 (pose) and
 # 75 -> 68 (config) on problems 2-11 of every family, and 72 -> 59 on
 # problems 40-47 (pose), with slightly shorter paths; 1e3 has a longer tail.
-AL_OPTIONS = {"eq_tol": 1e-4, "ineq_tol": 1e-4, "penalty_init": 3000}
+# Penalty at most 1e5 and "objective stationary" at 0.1 % per outer
+# iteration: with distances the Lagrangian is only piecewise smooth, and
+# larger penalties and tighter stationarity only ran the inner solver to its
+# iteration limit (table_under_pick: up to 20 outer iterations of 50 inner
+# ones). Evaluations in total: problems 2-11 of every family 10600 -> 9606
+# (pose) and 9044 -> 7793 (config), problems 40-47 (pose) 6961 -> 5960, with
+# the same paths (median L2 +0.3 % on the first set, equal on the others).
+AL_OPTIONS = {
+    "eq_tol": 1e-4,
+    "ineq_tol": 1e-4,
+    "penalty_init": 3000,
+    "penalty_max": 1e5,
+    "objective_rtol": 1e-3,
+}
 
 
 @dataclass(frozen=True)
