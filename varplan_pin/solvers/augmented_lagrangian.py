@@ -172,7 +172,8 @@ def solve(
         )
 
     inner_ok = False
-    stalled = at_max = 0
+    stalled = at_max = no_gain = 0
+    best_feasible: tuple[np.ndarray | None, float] = (None, np.inf)
     for iteration in range(1, max_outer + 1):
         # Loose early, tight once the multipliers settle.
         gtol = max(inner_gtol, first_inner_gtol * 0.1 ** (iteration - 1))
@@ -230,13 +231,26 @@ def solve(
             status, message = "converged", "primal and dual residuals below tolerance"
             break
         objective = history[-1]["objective"]
-        if (
-            eq_violation <= eq_tol
-            and ineq_violation <= ineq_tol
-            and abs(objective - previous_objective) <= objective_rtol * max(1.0, abs(objective))
+        feasible = eq_violation <= eq_tol and ineq_violation <= ineq_tol
+        if feasible and abs(objective - previous_objective) <= objective_rtol * max(
+            1.0, abs(objective)
         ):
             status, message = "converged", "feasible, objective stationary"
             break
+        if feasible:
+            # Near contacts the iterates can cycle between two sets of witness
+            # features (measured: period 2 in a cage, feasible every other
+            # outer iteration, for 12 iterations): stop at the best feasible
+            # iterate once two feasible ones in a row did not improve on it.
+            best = best_feasible[1]
+            if best_feasible[0] is None or objective < best - objective_rtol * max(1.0, abs(best)):
+                best_feasible, no_gain = (x.copy(), objective), 0
+            else:
+                no_gain += 1
+                if no_gain >= 2:
+                    x = best_feasible[0]
+                    status, message = "converged", "feasible, no gain on the best feasible iterate"
+                    break
         previous_objective = objective
         stalled = stalled + 1 if nit == 0 else 0
         if stalled >= 3:
