@@ -153,3 +153,20 @@ def test_cli_bench_runs_on_a_local_dask_cluster(tmp_path):
     lines = [json.loads(line) for line in out.read_text().splitlines()]
     assert [(r["family"], r["index"]) for r in lines] == [("box", 1), ("box", 2)]
     assert all(r["method"] == "al" and r["time_s"] > 0 for r in lines)
+
+
+def test_a_goal_pose_reached_by_few_ik_starts_gets_a_collision_free_solution():
+    """bookshelf_small 89, pose goal: 300 quick random IK starts find only colliding
+    solutions; the patient second round finds free ones, and the plan succeeds."""
+    from varplan_pin.initial_guess import end_candidates
+
+    problem = mbm.get_problem("bookshelf_small", 89)
+    scene = mbm.problem_scene(problem, "pose")
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    rng = np.random.default_rng(0)
+    goals = end_candidates(scene.robot, world, scene.goal, rng, near=[scene.start.q])
+    free = [q for q, ok in zip(goals.configurations, goals.collision_free, strict=True) if ok]
+    assert free
+    for q in free:
+        assert not world.in_collision(q)
+        assert np.linalg.norm(scene.goal.residual(scene.robot, q)) < 1e-6

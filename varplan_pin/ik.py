@@ -132,11 +132,15 @@ def ik_solutions(
     attempts: int | None = None,
     near: np.ndarray | None = None,
     tolerance: float = 1e-9,
+    patient: bool = False,
 ) -> list[np.ndarray]:
     """Up to ``count`` distinct IK solutions from random starts.
 
     Args:
         near: If given, the first start is this configuration.
+        patient: Give each start up to 200 steps and 20 stalled ones instead
+            of :data:`RANDOM_START_ITERATIONS` and :data:`STALL_ITERATIONS`
+            (for targets that the quick starts rarely reach).
         attempts: Random starts at most (default ``4 * count``).
     """
     if isinstance(end, Configuration):
@@ -150,8 +154,8 @@ def ik_solutions(
             end,
             q0,
             tolerance=tolerance,
-            max_iterations=RANDOM_START_ITERATIONS,
-            stall_iterations=STALL_ITERATIONS,
+            max_iterations=200 if patient else RANDOM_START_ITERATIONS,
+            stall_iterations=20 if patient else STALL_ITERATIONS,
         )
         if ok and all(np.max(np.abs(q - f)) > 1e-3 for f in found):
             found.append(q)

@@ -51,7 +51,8 @@ def end_candidates(
     solution closest to it usually gives the shortest path), then draws random
     IK starts until ``wanted_free`` collision-free solutions are found
     (keeping at most ``count`` solutions in all) or ``attempts`` starts were
-    tried: in cluttered scenes most IK solutions collide. Each collision-free
+    tried (then as many patient starts, see :func:`ik_solutions`, if none was
+    collision-free): in cluttered scenes most IK solutions collide. Each collision-free
     solution then slides along its self-motion manifold toward ``near[0]``
     while it stays collision-free (:func:`closest_solution`): the free end
     the least-movement objective wants, and a shorter straight guess.
@@ -65,12 +66,20 @@ def end_candidates(
     def free_at(q: np.ndarray) -> bool:
         return not world.in_collision(q)
 
-    for round_index in range(max(1, attempts // 4) + len(seeds)):
+    rounds = max(1, attempts // 4)
+    for round_index in range(2 * rounds + len(seeds)):
+        # Quick random starts first; patient ones (a second budget of
+        # attempts) only if those found no collision-free solution: measured
+        # on bookshelf_small:89 (pose), where 300 quick starts found 12
+        # colliding solutions and no free one.
+        patient = round_index >= rounds + len(seeds)
+        if patient and any(free):
+            break
         if round_index < len(seeds):
             q, ok = solve_ik(robot, end, seeds[round_index], stall_iterations=STALL_ITERATIONS)
             batch = [q] if ok else []
         else:
-            batch = ik_solutions(robot, end, rng, count=4, attempts=4)
+            batch = ik_solutions(robot, end, rng, count=4, attempts=4, patient=patient)
         for q in batch:
             if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
                 continue
