@@ -267,3 +267,35 @@ def test_witness_points_are_a_signed_distance_apart_along_the_normal(setups, whi
             gap = result.getNearestPoint2() - result.getNearestPoint1() - d * result.normal
             assert np.linalg.norm(gap) <= 1e-9
     assert signs == {True, False}
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_carried_bounds_skip_pairs_without_changing_distances(setups, which):
+    """Bounds returned by one call, propagated to nearby configurations, are certified
+    lower bounds there, and skipping the pairs they clear leaves every distance as it
+    is (the same pairs below the activation distance, the same values)."""
+    rng = np.random.default_rng(31)
+    qs_then = sample_configurations(setups, which, 29, 24)
+    world = fresh_world(setups, which)
+    bounds = np.empty((len(qs_then), world.num_pairs))
+    world.distances(qs_then, ACTIVATION, gradient=False, bounds_out=bounds)
+    all_then, _ = reference_distances(world, qs_then, np.inf)
+    # Certified where culled, the distance where computed (EPA depths of
+    # penetrating pairs agree to its 1e-7 tolerance only).
+    assert np.all(bounds <= all_then + 1e-6)
+    assert np.sum(np.isclose(bounds, all_then, atol=1e-6, rtol=0)) > 20
+    for step in (1e-3, 1e-2, 0.1):
+        qs_now = qs_then + rng.uniform(-step, step, qs_then.shape)
+        carried = world.propagated_bounds(bounds, qs_then, qs_now)
+        truth, _ = reference_distances(world, qs_now, np.inf)
+        assert np.all(carried <= truth + 1e-6)
+        with_bounds, grads = world.distances(qs_now, ACTIVATION, lower_bounds=carried)
+        without, grads_ref = fresh_world(setups, which).distances(qs_now, ACTIVATION)
+        near = truth < ACTIVATION
+        clear = np.abs(truth - ACTIVATION) > 1e-6
+        assert np.array_equal((with_bounds < ACTIVATION)[clear], near[clear])
+        np.testing.assert_allclose(with_bounds[near], truth[near], rtol=0, atol=1e-6)
+        np.testing.assert_allclose(with_bounds, without, rtol=0, atol=1e-6)
+        # Small steps skip pairs (the point of the bounds); they never skip a near one.
+        if step == 1e-3:
+            assert np.sum(carried >= ACTIVATION) > np.sum(bounds >= ACTIVATION) / 2

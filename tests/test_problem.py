@@ -268,7 +268,9 @@ def test_inequality_jacobian_matches_finite_differences(problem, x_free):
         # Skip rows crossing the activation distance (a kink) within the step.
         crossing = np.maximum(*around) >= activation
         ok = active & ~crossing
-        np.testing.assert_allclose(dense[ok] @ v, fd[ok], rtol=1e-3, atol=1e-7)
+        # atol: GJK's tolerance (1e-9 [m]) over the step is about 1e-7 here,
+        # and warm starts differ between the three evaluations.
+        np.testing.assert_allclose(dense[ok] @ v, fd[ok], rtol=1e-3, atol=1e-6)
         np.testing.assert_allclose(dense[~active] @ v, 0.0)
     assert np.abs(dense[active]).max() > 1e-3
 
@@ -277,14 +279,15 @@ def test_inequality_jacobian_columns_match_finite_differences(problem, x_free):
     """Every column, on the rows that are active and stay active."""
     _, jac = problem.inequalities(x_free)
     dense = jac.to_dense()
-    h = 1e-6
+    h = 1e-5
     activation = problem.options.activation_distance
     d = sample_distances(problem, x_free)
     ok = d < activation - 1e-3
     for i in range(problem.num_variables):
         e = np.eye(problem.num_variables)[i]
         fd = central(lambda y: problem.inequalities(y, gradient=False)[0], x_free, e, h)
-        np.testing.assert_allclose(dense[ok, i], fd[ok], rtol=1e-3, atol=1e-7, err_msg=f"col {i}")
+        # atol: GJK's tolerance over the step (warm starts differ between evaluations).
+        np.testing.assert_allclose(dense[ok, i], fd[ok], rtol=1e-3, atol=1e-6, err_msg=f"col {i}")
 
 
 def test_inequalities_in_penetration_follow_the_linear_penalty(problem, x_free):

@@ -345,6 +345,8 @@ class CollisionWorld:
         qs: np.ndarray,
         activation_distance: float = np.inf,
         gradient: bool = True,
+        lower_bounds: np.ndarray | None = None,
+        bounds_out: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Signed distances of every pair at configurations ``qs`` (optimiser geometry).
 
@@ -354,6 +356,14 @@ class CollisionWorld:
                 this value with zero gradient [m]; pairs whose bounding
                 spheres are farther apart are not evaluated at all.
             gradient: Also return ``dd/dq``.
+            lower_bounds: Optional (S, P) certified lower bounds on the
+                distances at ``qs`` [m] (e.g. :meth:`propagated_bounds` of an
+                earlier call): pairs bounded at or above
+                ``activation_distance`` are not evaluated either. The result
+                is the same as without them.
+            bounds_out: Optional (S, P) array filled with certified lower
+                bounds at ``qs`` [m]: the distance itself where it was
+                computed, the best cheap bound elsewhere.
 
         Returns:
             ``(D, G)``: ``D`` of shape (S, P) [m], ``G`` of shape (S, P, N)
@@ -376,8 +386,12 @@ class CollisionWorld:
                 placements = np.concatenate(rows).reshape(num_samples, len(moving), 4, 4)
             else:
                 placements = np.empty((num_samples, 0, 4, 4))
-            candidate = self._pair_bounds(self._centres(placements)) < activation_distance
+            cheap = self._pair_bounds(self._centres(placements))
+            if lower_bounds is not None:
+                np.fmax(cheap, lower_bounds, out=cheap)  # a NaN bound is no bound
+            candidate = cheap < activation_distance
         else:
+            cheap = np.full((num_samples, self.num_pairs), -np.inf)
             candidate = np.ones((num_samples, self.num_pairs), dtype=bool)
         # Witness data of the evaluated pairs, turned into gradients in one go.
         rec_s, rec_k, rec_n, rec_p1 = [], [], [], []
@@ -430,6 +444,9 @@ class CollisionWorld:
             found = np.array(found)
             keep = ~(found >= activation_distance)
             values[cand_s[keep], cand_k[keep]] = found[keep]
+            cheap[cand_s, cand_k] = np.where(np.isnan(found), -np.inf, found)
+        if bounds_out is not None:
+            bounds_out[...] = cheap
         # EPA occasionally returns garbage depths (seen: -1.8e308 on Panda
         # hulls): no overlap is deeper than the bounding spheres' diameters.
         floor = -2.0 * self.pair_radius
@@ -454,6 +471,17 @@ class CollisionWorld:
         if np.any(bogus):
             grads[bogus] = 0.0  # the witness points of a failed EPA mean nothing
         return values, grads
+
+    def propagated_bounds(
+        self, bounds: np.ndarray, qs_then: np.ndarray, qs_now: np.ndarray
+    ) -> np.ndarray:
+        """Lower bounds at ``qs_now`` from lower bounds ``bounds`` at ``qs_then`` (S, P) [m].
+
+        A pair's bodies close in by at most ``sum_j |dq_j| lever_j`` (the
+        chain-length levers of the certified check), so
+        ``d(q_now) >= d(q_then) - |q_now - q_then| @ pair_lever``.
+        """
+        return bounds - np.abs(np.asarray(qs_now) - np.asarray(qs_then)) @ self.pair_lever
 
     # ---------------------------------------------------------- verification
     def clearance_bounds(self, q: np.ndarray, needed: np.ndarray) -> tuple[np.ndarray, bool]:

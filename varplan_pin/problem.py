@@ -169,6 +169,9 @@ class Problem:
         # answered from a one-entry memo and not counted).
         self.counters = {"objective": 0, "equalities": 0, "inequalities": 0}
         self._memo: dict[str, list] = {}
+        # (samples, certified lower bounds of every pair there) of the last
+        # distance evaluation, see :meth:`CollisionWorld.propagated_bounds`.
+        self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._action_hessian = np.kron(self.hessian_action, np.diag(self.joint_weights))
         slope_rows = self.quad_basis_d1.copy()
         slope_rows[:, -1] -= 1.0
@@ -329,7 +332,16 @@ class Problem:
             margin = values[:, None]
             point_grads = grads[:, None, :] if gradient else None
         else:
-            dist, point_grads = self.world.distances(qs, o.activation_distance, gradient)
+            # Bounds carried over from the last evaluation skip the pairs that
+            # cannot have come within the activation distance since.
+            lower = None
+            if self._last_bounds is not None:
+                lower = self.world.propagated_bounds(self._last_bounds[1], self._last_bounds[0], qs)
+            bounds = np.empty((len(qs), self.world.num_pairs))
+            dist, point_grads = self.world.distances(
+                qs, o.activation_distance, gradient, lower_bounds=lower, bounds_out=bounds
+            )
+            self._last_bounds = (qs, bounds)
             margin = dist - self.sample_clearance[:, None]
         g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
         # The paper's measure is already dimensionless (distances / lengths).
