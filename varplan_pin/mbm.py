@@ -68,12 +68,17 @@ MBM_OPTIONS = PlannerOptions(
 # ones). Evaluations in total: problems 2-11 of every family 10600 -> 9606
 # (pose) and 9044 -> 7793 (config), problems 40-47 (pose) 6961 -> 5960, with
 # the same paths (median L2 +0.3 % on the first set, equal on the others).
+# The first inner solve stops at a projected gradient of 1e-2 instead of 1e-3
+# (its multipliers are still zero, so precision there is wasted): evaluations
+# 9359 -> 9025 (pose, 2-11), 6028 -> 5847 (pose, 40-47), 7571 -> 7044
+# (config, 2-11), same paths.
 AL_OPTIONS = {
     "eq_tol": 1e-4,
     "ineq_tol": 1e-4,
     "penalty_init": 3000,
     "penalty_max": 1e5,
     "objective_rtol": 1e-3,
+    "first_inner_gtol": 1e-2,
 }
 
 
