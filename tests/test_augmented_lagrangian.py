@@ -316,3 +316,31 @@ def test_an_infeasible_end_stops_early_as_infeasible():
     # inner step at all), whichever comes first: either way well before max_outer.
     assert out.status in ("infeasible", "stalled"), out.message
     assert out.iterations < 25
+
+
+def test_cycling_feasible_iterates_end_at_the_best_one(planar3, monkeypatch):
+    """When feasible outer iterates stop improving (the cycling seen near contacts,
+    where witness features switch), the solver returns the best feasible one.
+
+    The inner minimiser is scripted: it returns three feasible but not stationary
+    paths whose actions are low, high, middle."""
+    from varplan_pin.solvers import augmented_lagrangian
+
+    problem = fixed_end_problem(planar3)
+    line = np.linspace(Q_START, Q_GOAL, 6)
+    bump = np.zeros_like(line)
+    bump[1:-1, 1] = np.sin(np.linspace(0.0, np.pi, 6)[1:-1])
+    iterates = [(line + a * bump).ravel() for a in (0.05, 0.2, 0.1, 0.0)]
+    actions = [problem.action(x) for x in iterates]
+    assert actions[0] < actions[2] < actions[1]
+    calls = []
+
+    def scripted(augmented, merit, x, *args):
+        calls.append(x)
+        return iterates[min(len(calls) - 1, 3)], 5, True, "scripted"
+
+    monkeypatch.setattr(augmented_lagrangian, "_projected_newton", scripted)
+    out = solve(problem, line.ravel(), max_outer=10)
+    assert out.converged and "best feasible" in out.message, out.message
+    np.testing.assert_array_equal(out.x, iterates[0])
+    assert len(calls) == 3
