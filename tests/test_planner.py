@@ -233,3 +233,35 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
     assert isinstance(retry.goal, Configuration) and isinstance(retry.start, Configuration)
     np.testing.assert_array_equal(retry.goal.q, line[-1])
     np.testing.assert_array_equal(x0, line.ravel())  # from the seed, not the failed answer
+
+
+def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypatch):
+    """The first seeding RRT gets FIRST_SEED_SAMPLES; when it finds nothing, the
+    straight line stands in with FALLBACK_EVALUATIONS, and later seeds get the full
+    SEED_SAMPLES."""
+    from varplan_pin import planner
+
+    scene = load_scene(SCENES[0].parent / "shelves.yaml")
+    samples, budgets = [], []
+    monkeypatch.setattr(
+        planner, "rrt_connect", lambda *a, **k: samples.append(k["max_samples"]) or None
+    )
+    monkeypatch.setattr(planner, "edge_free", lambda *a, **k: False)  # the line collides
+    real = planner.get_solver
+
+    def spying_get_solver(name):
+        solve = real(name)
+
+        def spy(problem, x0, *args, **kwargs):
+            if problem.with_obstacles:
+                budgets.append(kwargs.get("max_evaluations"))
+            return solve(problem, x0, *args, **kwargs)
+
+        return spy
+
+    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+    plan(scene, seed=0, initial_guess="auto", max_restarts=1, time_limit=30)
+    assert samples[0] == planner.FIRST_SEED_SAMPLES < planner.SEED_SAMPLES
+    assert budgets[0] == planner.FALLBACK_EVALUATIONS
+    if len(samples) > 1:
+        assert samples[1] == planner.SEED_SAMPLES

@@ -183,7 +183,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
         # limit is only the overall safety net.
         attempt_deadline = deadline
         t_guess = time.perf_counter()
-        guess, seeded = _initial_guess(
+        guess, seeded, after_failed_seed = _initial_guess(
             attempt_index,
             initial_control_points,
             starts,
@@ -210,6 +210,9 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
         warm: dict = {}
         for refinement in range(MAX_REFINEMENTS + 1):
             solver_options = dict(options.solver_options)
+            if options.solver == "al" and after_failed_seed and not refinement:
+                # The straight line standing in for a seed that was not found.
+                solver_options.setdefault("max_evaluations", FALLBACK_EVALUATIONS)
             if options.solver == "al" and (refinement or not seeded):
                 # Warm-started re-solves polish locally, and a straight-line
                 # guess that does not converge quickly is usually stuck on the
@@ -265,6 +268,18 @@ MAX_REFINEMENTS = 3
 # (the optimiser removes shallow contacts and the certified check has the last
 # word), and the coarser checks halve the seeding time in cages and shelves.
 SEED_EDGE_STEP = 0.04
+# The first attempt's seeding RRT gets 600 random samples instead of 2000, and
+# the straight line that replaces a failed one 200 evaluations instead of 800.
+# In cages the RRT often needs over 2000 samples (0.5-0.7 s) or fails, while
+# the line then solves in a few dozen evaluations with a shorter path; where
+# the line does not, the next attempt seeds again with the full budget.
+# Measured (pose, time limit 60 s): cage 1-30 median 0.75 -> 0.41 s, p95
+# 1.76 -> 0.83 s, L2 4.67 -> 4.50 rad; every family 2-11 mean 0.44 -> 0.37 s,
+# evaluations 9025 -> 7875; 40-47 p95 1.20 -> 0.80 s; config 2-11 mean
+# 0.35 -> 0.29 s. (400 samples and 150 evaluations lost a cage problem.)
+FIRST_SEED_SAMPLES = 600
+FALLBACK_EVALUATIONS = 200
+SEED_SAMPLES = 2000  # later attempts
 VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
 
@@ -364,8 +379,10 @@ def _initial_guess(
     options: PlannerOptions,
     rng: np.random.Generator,
     deadline: float,
-) -> tuple[np.ndarray, bool]:
-    """The guess of one attempt, and whether it is a feasible (seeded) one.
+) -> tuple[np.ndarray, bool, bool]:
+    """The guess of one attempt, whether it is a feasible (seeded) one, and
+    whether it is the straight line standing in for a seed RRT-Connect did
+    not find.
 
     Attempt 0 is the given guess or the straight joint-space line between the
     best IK pair (least joint movement, collision-free ends). Odd attempts
@@ -375,7 +392,7 @@ def _initial_guess(
     robot = world.robot
     m = options.num_control_points
     if attempt_index == 0 and initial_control_points is not None:
-        return np.asarray(initial_control_points, dtype=float), True
+        return np.asarray(initial_control_points, dtype=float), True, False
     i, j = pairs[(attempt_index // 2) % min(len(pairs), 4)]
     q_start, q_goal = starts.configurations[i], goals.configurations[j]
     sample_first = attempt_index % 2 == 1
@@ -393,15 +410,16 @@ def _initial_guess(
             robot.upper,
             rng,
             edge_step=SEED_EDGE_STEP,
+            max_samples=FIRST_SEED_SAMPLES if attempt_index == 0 else SEED_SAMPLES,
             time_limit=budget,
         )
         if path is not None:
             path = shortcut(world, path, rng, edge_step=SEED_EDGE_STEP)
             fitted = fit_control_points(path, m, options.order)
-            return np.clip(fitted, robot.lower, robot.upper), True
+            return np.clip(fitted, robot.lower, robot.upper), True, False
     scale = 0.0 if attempt_index == 0 else 0.1 * attempt_index
     line = interpolate(q_start, q_goal, m)
-    return perturbed(line, rng, scale, robot.lower, robot.upper), False
+    return perturbed(line, rng, scale, robot.lower, robot.upper), False, sample_first
 
 
 def _unreachable(robot, end: EndCondition, candidates: EndCandidates, label: str) -> str:
