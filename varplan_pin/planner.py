@@ -210,7 +210,12 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
         warm: dict = {}
         for refinement in range(MAX_REFINEMENTS + 1):
             solver_options = dict(options.solver_options)
-            if options.solver == "al" and after_failed_seed and not refinement:
+            if (
+                options.solver == "al"
+                and after_failed_seed
+                and not refinement
+                and not attempt_index
+            ):
                 # The straight line standing in for a seed that was not found.
                 solver_options.setdefault("max_evaluations", FALLBACK_EVALUATIONS)
             if options.solver == "al" and (refinement or not seeded):
@@ -269,7 +274,9 @@ MAX_REFINEMENTS = 3
 # word), and the coarser checks halve the seeding time in cages and shelves.
 SEED_EDGE_STEP = 0.04
 # The first attempt's seeding RRT gets 600 random samples instead of 2000, and
-# the straight line that replaces a failed one 200 evaluations instead of 800.
+# the straight line that replaces it when it fails 200 evaluations instead of
+# 800 (later attempts keep the full budgets: cage:64 needs an 800-evaluation
+# line after every RRT failed).
 # In cages the RRT often needs over 2000 samples (0.5-0.7 s) or fails, while
 # the line then solves in a few dozen evaluations with a shorter path; where
 # the line does not, the next attempt seeds again with the full budget.
