@@ -19,6 +19,29 @@ SCENES = sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.yaml
 PAPER_SCENES = ["planar_three_obstacles", "staggered_cubes", "shelves", "bars"]
 
 
+def best_pair_line(scene, count: int):
+    """The joint-space line between the best IK pair of ``scene``, ``count`` points."""
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    rng = np.random.default_rng(0)
+    starts = end_candidates(scene.robot, world, scene.start, rng)
+    goals = end_candidates(scene.robot, world, scene.goal, rng)
+    i, j = ranked_pairs(starts, goals)[0]
+    return world, interpolate(starts.configurations[i], goals.configurations[j], count)
+
+
+def spy_on_solves(monkeypatch, hook):
+    """Route every solve of ``plan`` through ``hook(solve, problem, x0, *args, **kwargs)``."""
+    from varplan_pin import planner
+
+    real = planner.get_solver
+
+    def spying_get_solver(name):
+        solve = real(name)
+        return lambda problem, x0, *args, **kwargs: hook(solve, problem, x0, *args, **kwargs)
+
+    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+
+
 def test_the_four_paper_scenes_are_shipped():
     assert {p.stem for p in SCENES} >= set(PAPER_SCENES)
 
@@ -71,12 +94,7 @@ def test_result_json_round_trip(planned, tmp_path):
 def test_scene_is_non_trivial(name):
     """The straight joint-space line between the best IK pair collides."""
     scene = load_scene(Path(__file__).resolve().parent.parent / "scenes" / f"{name}.yaml")
-    world = CollisionWorld(scene.robot, scene.obstacles)
-    rng = np.random.default_rng(0)
-    starts = end_candidates(scene.robot, world, scene.start, rng)
-    goals = end_candidates(scene.robot, world, scene.goal, rng)
-    i, j = ranked_pairs(starts, goals)[0]
-    line = interpolate(starts.configurations[i], goals.configurations[j], 101)
+    world, line = best_pair_line(scene, 101)
     assert any(world.in_collision(q) for q in line)
 
 
@@ -90,7 +108,6 @@ def test_blas_runs_single_threaded_while_planning_and_is_restored(monkeypatch):
     """Small dense solves under a process pool: one BLAS thread inside plan(), the
     caller's setting outside it."""
     threadpoolctl = pytest.importorskip("threadpoolctl")
-    from varplan_pin import planner
 
     def blas_threads() -> set[int]:
         return {
@@ -100,18 +117,12 @@ def test_blas_runs_single_threaded_while_planning_and_is_restored(monkeypatch):
         }
 
     seen: list[set[int]] = []
-    real = planner.get_solver
 
-    def spying_get_solver(name):
-        solve = real(name)
+    def spy(solve, *args, **kwargs):
+        seen.append(blas_threads())
+        return solve(*args, **kwargs)
 
-        def spy(*args, **kwargs):
-            seen.append(blas_threads())
-            return solve(*args, **kwargs)
-
-        return spy
-
-    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+    spy_on_solves(monkeypatch, spy)
     scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
     with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
         before = blas_threads()
@@ -151,13 +162,7 @@ def test_time_limit_holds_for_both_backends(solver):
 
 def _planar_line():
     scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
-    world = CollisionWorld(scene.robot, scene.obstacles)
-    rng = np.random.default_rng(0)
-    starts = end_candidates(scene.robot, world, scene.start, rng)
-    goals = end_candidates(scene.robot, world, scene.goal, rng)
-    i, j = ranked_pairs(starts, goals)[0]
-    line = interpolate(starts.configurations[i], goals.configurations[j], 12)
-    return scene, line
+    return scene, best_pair_line(scene, 12)[1]
 
 
 def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
@@ -203,19 +208,13 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
     from varplan_pin.ends import Configuration
 
     scene, line = _planar_line()
-    real = planner.get_solver
     problems = []
 
-    def spying_get_solver(name):
-        solve = real(name)
-
-        def spy(problem, x0, *args, **kwargs):
-            problems.append((problem, np.array(x0)))
-            out = solve(problem, x0, *args, **kwargs)
-            # The first solve "fails" at a blocked free end (and its check, below).
-            return dataclasses.replace(out, converged=False) if len(problems) == 1 else out
-
-        return spy
+    def spy(solve, problem, x0, *args, **kwargs):
+        problems.append((problem, np.array(x0)))
+        out = solve(problem, x0, *args, **kwargs)
+        # The first solve "fails" at a blocked free end (and its check, below).
+        return dataclasses.replace(out, converged=False) if len(problems) == 1 else out
 
     real_verify = planner._verify
 
@@ -223,7 +222,7 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
         attempt = real_verify(*args, **kwargs)
         return dataclasses.replace(attempt, ok=False) if len(problems) == 1 else attempt
 
-    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+    spy_on_solves(monkeypatch, spy)
     monkeypatch.setattr(planner, "_verify", failing_first_verify)
     monkeypatch.setattr(planner, "_free_end_blocked", lambda problem, output: True)
     result = plan(scene, initial_control_points=line, seed=0)
@@ -247,19 +246,13 @@ def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypa
         planner, "rrt_connect", lambda *a, **k: samples.append(k["max_samples"]) or None
     )
     monkeypatch.setattr(planner, "edge_free", lambda *a, **k: False)  # the line collides
-    real = planner.get_solver
 
-    def spying_get_solver(name):
-        solve = real(name)
+    def spy(solve, problem, x0, *args, **kwargs):
+        if problem.with_obstacles:
+            budgets.append(kwargs.get("max_evaluations"))
+        return solve(problem, x0, *args, **kwargs)
 
-        def spy(problem, x0, *args, **kwargs):
-            if problem.with_obstacles:
-                budgets.append(kwargs.get("max_evaluations"))
-            return solve(problem, x0, *args, **kwargs)
-
-        return spy
-
-    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+    spy_on_solves(monkeypatch, spy)
     plan(scene, seed=0, initial_guess="auto", max_restarts=1, time_limit=30)
     assert samples[0] == planner.FIRST_SEED_SAMPLES < planner.SEED_SAMPLES
     assert budgets[0] == planner.FALLBACK_EVALUATIONS

@@ -210,20 +210,18 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
         warm: dict = {}
         for refinement in range(MAX_REFINEMENTS + 1):
             solver_options = dict(options.solver_options)
-            if (
-                options.solver == "al"
-                and after_failed_seed
-                and not refinement
-                and not attempt_index
-            ):
-                # The straight line standing in for a seed that was not found.
-                solver_options.setdefault("max_evaluations", FALLBACK_EVALUATIONS)
             if options.solver == "al" and (refinement or not seeded):
                 # Warm-started re-solves polish locally, and a straight-line
                 # guess that does not converge quickly is usually stuck on the
                 # wrong side of an obstacle: smaller budgets, so that the
-                # feasible (RRT-seeded) restarts come sooner.
-                budget = options.refinement_evaluations if refinement else 800
+                # feasible (RRT-seeded) restarts come sooner; smallest for the
+                # line standing in for the first seed, when it was not found.
+                if refinement:
+                    budget = options.refinement_evaluations
+                elif after_failed_seed and attempt_index == 0:
+                    budget = FALLBACK_EVALUATIONS
+                else:
+                    budget = 800
                 solver_options.setdefault("max_evaluations", budget)
             for key, value in warm.items():
                 solver_options.setdefault(key, value)
@@ -312,15 +310,7 @@ def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
         local = local if local > 0 else spacing
         lo, hi = max(0.0, left - local), min(1.0, right + local)
         extra.append(np.linspace(lo, hi, int(np.ceil(4 * (hi - lo) / local)) + 1))
-    return Problem(
-        problem.robot,
-        problem.world,
-        problem.start,
-        problem.goal,
-        problem.options,
-        measure=problem.measure,
-        sample_params=np.concatenate([params, *extra]),
-    )
+    return problem.replaced(sample_params=np.concatenate([params, *extra]))
 
 
 def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
@@ -330,11 +320,10 @@ def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
     g, _ = problem.inequalities(output.x, gradient=False)
     g = g.reshape(len(problem.sample_params), -1)
     tolerance = problem.options.solver_options.get("ineq_tol", 1e-6)
-    blocked = False
-    for end, row in ((problem.start, 0), (problem.goal, -1)):
-        if not isinstance(end, Configuration) and float(np.max(g[row])) > tolerance:
-            blocked = True
-    return blocked
+    return any(
+        not isinstance(end, Configuration) and float(np.max(g[row])) > tolerance
+        for end, row in ((problem.start, 0), (problem.goal, -1))
+    )
 
 
 def _with_fixed_ends(problem: Problem, control_points: np.ndarray) -> Problem:
@@ -342,15 +331,7 @@ def _with_fixed_ends(problem: Problem, control_points: np.ndarray) -> Problem:
     p = np.asarray(control_points, dtype=float)
     start = problem.start if isinstance(problem.start, Configuration) else Configuration(p[0])
     goal = problem.goal if isinstance(problem.goal, Configuration) else Configuration(p[-1])
-    return Problem(
-        problem.robot,
-        problem.world,
-        start,
-        goal,
-        problem.options,
-        measure=problem.measure,
-        sample_params=problem.sample_params,
-    )
+    return problem.replaced(start=start, goal=goal)
 
 
 def _warm_start(previous: Problem, refined: Problem, output: SolverOutput) -> dict:

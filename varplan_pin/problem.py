@@ -179,6 +179,24 @@ class Problem:
         self._slope_rows = slope_rows
 
     # ----------------------------------------------------------------- helpers
+    def replaced(
+        self,
+        start: EndCondition | None = None,
+        goal: EndCondition | None = None,
+        sample_params: np.ndarray | None = None,
+    ) -> Problem:
+        """The same program with other end conditions or collision samples."""
+        return Problem(
+            self.robot,
+            self.world,
+            self.start if start is None else start,
+            self.goal if goal is None else goal,
+            self.options,
+            with_obstacles=self.with_obstacles,
+            measure=self.measure,
+            sample_params=self.sample_params if sample_params is None else sample_params,
+        )
+
     def control_points(self, x: np.ndarray) -> np.ndarray:
         return np.asarray(x, dtype=float).reshape(self.num_control_points, self.num_joints)
 
