@@ -2,11 +2,14 @@
 
 Usage::
 
-    python benchmarks/subset_bench.py MODE COUNT [OPTIONS_JSON] [--start K] [--workers N]
+    python benchmarks/subset_bench.py MODE COUNT [OPTIONS_JSON] [--start K] [--families F,G]
+        [--workers N] [--out FILE]
 
-plans problems ``K .. K+COUNT-1`` of every family (``MODE`` is ``pose`` or
-``config``) with the benchmark's options plus ``OPTIONS_JSON`` (planner
-option overrides, e.g. ``'{"time_limit": 60}'``), and prints success, time
+plans problems ``K .. K+COUNT-1`` of every family (or of ``--families``;
+``MODE`` is ``pose`` or ``config``) with the benchmark's options plus
+``OPTIONS_JSON`` (planner option overrides, e.g. ``'{"time_limit": 60}'``;
+a ``solver_options`` mapping is merged into the benchmark's augmented
+Lagrangian options, e.g. ``'{"solver_options": {"penalty_max": 1e5}}'``), and prints success, time
 median / mean / p95, the median and total of the solver evaluations over
 every solve, the median L2 length and the median timing split. Evaluation
 counts are deterministic (with a time limit that is not reached), so they
@@ -26,9 +29,12 @@ import numpy as np
 
 
 def run(spec: str, mode: str, overrides: dict) -> dict:
-    from varplan_pin.mbm import parse_spec, problem_scene
+    from varplan_pin.mbm import AL_OPTIONS, parse_spec, problem_scene
     from varplan_pin.planner import plan
 
+    overrides = dict(overrides)
+    if "solver_options" in overrides:
+        overrides["solver_options"] = {**AL_OPTIONS, **overrides["solver_options"]}
     scene = problem_scene(parse_spec(spec), goal=mode)
     t0 = time.perf_counter()
     result = plan(scene, **overrides)
@@ -50,11 +56,13 @@ def main() -> None:
     parser.add_argument("count", type=int)
     parser.add_argument("options", nargs="?", default="{}")
     parser.add_argument("--start", type=int, default=2)
+    parser.add_argument("--families", help="comma-separated families (default: all)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", help="also write one JSON line per problem here")
     args = parser.parse_args()
     overrides = json.loads(args.options)
-    specs = [f"{f}:{i}" for f in families() for i in range(args.start, args.start + args.count)]
+    chosen = args.families.split(",") if args.families else families()
+    specs = [f"{f}:{i}" for f in chosen for i in range(args.start, args.start + args.count)]
     with cf.ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, specs, [args.mode] * len(specs), [overrides] * len(specs)))
     if args.out:
