@@ -299,3 +299,40 @@ def test_carried_bounds_skip_pairs_without_changing_distances(setups, which):
         # Small steps skip pairs (the point of the bounds); they never skip a near one.
         if step == 1e-3:
             assert np.sum(carried >= ACTIVATION) > np.sum(bounds >= ACTIVATION) / 2
+
+
+def _hull_collides(world: CollisionWorld, q: np.ndarray) -> bool:
+    data, hull_data = world.model.createData(), pin.GeometryData(world.opt_model)
+    return bool(pin.computeCollisions(world.model, data, world.opt_model, hull_data, q, True))
+
+
+def _first_true(predicate, a: np.ndarray, b: np.ndarray, iterations: int = 40) -> float:
+    """Smallest t in [0, 1] (to bisection precision) with predicate(a + t (b - a)), given
+    predicate(a) false and predicate(b) true."""
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if predicate(a + mid * (b - a)) else (mid, hi)
+    return hi
+
+
+def test_broad_phase_false_alarm_is_resolved_on_the_meshes(setups):
+    """A configuration whose hulls touch while its meshes do not is collision-free,
+    alone and inside a batch (the batched check resumes after it)."""
+    world = fresh_world(setups, "panda")
+    qs = sample_configurations(setups, "panda", 29, 200)
+    exact = np.array([world.in_collision(q) for q in qs])
+    free, hit = qs[~exact], qs[exact]
+    false_alarm = None
+    for a, b in zip(free, hit, strict=False):
+        # Along a -> b the hulls touch first (they contain the meshes).
+        t_hull = _first_true(lambda q: _hull_collides(world, q), a, b)
+        t_mesh = _first_true(world.in_collision, a, b)
+        if t_mesh - t_hull > 1e-6:
+            false_alarm = a + 0.5 * (t_hull + t_mesh) * (b - a)
+            break
+    assert false_alarm is not None, "no hull/mesh gap found on 200 samples"
+    assert _hull_collides(world, false_alarm)
+    assert not world.in_collision(false_alarm)
+    assert not world.any_in_collision(np.array([false_alarm, free[0], false_alarm, free[1]]))
+    assert world.any_in_collision(np.array([false_alarm, free[0], hit[0]]))

@@ -72,6 +72,7 @@ class CollisionWorld:
         self.model = robot.model
         self.data = self.model.createData()
         self._sample_pool: list = []
+        self._pool = None  # broad phase of the optimiser geometry, see _hull_pool
         self.exact_model = pin.GeometryModel()
         self.opt_model = pin.GeometryModel()
         self.num_robot_geometries = 0
@@ -590,9 +591,28 @@ class CollisionWorld:
         not touch contain meshes that do not; only pairs whose hulls touch
         are checked on the meshes.
         """
+        return self.any_in_collision(np.asarray(q, dtype=float)[None])
+
+    def _exact_in_collision(self, q: np.ndarray) -> bool:
+        """:meth:`in_collision` without the broad phase: sphere culling, hulls, meshes."""
         pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         near = np.flatnonzero(self._sphere_bounds_current() <= 0.0)
         return bool(near.size) and self._near_pairs_collide(near)
+
+    def _hull_pool(self):
+        """Pinocchio's broad phase (a dynamic AABB tree) over the optimiser geometry.
+
+        Built on first use (under a millisecond). It checks a batch of
+        configurations in one C++ call, about 6 us a configuration on the
+        Panda in a shelf, against about 80 us for the Python-level sphere
+        culling; the hulls contain their meshes, so a configuration it
+        clears is collision-free on the exact geometry too.
+        """
+        if self._pool is None:
+            self._pool = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
+                self.model, self.opt_model, 1
+            )
+        return self._pool
 
     def _near_pairs_collide(self, near: np.ndarray) -> bool:
         """Whether any of the pairs ``near`` collides at the kinematics in ``self.data``.
@@ -616,12 +636,30 @@ class CollisionWorld:
     def any_in_collision(self, qs: np.ndarray, chunk: int = 1) -> bool:
         """True if any configuration of ``qs`` (S, N) collides, in the order given.
 
-        The same answer as ``any(in_collision(q) for q in qs)``, about twice as
-        fast on long batches: the sphere bounds of a chunk of configurations
-        are computed at once, and chunks grow geometrically from ``chunk`` so
-        that a batch whose first configurations collide stops early.
+        The exact-geometry answer. The hulls of the whole batch go through
+        Pinocchio's broad phase in one call that stops at the first hull
+        collision (see :meth:`_hull_pool`); only that configuration is then
+        checked on the meshes. Robots with disabled geometries take the
+        Python path instead: sphere bounds of a chunk of configurations at
+        once, chunks growing geometrically from ``chunk``.
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if not self._any_disabled and len(self.pairs):
+            # Hull collisions in C++ first; a flagged configuration is only a
+            # candidate (hulls are larger than meshes): confirm it on the
+            # exact geometry, and resume after it if it was a false alarm.
+            pool, begin = self._hull_pool(), 0
+            while begin < len(qs):
+                block = np.asfortranarray(qs[begin:].T)
+                flags = np.asarray(pin.computeCollisionsInParallel(1, pool, block, True, True))
+                hits = np.flatnonzero(flags)
+                if not hits.size:
+                    return False
+                first = begin + int(hits[0])
+                if self._exact_in_collision(qs[first]):
+                    return True
+                begin = first + 1
+            return False
         begin, size = 0, max(1, int(chunk))
         while begin < len(qs):
             block = qs[begin : begin + size]
