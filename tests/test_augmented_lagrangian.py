@@ -344,3 +344,36 @@ def test_cycling_feasible_iterates_end_at_the_best_one(planar3, monkeypatch):
     assert out.converged and "best feasible" in out.message, out.message
     np.testing.assert_array_equal(out.x, iterates[0])
     assert len(calls) == 3
+
+
+def test_inner_rtol_ends_an_inner_solve_whose_window_gains_too_little():
+    """With ``inner_rtol`` the projected Newton method stops at the first
+    iteration whose last INNER_WINDOW iterations gained at most that fraction
+    of the value; without it the same trust-radius-limited descent runs on."""
+    from varplan_pin.solvers import augmented_lagrangian as al
+
+    values = []
+
+    def augmented(x, want_hessian=False):
+        # A large constant keeps the relative decreases small.
+        value = 10.0 + 0.5 * x @ x
+        values.append(value)
+        return (value, x.copy(), np.eye(x.size)) if want_hessian else (value, x.copy())
+
+    def merit(x):
+        return augmented(x)[0]
+
+    x0, lo, hi = np.ones(3), np.full(3, -5.0), np.full(3, 5.0)
+    args = (augmented, merit, x0, lo, hi, 500, 1e-9, 0.01)
+    _, plain_iterations, _, plain_message = al._projected_newton(*args)
+    values.clear()
+    rtol = 1e-3
+    _, iterations, ok, message = al._projected_newton(*args, rtol)
+    assert "inner_rtol" not in plain_message
+    assert ok and message == "relative decrease below inner_rtol"
+    assert iterations < plain_iterations
+    # Every trial step is a full one here, accepted: one value per iterate.
+    assert len(values) == iterations + 1
+    w = al.INNER_WINDOW
+    assert values[-1 - w] - values[-1] <= rtol * values[-1]
+    assert values[-2 - w] - values[-2] > rtol * values[-2]

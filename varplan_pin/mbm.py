@@ -72,7 +72,15 @@ MBM_OPTIONS = PlannerOptions(
 # (its multipliers are still zero, so precision there is wasted): evaluations
 # 9359 -> 9025 (pose, 2-11), 6028 -> 5847 (pose, 40-47), 7571 -> 7044
 # (config, 2-11), same paths.
+# Inner solves also end when 4 iterations gained under 0.03 % of the
+# augmented Lagrangian (``inner_rtol``): after a step into an obstacle the
+# trust radius collapses and regrows by doubling, and a first inner solve
+# spent 30 of its 39 iterations on its last 1.2 % (box:10). Evaluations:
+# problems 2-11 (pose) 8444 -> 6633, 40-47 (pose) 5875 -> 5503, 2-11 (config)
+# 6693 -> 5227, the same median L2 on each set (1e-4: 7104, 1e-3: 7264 and
+# 3e-3: 7423 on the first).
 AL_OPTIONS = {
+    "inner_rtol": 3e-4,
     "eq_tol": 1e-4,
     "ineq_tol": 1e-4,
     "penalty_init": 3000,

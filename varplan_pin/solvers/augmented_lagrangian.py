@@ -43,6 +43,7 @@ from ..problem import Problem
 from .solution import SolverOutput
 
 MULTIPLIER_CAP = 1e8
+INNER_WINDOW = 4  # inner iterations over which ``inner_rtol`` measures the decrease
 
 
 class _Deadline(Exception):
@@ -60,6 +61,7 @@ def solve(
     inner_gtol: float = 1e-7,
     first_inner_gtol: float = 1e-3,
     max_step: float = 0.25,
+    inner_rtol: float = 0.0,
     max_evaluations: int = 1500,
     penalty_init: float = 1000.0,
     penalty_growth: float = 10.0,
@@ -87,6 +89,12 @@ def solve(
             tightens tenfold per outer iteration down to ``inner_gtol``.
         max_step: Largest step of any variable in one Newton iteration
             (trust radius) [rad].
+        inner_rtol: Also end an inner minimisation when its last
+            :data:`INNER_WINDOW` iterations lowered the augmented Lagrangian by
+            at most this, relatively (0, the default: never). Near contacts
+            the trust radius collapses after each step into an obstacle and
+            regrows by doubling, and inner solves spend most of their
+            iterations on the last fraction of a percent.
         max_evaluations: Function evaluations at most (a deterministic budget;
             the deadline is the wall-clock one).
         penalty_init: Initial penalty ``D``.
@@ -180,7 +188,7 @@ def solve(
         try:
             if inner == "newton":
                 x, nit, inner_ok, inner_message = _projected_newton(
-                    augmented, merit, x, lo, hi, inner_max_iterations, gtol, max_step
+                    augmented, merit, x, lo, hi, inner_max_iterations, gtol, max_step, inner_rtol
                 )
             else:
                 res = minimize(
@@ -325,7 +333,7 @@ def _projected_lagrangian_gradient(
     return float(np.max(np.abs(projected), initial=0.0))
 
 
-def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_step=0.25):
+def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_step=0.25, rtol=0.0):
     """Minimise within bounds by projected (Gauss-)Newton steps.
 
     Returns ``(x, iterations, converged, message)``.
@@ -336,6 +344,7 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
     radius = max_step
     value, grad, hess = augmented(x, True)
     scale = max(1.0, float(np.max(np.abs(np.diag(hess)))))
+    values = [value]
     for iteration in range(max_iterations):
         projected = np.clip(x - grad, lo, hi) - x
         if np.max(np.abs(projected), initial=0.0) <= gtol:
@@ -415,4 +424,11 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
         if value - new_value <= 1e-8 * max(1.0, abs(value)):
             return x, iteration + 1, True, "no further decrease"
         value = new_value
+        values.append(value)
+        if (
+            rtol > 0
+            and len(values) > INNER_WINDOW
+            and values[-1 - INNER_WINDOW] - value <= rtol * max(1.0, abs(value))
+        ):
+            return x, iteration + 1, True, "relative decrease below inner_rtol"
     return x, max_iterations, False, "iteration limit"
