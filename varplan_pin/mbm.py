@@ -79,13 +79,12 @@ MBM_OPTIONS = PlannerOptions(
 # problems 2-11 (pose) 8444 -> 6633, 40-47 (pose) 5875 -> 5503, 2-11 (config)
 # 6693 -> 5227, the same median L2 on each set (1e-4: 7104, 1e-3: 7264 and
 # 3e-3: 7423 on the first).
-# Then eq_tol 1e-4 -> 1e-3 (1 mm at the Panda's reach; the end polish
-# closes the rest): 6633 -> 6419 (2-11, pose), 5503 -> 5328 (40-47),
-# 5227 -> 5201 (config), same median L2: runs that stalled just above 1e-4 on
-# an end condition with a stationary objective stop there.
+# eq_tol 1e-3 saved another 3 % of the evaluations on the subsets but lost
+# bookshelf_small:95 (pose) in the full run: every attempt stopped 1.35 mm off
+# the goal pose where the end polish could not close the gap; 1e-4 solves it.
 AL_OPTIONS = {
     "inner_rtol": 3e-4,
-    "eq_tol": 1e-3,
+    "eq_tol": 1e-4,
     "ineq_tol": 1e-4,
     "penalty_init": 3000,
     "penalty_max": 1e5,
