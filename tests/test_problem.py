@@ -425,3 +425,53 @@ def test_repeated_queries_are_answered_from_the_memo(problem, x_bent):
     x_mutated[0] += 0.01
     problem.inequalities(x_mutated)
     assert problem.counters["inequalities"] == count + 2
+
+
+# ------------------------------------------------------- end curvature (Newton model)
+@pytest.fixture(scope="module")
+def pose_goal_problem():
+    from varplan_pin import mbm
+
+    scene = mbm.problem_scene(mbm.get_problem("box", 3), "pose")
+    return make_problem(scene, scene.options)
+
+
+def _goal_curvature_by_differences(problem, x, weights, h=1e-5):
+    """Central differences of ``x -> J_h(x)^T w``, the gradient of ``w . h(x)``."""
+
+    def gradient(y):
+        return problem.replaced().equalities(y, dense=True)[1].T @ weights
+
+    return np.column_stack([central(gradient, x, e, h) for e in np.eye(x.size)])
+
+
+def test_equality_curvature_is_the_weighted_residual_hessian(pose_goal_problem):
+    problem = pose_goal_problem.replaced()
+    rng = np.random.default_rng(5)
+    p = np.tile(problem.start.q, (problem.num_control_points, 1))
+    p[-1] += rng.normal(0.0, 0.3, p.shape[1])
+    x = p.ravel()
+    weights = rng.normal(0.0, 1.0, problem.num_equalities)
+    expected = _goal_curvature_by_differences(problem, x, weights)
+    expected = 0.5 * (expected + expected.T)
+    got = problem.equality_curvature(x, weights)
+    n = problem.num_joints
+    assert np.abs(got[-n:, -n:]).max() > 1e-2  # a pose residual is not linear
+    np.testing.assert_allclose(got, expected, atol=1e-4 * np.abs(expected).max())
+
+
+def test_equality_curvature_is_reused_only_near_where_it_was_computed(pose_goal_problem):
+    from varplan_pin.problem import CURVATURE_REUSE
+
+    problem = pose_goal_problem.replaced()
+    rng = np.random.default_rng(6)
+    p = np.tile(problem.start.q, (problem.num_control_points, 1))
+    p[-1] += rng.normal(0.0, 0.3, p.shape[1])
+    weights = rng.normal(0.0, 1.0, problem.num_equalities)
+    problem.equality_curvature(p.ravel(), weights)
+    for move, rtol in ((0.5 * CURVATURE_REUSE, 5e-2), (3.0 * CURVATURE_REUSE, 1e-12)):
+        moved = p.copy()
+        moved[-1] += move * np.sign(rng.normal(size=p.shape[1]))
+        fresh = pose_goal_problem.replaced().equality_curvature(moved.ravel(), weights)
+        got = problem.equality_curvature(moved.ravel(), weights)
+        assert np.linalg.norm(got - fresh) <= rtol * np.linalg.norm(fresh)

@@ -41,6 +41,11 @@ from .options import PlannerOptions
 from .robot import Robot
 
 MEMO_SIZE = 2  # points remembered per kind of evaluation
+# [rad] End motion over which the residual second derivatives of an end are
+# reused (a Newton model term only). 28 MotionBenchMaker problems (pose, 4 per
+# family, one process): solver time per evaluation 2.37 -> 2.26 ms with the same
+# evaluations (2417 -> 2409); 3e-2 took 2961 evaluations.
+CURVATURE_REUSE = 1e-2
 SLOPE_EPS = 2e-2  # [rad] smoothing of |r| in the slope deviation (quasi-Newton friendly)
 
 
@@ -169,6 +174,8 @@ class Problem:
         # answered from a one-entry memo and not counted).
         self.counters = {"objective": 0, "equalities": 0, "inequalities": 0}
         self._memo: dict[str, list] = {}
+        # End residual second derivatives by end, see _residual_hessians.
+        self._curvature: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         # (samples, certified lower bounds of every pair there) of the last
         # distance evaluation, see :meth:`CollisionWorld.propagated_bounds`.
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
@@ -306,29 +313,43 @@ class Problem:
         """``sum_m w_m Hess h_m(x)`` (nx x nx), by central differences of the
         exact end Jacobians; used only as a Newton model term, never as a
         gradient.
+
+        The second derivatives of an end's residuals are reused while that
+        end stays within :data:`CURVATURE_REUSE` [rad] of where they were
+        computed (2 n Jacobian evaluations each time otherwise); only the
+        weights change between the Newton iterations of a converging solve.
         """
         p = self.control_points(x)
         n, nx = self.num_joints, self.num_variables
         out = np.zeros((nx, nx))
         split = self.start.size
         blocks = (
-            (self.start, p[0], weights[:split], 0),
-            (self.goal, p[-1], weights[split:], nx - n),
+            ("start", self.start, p[0], weights[:split], 0),
+            ("goal", self.goal, p[-1], weights[split:], nx - n),
         )
-        step = 1e-6
-        for end, q, w, offset in blocks:
+        for label, end, q, w, offset in blocks:
             if isinstance(end, Configuration):
                 continue  # a linear residual has no curvature
-            scale = end.residual_scale(self.length_scale)
-            hess = np.zeros((n, n))
-            for i in range(n):
-                dq = np.zeros(n)
-                dq[i] = step
-                jp = end.jacobian(self.robot, q + dq) * scale[:, None]
-                jm = end.jacobian(self.robot, q - dq) * scale[:, None]
-                hess[:, i] = (jp - jm).T @ w / (2 * step)
+            hess = np.einsum("imj,m->ji", self._residual_hessians(label, end, q), w)
             out[offset : offset + n, offset : offset + n] = 0.5 * (hess + hess.T)
         return out
+
+    def _residual_hessians(self, label: str, end: EndCondition, q: np.ndarray) -> np.ndarray:
+        """``D[i] = d J / d q_i`` of ``end``'s scaled residual Jacobian near ``q``, (n, m, n)."""
+        cached = self._curvature.get(label)
+        if cached is not None and np.max(np.abs(cached[0] - q)) <= CURVATURE_REUSE:
+            return cached[1]
+        n, step = self.num_joints, 1e-6
+        scale = end.residual_scale(self.length_scale)[:, None]
+        derivatives = np.empty((n, end.size, n))
+        for i in range(n):
+            dq = np.zeros(n)
+            dq[i] = step
+            jp = end.jacobian(self.robot, q + dq)
+            jm = end.jacobian(self.robot, q - dq)
+            derivatives[i] = (jp - jm) * scale / (2 * step)
+        self._curvature[label] = (np.array(q, dtype=float, copy=True), derivatives)
+        return derivatives
 
     # ------------------------------------------------------------- inequalities
     def inequalities(
