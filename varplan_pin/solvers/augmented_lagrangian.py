@@ -172,7 +172,7 @@ def solve(
         _check_budget()
         evaluations += 1
         f, _ = problem.objective(xv)
-        h, _ = problem.equalities(xv)
+        h, _ = problem.equalities(xv, dense=True)  # dense: no sparse copy to discard
         g, _ = problem.inequalities(xv, gradient=False)
         shifted = np.maximum(0.0, mu + penalty * g)
         return float(
@@ -208,7 +208,7 @@ def solve(
         except _Deadline as stop:
             status, message = stop.args
             break
-        h, _ = problem.equalities(x)
+        h, _ = problem.equalities(x, dense=True)
         g, _ = problem.inequalities(x, gradient=False)
         lam = np.clip(lam + penalty * h, -MULTIPLIER_CAP, MULTIPLIER_CAP)
         mu = np.clip(mu + penalty * g, 0.0, MULTIPLIER_CAP)
@@ -285,7 +285,7 @@ def solve(
         else:
             at_max = 0
         previous_infeasibility = infeasibility
-    h, _ = problem.equalities(x)
+    h, _ = problem.equalities(x, dense=True)
     g, _ = problem.inequalities(x, gradient=False)
     primal = max(float(np.max(np.abs(h), initial=0.0)), float(np.max(g, initial=0.0)))
     return SolverOutput(
