@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from scipy.linalg import lapack
 
 from .ends import Configuration, EndCondition
 from .robot import Robot
@@ -14,6 +17,19 @@ STALL_ITERATIONS = 10  # give up after this many steps without a 10 % gain
 # steps; with (stall 20, 200 steps) a solution cost 178 steps on average, with
 # (10, 50) 114, and the IK of a plan 42 -> 33 ms (median, 42 problems).
 RANDOM_START_ITERATIONS = 50
+
+
+def _spd_solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``matrix^-1 rhs`` for a small symmetric positive definite ``matrix``.
+
+    LAPACK's ``posv`` directly: about 1.3 us for the 6 x 6 systems of IK,
+    against 5.5 us for ``numpy.linalg.solve`` (its checks and dispatch), and
+    IK runs tens of thousands of them per benchmark problem set.
+    """
+    _, solution, info = lapack.dposv(matrix, rhs)
+    if info != 0:  # not positive definite (a degenerate Jacobian without damping)
+        return np.linalg.solve(matrix, rhs)
+    return solution
 
 
 def solve_ik(
@@ -50,7 +66,7 @@ def solve_ik(
     eye = np.eye(end.size)
     for iteration in range(max_iterations):
         r, jac = end.residual_and_jacobian(robot, q)
-        err = float(np.linalg.norm(r))
+        err = math.sqrt(r @ r)
         if err < tolerance:
             return q, True
         if err < 0.9 * best:
@@ -58,12 +74,12 @@ def solve_ik(
         elif stall_iterations is not None and iteration - best_at >= stall_iterations:
             break  # stuck (a joint limit, a singularity): a new start is cheaper
         lam = damping + 1e-3 * err**2
-        step = jac.T @ np.linalg.solve(jac @ jac.T + lam * eye, r)
+        step = jac.T @ _spd_solve(jac @ jac.T + lam * eye, r)
         # Cap the step so Newton does not jump across the workspace.
-        norm = np.linalg.norm(step)
+        norm = math.sqrt(step @ step)
         if norm > 0.5:
             step *= 0.5 / norm
-        q = np.clip(q - step, lo, hi)
+        q = np.minimum(np.maximum(q - step, lo), hi)
     return q, bool(np.linalg.norm(end.residual(robot, q)) < tolerance)
 
 
@@ -107,7 +123,7 @@ def closest_solution(
         r, jac = end.residual_and_jacobian(robot, current)
         e = current - reference
         gram = jac @ jac.T + 1e-9 * np.eye(jac.shape[0])
-        step = -e + jac.T @ np.linalg.solve(gram, jac @ e - r)
+        step = -e + jac.T @ _spd_solve(gram, jac @ e - r)
         biggest = float(np.max(np.abs(step)))
         if biggest > max_step:
             step *= max_step / biggest
