@@ -199,6 +199,24 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
     assert not _free_end_blocked(fixed, output(fixed))
 
 
+def test_a_free_end_that_misses_its_target_is_detected():
+    """A free end away from its end condition (e.g. held at a joint limit) calls for
+    the fixed-end retry too; ends on their targets and fixed ends do not."""
+    from varplan_pin.planner import Attempt, _free_end_missed, _with_fixed_ends, make_problem
+
+    scene, line = _planar_line()
+    problem = make_problem(scene, scene.options)
+
+    def attempt(points):
+        return Attempt(None, points, "", False, None)
+
+    assert not _free_end_missed(problem, attempt(line))  # IK solutions at both ends
+    off = line.copy()
+    off[-1, 0] += 0.05  # the goal end 0.05 rad off its IK solution: millimetres off target
+    assert _free_end_missed(problem, attempt(off))
+    assert not _free_end_missed(_with_fixed_ends(problem, off), attempt(off))
+
+
 def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed_ends(
     monkeypatch,
 ):

@@ -475,3 +475,38 @@ def test_equality_curvature_is_reused_only_near_where_it_was_computed(pose_goal_
         fresh = pose_goal_problem.replaced().equality_curvature(moved.ravel(), weights)
         got = problem.equality_curvature(moved.ravel(), weights)
         assert np.linalg.norm(got - fresh) <= rtol * np.linalg.norm(fresh)
+
+
+def test_at_a_pose_end_the_links_rigid_with_the_tool_have_no_constraint(pose_goal_problem):
+    """The hand's placement at a pose end is the pose: its constraints there are
+    constants (a grasp closer to the object than the clearance), dropped like those
+    of a fixed configuration; the other links keep the tapered clearance."""
+    from varplan_pin import mbm
+    from varplan_pin.ends import Position
+
+    problem = pose_goal_problem
+    world, robot = problem.world, problem.robot
+    tool_joint = robot.model.frames[robot.tool_frame_id].parentJoint
+    names = [world.pair_info[k] for k in range(world.num_pairs)]
+    # Rigid with the tool: each body on the tool's joint or fixed in the world.
+    hand = np.array(
+        [
+            {world.parent_joint[a], world.parent_joint[b]} in ({tool_joint}, {0, tool_joint})
+            for a, b in world.pairs
+        ]
+    )
+    assert hand.any() and (~hand).any()
+    hand_names = [n for n, h in zip(names, hand, strict=True) if h]
+    assert any("hand" in n.name_a and not n.self_collision for n in hand_names)
+    last = problem.pair_clearance[-1]
+    assert np.all(last[hand] == -np.inf)
+    np.testing.assert_array_equal(last[~hand], problem.sample_clearance[-1])
+    # Inner samples and the fixed start are unchanged.
+    np.testing.assert_array_equal(
+        problem.pair_clearance[1:-1], np.repeat(problem.sample_clearance[1:-1, None], len(hand), 1)
+    )
+    assert np.all(problem.pair_clearance[0] == -np.inf)
+    # A position end leaves the hand's orientation free: nothing is dropped there.
+    scene = mbm.problem_scene(mbm.get_problem("box", 3), "pose")
+    position = make_problem(scene, scene.options, goal=Position(robot.tool_position(scene.start.q)))
+    np.testing.assert_array_equal(position.pair_clearance[-1], position.sample_clearance[-1])

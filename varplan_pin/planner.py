@@ -234,11 +234,15 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             colliding = attempt.verification.colliding_s
             if attempt.ok or time.perf_counter() > attempt_deadline:
                 break
-            if seeded and not output.converged and _free_end_blocked(attempt_problem, output):
-                # A free end slid along its end manifold into an obstacle and
-                # the end condition holds it there. The seed's ends are
-                # collision-free IK solutions: solve again from the seed with
-                # the free ends fixed there (feasible from a feasible seed).
+            blocked = _free_end_blocked(attempt_problem, output) or _free_end_missed(
+                attempt_problem, attempt
+            )
+            if seeded and not output.converged and blocked:
+                # A free end slid along its end manifold into an obstacle (and
+                # the end condition holds it there) or into a joint limit (and
+                # misses its target). The seed's ends are collision-free IK
+                # solutions: solve again from the seed with the free ends
+                # fixed there (feasible from a feasible seed).
                 attempt_problem = _with_fixed_ends(attempt_problem, seed_guess)
                 guess, warm = seed_guess, {}
                 continue
@@ -323,6 +327,22 @@ def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
     return any(
         not isinstance(end, Configuration) and float(np.max(g[row])) > tolerance
         for end, row in ((problem.start, 0), (problem.goal, -1))
+    )
+
+
+def _free_end_missed(problem: Problem, attempt: Attempt) -> bool:
+    """Whether a free end of ``attempt``'s (polished) path misses its end condition.
+
+    Measured on table_under_pick:96 (pose): the goal end slid along its
+    self-motion manifold until a joint reached its limit, 8 mm from the goal
+    pose, and four attempts ended there.
+    """
+    p = attempt.control_points
+    tolerance = problem.options.end_tolerance
+    return any(
+        not isinstance(end, Configuration)
+        and float(np.linalg.norm(end.residual(problem.robot, q))) > tolerance
+        for end, q in ((problem.start, p[0]), (problem.goal, p[-1]))
     )
 
 

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 
 from .bspline import basis_matrix, gauss_legendre_nodes
 from .collision import CollisionWorld
-from .ends import Configuration, EndCondition
+from .ends import Configuration, EndCondition, Pose
 from .options import PlannerOptions
 from .robot import Robot
 
@@ -157,6 +157,19 @@ class Problem:
             self.sample_clearance[self.sample_params == 0.0] = -np.inf
         if isinstance(goal, Configuration):
             self.sample_clearance[self.sample_params == 1.0] = -np.inf
+        # Per pair as well (signed-distance measure): at a pose end the links
+        # rigid with the tool have a fixed placement, so their constraints
+        # there are constants too (a grasp pose puts the fingers closer to the
+        # object than any clearance; measured on table_under_pick:96, four
+        # attempts ended "infeasible" 8 mm off the goal pose because of it).
+        self.pair_clearance = self.sample_clearance[:, None]
+        if with_obstacles and options.measure != "paper":
+            rigid = self._pairs_rigid_with_tool(world)
+            self.pair_clearance = np.repeat(self.pair_clearance, world.num_pairs, axis=1)
+            for end, s_end in ((start, 0.0), (goal, 1.0)):
+                if isinstance(end, Pose) and rigid.any():
+                    rows = np.flatnonzero(self.sample_params == s_end)
+                    self.pair_clearance[np.ix_(rows, np.flatnonzero(rigid))] = -np.inf
         self.lower = np.tile(robot.lower, m)
         self.upper = np.tile(robot.upper, m)
         self.num_equalities = start.size + goal.size
@@ -186,6 +199,18 @@ class Problem:
         self._slope_rows = slope_rows
 
     # ----------------------------------------------------------------- helpers
+    def _pairs_rigid_with_tool(self, world: CollisionWorld) -> np.ndarray:
+        """Pairs whose relative placement is fixed by the tool pose, (P,) bool.
+
+        Their robot geometries are on the tool frame's joint (the other body
+        being an obstacle or on that joint too).
+        """
+        tool_joint = self.robot.model.frames[self.robot.tool_frame_id].parentJoint
+        parents = world.parent_joint[world.pairs]
+        return np.all((parents == tool_joint) | (parents == 0), axis=1) & np.any(
+            parents == tool_joint, axis=1
+        )
+
     def replaced(
         self,
         start: EndCondition | None = None,
@@ -381,7 +406,7 @@ class Problem:
                 qs, o.activation_distance, gradient, lower_bounds=lower, bounds_out=bounds
             )
             self._last_bounds = (qs, bounds)
-            margin = dist - self.sample_clearance[:, None]
+            margin = dist - self.pair_clearance
         g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
         # The paper's measure is already dimensionless (distances / lengths).
         length = 1.0 if o.measure == "paper" else self.length_scale
