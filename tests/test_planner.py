@@ -276,3 +276,36 @@ def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypa
     assert budgets[0] == planner.FALLBACK_EVALUATIONS
     if len(samples) > 1:
         assert samples[1] == planner.SEED_SAMPLES
+
+
+def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(monkeypatch):
+    """Perturbed lines that the obstacle-free warm-up brings back to an earlier
+    failed guess are skipped: every line solved with obstacles differs from the
+    others by at least SAME_GUESS, and the plan still reports its failure."""
+    import dataclasses
+
+    from varplan_pin import planner
+
+    scene, _ = _planar_line()
+    free_guesses, line_guesses = [], []
+
+    def spy(solve, problem, x0, *args, **kwargs):
+        out = solve(problem, x0, *args, **kwargs)
+        (line_guesses if problem.with_obstacles else free_guesses).append(
+            problem.control_points(x0 if problem.with_obstacles else out.x)
+        )
+        return out
+
+    real_verify = planner._verify
+    spy_on_solves(monkeypatch, spy)
+    monkeypatch.setattr(planner, "rrt_connect", lambda *a, **k: None)  # lines only
+    monkeypatch.setattr(
+        planner, "_verify", lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False)
+    )
+    result = plan(scene, seed=0, max_restarts=6)
+    assert not result.found
+    assert len(free_guesses) == 7  # one warm-up per attempt
+    assert 1 <= len(line_guesses) < len(free_guesses)
+    for i, a in enumerate(line_guesses):
+        for b in line_guesses[i + 1 :]:
+            assert np.max(np.abs(a - b)) >= planner.SAME_GUESS

@@ -176,6 +176,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
     attempts: list[Attempt] = []
     solver_time = guess_time = verify_time = 0.0
     solves: list[SolverOutput] = []  # every solve: warm-up, refinements, restarts
+    tried_lines: list[np.ndarray] = []  # guesses of the failed line attempts
     for attempt_index in range(options.max_restarts + 1):
         if time.perf_counter() > deadline:
             break
@@ -205,6 +206,11 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             solver_time += free.wall_time
             solves.append(free)
             guess = free_problem.control_points(free.x)
+            if any(np.max(np.abs(guess - line)) < SAME_GUESS for line in tried_lines):
+                # The free solve settled a perturbed line where an earlier one
+                # went: the same solve would fail the same way.
+                continue
+            tried_lines.append(guess)
         attempt_problem = problem
         seed_guess = guess
         warm: dict = {}
@@ -270,6 +276,11 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
 
 
 MAX_REFINEMENTS = 3
+# [rad] A line guess (after its obstacle-free warm-up) this close to an
+# earlier one in every control point is not solved again. Measured on
+# bookshelf_small:32 (pose): three line attempts in a row settled on the same
+# guess and failed identically, 180 evaluations each.
+SAME_GUESS = 1e-3
 # [rad] Edge resolution of the seeds' validity checks. Twice the sampling
 # module's default: a seed only has to be on the right side of the obstacles
 # (the optimiser removes shallow contacts and the certified check has the last
