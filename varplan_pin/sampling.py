@@ -8,6 +8,7 @@ every joint, are all collision-free.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -29,10 +30,16 @@ def edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: fl
     return not world.any_in_collision(a + t[:, None] * (b - a))
 
 
+@functools.lru_cache(maxsize=256)
 def _bisection_order(steps: int) -> np.ndarray:
-    """``k / steps`` for k = steps, then the midpoints of ever finer halvings."""
+    """``k / steps`` for k = steps, then the midpoints of ever finer halvings.
+
+    Cached (read-only result): edge checks ask for the same few lengths.
+    """
     if steps <= 0:
-        return np.ones(1)
+        out = np.ones(1)
+        out.flags.writeable = False
+        return out
     order = [steps]
     seen = {0, steps}
     width = steps
@@ -43,7 +50,9 @@ def _bisection_order(steps: int) -> np.ndarray:
                 seen.add(k)
                 order.append(k)
     order += [k for k in range(1, steps) if k not in seen]
-    return np.array(order, dtype=float) / steps
+    out = np.array(order, dtype=float) / steps
+    out.flags.writeable = False
+    return out
 
 
 def rrt_connect(
@@ -72,11 +81,7 @@ def rrt_connect(
     if edge_free(world, q_start, q_goal, edge_step):
         return [q_start, q_goal]
     deadline = time.perf_counter() + time_limit
-    trees = [([q_start], [-1]), ([q_goal], [-1])]
-
-    def nearest(tree, q):
-        nodes = np.asarray(tree[0])
-        return int(np.argmin(np.abs(nodes - q).max(axis=1)))
+    trees = [_Tree(q_start), _Tree(q_goal)]
 
     def steer(a, b):
         d = b - a
@@ -84,12 +89,13 @@ def rrt_connect(
         return b if n <= max_extension else a + d * (max_extension / n)
 
     def extend(tree, q):
-        i = nearest(tree, q)
+        i = tree.nearest(q)
         new = steer(tree[0][i], q)
         if edge_free(world, tree[0][i], new, edge_step):
-            tree[0].append(new)
-            tree[1].append(i)
-            return "reached" if np.allclose(new, q) else "advanced"
+            tree.add(new, i)
+            # np.allclose(new, q), without its overhead.
+            close = new is q or bool(np.all(np.abs(new - q) <= 1e-8 + 1e-5 * np.abs(q)))
+            return "reached" if close else "advanced"
         return "trapped"
 
     def connect(tree, q):
@@ -120,6 +126,35 @@ def rrt_connect(
                 return path
         trees.reverse()
     return None
+
+
+class _Tree:
+    """An RRT tree: ``tree[0]`` its nodes, ``tree[1]`` their parents (-1 at the root).
+
+    The nodes are also kept in a growing array, so that the nearest-node
+    query does not rebuild one from the list at every extension.
+    """
+
+    def __init__(self, root: np.ndarray):
+        self._lists = ([root], [-1])
+        self._array = np.empty((16, root.size))
+        self._array[0] = root
+        self._count = 1
+
+    def __getitem__(self, index: int) -> list:
+        return self._lists[index]
+
+    def add(self, q: np.ndarray, parent: int) -> None:
+        self._lists[0].append(q)
+        self._lists[1].append(parent)
+        if self._count == len(self._array):
+            self._array = np.concatenate([self._array, np.empty_like(self._array)])
+        self._array[self._count] = q
+        self._count += 1
+
+    def nearest(self, q: np.ndarray) -> int:
+        """Index of the node nearest to ``q`` (infinity norm)."""
+        return int(np.argmin(np.abs(self._array[: self._count] - q).max(axis=1)))
 
 
 def shortcut(
