@@ -309,3 +309,16 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
     for i, a in enumerate(line_guesses):
         for b in line_guesses[i + 1 :]:
             assert np.max(np.abs(a - b)) >= planner.SAME_GUESS
+
+
+def test_pairs_rank_collision_free_ends_first_then_the_shortest_line():
+    """The straight line's Euclidean length decides (the action of a line is half its
+    square), not the total joint movement: here they disagree."""
+    from varplan_pin.initial_guess import EndCandidates
+
+    start = EndCandidates([np.zeros(2)], [True])
+    goals = EndCandidates(
+        [np.array([1.8, 0.0]), np.array([1.0, 1.0]), np.array([0.1, 0.0])], [True, True, False]
+    )
+    # Lengths 1.8, 1.414 and 0.1 (colliding); total movements 1.8, 2.0 and 0.1.
+    assert ranked_pairs(start, goals) == [(0, 1), (0, 0), (0, 2)]

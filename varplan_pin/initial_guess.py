@@ -3,8 +3,8 @@
 The paper's guess is "partly random, infeasible allowed", sweeping roughly the
 Cartesian region between the start and goal points. Here: several IK
 solutions per end are computed once; a guess picks a pair (the first guess
-the pair with the least joint movement among collision-free ones, as a free-end
-planner should), interpolates it linearly in joint space and perturbs the
+the pair with the shortest straight line among collision-free ones, as a
+free-end planner should), interpolates it linearly in joint space and perturbs the
 inner control points with a seeded random offset that grows with the attempt.
 """
 
@@ -108,12 +108,19 @@ def end_candidates(
 
 
 def ranked_pairs(start: EndCandidates, goal: EndCandidates) -> list[tuple[int, int]]:
-    """Index pairs ordered by (both collision-free first, least joint movement)."""
+    """Index pairs ordered by (both collision-free first, shortest straight line).
+
+    The line's length is the Euclidean joint-space distance: the action (the
+    objective) of a straight path is half its square. Against the total joint
+    movement (the L1 distance) used before: on MotionBenchMaker problems 2-11
+    (pose) 3 of 70 plans chose another pair, all three shorter, and the
+    evaluations went 6313 -> 6117.
+    """
     pairs = []
     for i, qs in enumerate(start.configurations):
         for j, qg in enumerate(goal.configurations):
             clash = (not start.collision_free[i]) + (not goal.collision_free[j])
-            pairs.append((clash, float(np.abs(qg - qs).sum()), i, j))
+            pairs.append((clash, float(np.linalg.norm(qg - qs)), i, j))
     pairs.sort()
     return [(i, j) for _, _, i, j in pairs]
 
