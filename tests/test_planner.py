@@ -322,3 +322,34 @@ def test_pairs_rank_collision_free_ends_first_then_the_shortest_line():
     )
     # Lengths 1.8, 1.414 and 0.1 (colliding); total movements 1.8, 2.0 and 0.1.
     assert ranked_pairs(start, goals) == [(0, 1), (0, 0), (0, 2)]
+
+
+def test_a_settled_line_is_solved_again_only_with_a_larger_budget(monkeypatch):
+    """The line standing in for a failed first seed has a small budget: the same
+    guess later, with the full budget, is a different solve and runs."""
+    import dataclasses
+
+    from varplan_pin import planner
+
+    scene, _ = _planar_line()
+    solved = []  # (guess, budget) of the line solves with obstacles
+
+    def spy(solve, problem, x0, *args, **kwargs):
+        if problem.with_obstacles:
+            solved.append((problem.control_points(x0), kwargs.get("max_evaluations")))
+        return solve(problem, x0, *args, **kwargs)
+
+    real_verify = planner._verify
+    spy_on_solves(monkeypatch, spy)
+    monkeypatch.setattr(planner, "rrt_connect", lambda *a, **k: None)
+    monkeypatch.setattr(planner, "edge_free", lambda *a, **k: False)  # seeds are wanted
+    monkeypatch.setattr(
+        planner, "_verify", lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False)
+    )
+    result = plan(scene, seed=0, max_restarts=6, initial_guess="auto")
+    assert not result.found
+    budgets = [b for _, b in solved]
+    assert budgets[:2] == [planner.FALLBACK_EVALUATIONS, planner.LINE_EVALUATIONS]
+    for i, (a, budget_a) in enumerate(solved):
+        for b, budget_b in solved[i + 1 :]:
+            assert np.max(np.abs(a - b)) >= planner.SAME_GUESS or budget_b > budget_a

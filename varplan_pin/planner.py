@@ -176,7 +176,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
     attempts: list[Attempt] = []
     solver_time = guess_time = verify_time = 0.0
     solves: list[SolverOutput] = []  # every solve: warm-up, refinements, restarts
-    tried_lines: list[np.ndarray] = []  # guesses of the failed line attempts
+    tried_lines: list[tuple[np.ndarray, float]] = []  # failed line guesses, their budgets
     for attempt_index in range(options.max_restarts + 1):
         if time.perf_counter() > deadline:
             break
@@ -206,11 +206,16 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             solver_time += free.wall_time
             solves.append(free)
             guess = free_problem.control_points(free.x)
-            if any(np.max(np.abs(guess - line)) < SAME_GUESS for line in tried_lines):
+            budget = _line_budget(options, after_failed_seed and attempt_index == 0)
+            if any(
+                np.max(np.abs(guess - line)) < SAME_GUESS and budget <= tried
+                for line, tried in tried_lines
+            ):
                 # The free solve settled a perturbed line where an earlier one
-                # went: the same solve would fail the same way.
+                # went: the same solve, with no larger budget, would fail the
+                # same way.
                 continue
-            tried_lines.append(guess)
+            tried_lines.append((guess, budget))
         attempt_problem = problem
         seed_guess = guess
         warm: dict = {}
@@ -224,10 +229,8 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
                 # line standing in for the first seed, when it was not found.
                 if refinement:
                     budget = options.refinement_evaluations
-                elif after_failed_seed and attempt_index == 0:
-                    budget = FALLBACK_EVALUATIONS
                 else:
-                    budget = 800
+                    budget = _line_budget(options, after_failed_seed and attempt_index == 0)
                 solver_options.setdefault("max_evaluations", budget)
             for key, value in warm.items():
                 solver_options.setdefault(key, value)
@@ -279,7 +282,10 @@ MAX_REFINEMENTS = 3
 # [rad] A line guess (after its obstacle-free warm-up) this close to an
 # earlier one in every control point is not solved again. Measured on
 # bookshelf_small:32 (pose): three line attempts in a row settled on the same
-# guess and failed identically, 180 evaluations each.
+# guess and failed identically, 180 evaluations each. A larger budget than
+# the earlier solve's makes it another solve: in config mode every line
+# settles on the same straight line, and cage:1 needs the 800-evaluation one
+# after the 200-evaluation fallback failed (lost in a full run without it).
 SAME_GUESS = 1e-3
 # [rad] Edge resolution of the seeds' validity checks. Twice the sampling
 # module's default: a seed only has to be on the right side of the obstacles
@@ -299,6 +305,7 @@ SEED_EDGE_STEP = 0.04
 # 0.35 -> 0.29 s. (400 samples and 150 evaluations lost a cage problem.)
 FIRST_SEED_SAMPLES = 600
 FALLBACK_EVALUATIONS = 200
+LINE_EVALUATIONS = 800  # the other straight-line attempts
 SEED_SAMPLES = 2000  # later attempts
 VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
@@ -326,6 +333,20 @@ def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
         lo, hi = max(0.0, left - local), min(1.0, right + local)
         extra.append(np.linspace(lo, hi, int(np.ceil(4 * (hi - lo) / local)) + 1))
     return problem.replaced(sample_params=np.concatenate([params, *extra]))
+
+
+def _line_budget(options: PlannerOptions, replaces_first_seed: bool) -> float | int:
+    """Evaluation budget of a first solve from a straight-line guess (``al`` backend).
+
+    :data:`FALLBACK_EVALUATIONS` for the line standing in for a first seed
+    that was not found, :data:`LINE_EVALUATIONS` otherwise; a
+    ``max_evaluations`` in the solver options overrides both (infinite for
+    other backends, which take no such budget).
+    """
+    if options.solver != "al":
+        return np.inf
+    default = FALLBACK_EVALUATIONS if replaces_first_seed else LINE_EVALUATIONS
+    return options.solver_options.get("max_evaluations", default)
 
 
 def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
