@@ -113,7 +113,29 @@ def test_timeout_is_reported(box_problem):
 
 
 def test_registry():
-    assert "ompl" in available_peers
+    assert {"ompl", "ompl_bp"} <= set(available_peers)
     assert get_peer("ompl") is plan_ompl
-    with pytest.raises(SolverNotFound, match="available: \\['ompl'\\]"):
+    assert get_peer("ompl_bp").keywords == {"broad_phase": True}
+    with pytest.raises(SolverNotFound, match="available: \\['ompl', 'ompl_bp'\\]"):
         get_peer("nope")
+
+
+def test_the_broad_phase_checker_gives_the_narrow_phase_answers(box_problem):
+    """Same validity on the hull geometry, whichever way the pairs are found."""
+    world = box_problem[0]
+    plain, broad = HullChecker(world), HullChecker(world, broad_phase=True)
+    rng = np.random.default_rng(7)
+    qs = np.array([world.robot.random_configuration(rng) for _ in range(300)])
+    expected = np.array([plain.in_collision(q) for q in qs])
+    assert 20 < expected.sum() < 280
+    np.testing.assert_array_equal([broad.in_collision(q) for q in qs], expected)
+    np.testing.assert_array_equal(world.hull_collisions(qs), expected)
+
+
+def test_the_broad_phase_peer_plans_the_same_path(box_problem, box_path):
+    """Same validity answers, same seed: OMPL takes the same decisions."""
+    world, q_start, q_goal = box_problem
+    result = get_peer("ompl_bp")(world, q_start, q_goal, seed=SEED)
+    assert result.found, result.reason
+    assert result.planner == "ompl-rrtconnect-bp"
+    np.testing.assert_array_equal(result.waypoints, box_path.waypoints)

@@ -593,6 +593,17 @@ class CollisionWorld:
         """
         return self.any_in_collision(np.asarray(q, dtype=float)[None])
 
+    def hull_collisions(self, qs: np.ndarray) -> np.ndarray:
+        """Whether each configuration of ``qs`` (S, N) collides on the optimiser
+        (convex-hull) geometry, (S,) bool: a conservative check (the hulls
+        contain the meshes), through the broad phase of :meth:`_hull_pool`."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if self._any_disabled or not len(self.pairs):
+            model, data, gm, gd = self.model, self.data, self.opt_model, self.opt_data
+            return np.array([pin.computeCollisions(model, data, gm, gd, q, True) for q in qs])
+        block = np.asfortranarray(qs.T)
+        return np.asarray(pin.computeCollisionsInParallel(1, self._hull_pool(), block, True, False))
+
     def _exact_in_collision(self, q: np.ndarray) -> bool:
         """:meth:`in_collision` without the broad phase: sphere culling, hulls, meshes."""
         pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))

@@ -8,6 +8,7 @@ installed are listed in :data:`install_hints`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 from ..errors import SolverNotFound
@@ -18,9 +19,11 @@ install_hints: dict[str, str] = {}
 try:
     from .ompl_ import PeerPath, plan_ompl
 except ImportError:
-    install_hints["ompl"] = "pip install 'varplan_pin[peers]'"
+    install_hints["ompl"] = install_hints["ompl_bp"] = "pip install 'varplan_pin[peers]'"
 else:
     peers["ompl"] = plan_ompl
+    # The same planner with the broad-phase validity check our seeds use.
+    peers["ompl_bp"] = functools.partial(plan_ompl, broad_phase=True)
 
 available_peers = sorted(peers)
 

@@ -74,10 +74,15 @@ class HullChecker:
     Args:
         world: The collision world; its ``data`` and ``opt_data`` are used as
             scratch space (not thread-safe).
+        broad_phase: Check through Pinocchio's broad phase (an AABB tree, one
+            C++ call; :meth:`CollisionWorld.hull_collisions`) instead of every
+            pair's narrow phase in turn. The same answers, several times
+            faster: the checker our own seeds use.
     """
 
-    def __init__(self, world: CollisionWorld):
+    def __init__(self, world: CollisionWorld, broad_phase: bool = False):
         self.world = world
+        self.broad_phase = broad_phase
         self.lower = world.robot.lower
         self.upper = world.robot.upper
         self.calls = 0
@@ -88,6 +93,8 @@ class HullChecker:
     def in_collision(self, q: np.ndarray) -> bool:
         """True if any checked pair collides on the optimiser (convex-hull) geometry."""
         w = self.world
+        if self.broad_phase:
+            return bool(w.hull_collisions(q[None])[0])
         return bool(pin.computeCollisions(w.model, w.data, w.opt_model, w.opt_data, q, True))
 
     def __call__(self, q: np.ndarray) -> bool:
@@ -124,6 +131,7 @@ def plan_ompl(
     seed: int = 0,
     simplify: bool = True,
     resolution: float = 0.01,
+    broad_phase: bool = False,
 ) -> PeerPath:
     """Plan from ``q_start`` to ``q_goal`` with OMPL's RRT-Connect and path simplifier.
 
@@ -138,6 +146,8 @@ def plan_ompl(
         simplify: Simplify the path found.
         resolution: Largest joint-space step between checked states along a
             motion [rad] (Euclidean norm, so also the largest joint step).
+        broad_phase: Validity through the broad phase (see
+            :class:`HullChecker`); the peer ``"ompl_bp"`` sets it.
 
     Returns:
         The path; on failure ``found`` is False and ``reason`` says why
@@ -147,10 +157,11 @@ def plan_ompl(
     q_start = np.asarray(q_start, dtype=float)
     q_goal = np.asarray(q_goal, dtype=float)
     n = world.robot.num_joints
-    checker = HullChecker(world)
+    checker = HullChecker(world, broad_phase)
+    name = PLANNER_NAME + ("-bp" if broad_phase else "")
 
     def failure(reason: str) -> PeerPath:
-        return PeerPath(False, np.zeros((0, n)), time.perf_counter() - t0, reason)
+        return PeerPath(False, np.zeros((0, n)), time.perf_counter() - t0, reason, name)
 
     for q, what in ((q_start, "start"), (q_goal, "goal")):
         reason = checker.why_invalid(q, what)
@@ -205,4 +216,4 @@ def plan_ompl(
         ou.setLogLevel(previous_level)
     if len(waypoints) == 1:  # start == goal
         waypoints = np.vstack([waypoints, q_goal])
-    return PeerPath(True, waypoints, time.perf_counter() - t0, "")
+    return PeerPath(True, waypoints, time.perf_counter() - t0, "", name)
