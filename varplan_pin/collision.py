@@ -598,11 +598,24 @@ class CollisionWorld:
         (convex-hull) geometry, (S,) bool: a conservative check (the hulls
         contain the meshes), through the broad phase of :meth:`_hull_pool`."""
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        if self._any_disabled or not len(self.pairs):
+        if not self._broad_phase_usable():
             model, data, gm, gd = self.model, self.data, self.opt_model, self.opt_data
             return np.array([pin.computeCollisions(model, data, gm, gd, q, True) for q in qs])
+        return self._hull_flags(qs, stop_at_first=False)
+
+    def _broad_phase_usable(self) -> bool:
+        # The pool does not know disabled geometries; with no pair it has nothing to do.
+        return not self._any_disabled and bool(len(self.pairs))
+
+    def _hull_flags(self, qs: np.ndarray, stop_at_first: bool) -> np.ndarray:
+        """Hull collision of each configuration of ``qs`` (S, N) by the broad phase, (S,).
+
+        With ``stop_at_first`` the call returns at the first colliding
+        configuration: the later ones are reported False.
+        """
         block = np.asfortranarray(qs.T)
-        return np.asarray(pin.computeCollisionsInParallel(1, self._hull_pool(), block, True, False))
+        pool = self._hull_pool()
+        return np.asarray(pin.computeCollisionsInParallel(1, pool, block, True, stop_at_first))
 
     def _exact_in_collision(self, q: np.ndarray) -> bool:
         """:meth:`in_collision` without the broad phase: sphere culling, hulls, meshes."""
@@ -655,15 +668,13 @@ class CollisionWorld:
         once, chunks growing geometrically from ``chunk``.
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        if not self._any_disabled and len(self.pairs):
+        if self._broad_phase_usable():
             # Hull collisions in C++ first; a flagged configuration is only a
             # candidate (hulls are larger than meshes): confirm it on the
             # exact geometry, and resume after it if it was a false alarm.
-            pool, begin = self._hull_pool(), 0
+            begin = 0
             while begin < len(qs):
-                block = np.asfortranarray(qs[begin:].T)
-                flags = np.asarray(pin.computeCollisionsInParallel(1, pool, block, True, True))
-                hits = np.flatnonzero(flags)
+                hits = np.flatnonzero(self._hull_flags(qs[begin:], stop_at_first=True))
                 if not hits.size:
                     return False
                 first = begin + int(hits[0])

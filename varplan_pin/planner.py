@@ -196,6 +196,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             attempt_deadline,
         )
         guess_time += time.perf_counter() - t_guess
+        line_budget = _line_budget(options, after_failed_seed and attempt_index == 0)
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
             # Only a warm start: a few outer iterations are enough.
@@ -206,16 +207,15 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             solver_time += free.wall_time
             solves.append(free)
             guess = free_problem.control_points(free.x)
-            budget = _line_budget(options, after_failed_seed and attempt_index == 0)
             if any(
-                np.max(np.abs(guess - line)) < SAME_GUESS and budget <= tried
+                np.max(np.abs(guess - line)) < SAME_GUESS and line_budget <= tried
                 for line, tried in tried_lines
             ):
                 # The free solve settled a perturbed line where an earlier one
                 # went: the same solve, with no larger budget, would fail the
                 # same way.
                 continue
-            tried_lines.append((guess, budget))
+            tried_lines.append((guess, line_budget))
         attempt_problem = problem
         seed_guess = guess
         warm: dict = {}
@@ -227,10 +227,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
                 # wrong side of an obstacle: smaller budgets, so that the
                 # feasible (RRT-seeded) restarts come sooner; smallest for the
                 # line standing in for the first seed, when it was not found.
-                if refinement:
-                    budget = options.refinement_evaluations
-                else:
-                    budget = _line_budget(options, after_failed_seed and attempt_index == 0)
+                budget = options.refinement_evaluations if refinement else line_budget
                 solver_options.setdefault("max_evaluations", budget)
             for key, value in warm.items():
                 solver_options.setdefault(key, value)

@@ -90,8 +90,9 @@ def rrt_connect(
 
     def extend(tree, q):
         i = tree.nearest(q)
-        new = steer(tree[0][i], q)
-        if edge_free(world, tree[0][i], new, edge_step):
+        near = tree.node(i)
+        new = steer(near, q)
+        if edge_free(world, near, new, edge_step):
             tree.add(new, i)
             # np.allclose(new, q), without its overhead.
             close = new is q or bool(np.all(np.abs(new - q) <= 1e-8 + 1e-5 * np.abs(q)))
@@ -107,8 +108,8 @@ def rrt_connect(
     def branch(tree, i):
         out = []
         while i != -1:
-            out.append(tree[0][i])
-            i = tree[1][i]
+            out.append(tree.node(i))
+            i = tree.parents[i]
         return out
 
     for _ in range(max_samples):
@@ -117,9 +118,9 @@ def rrt_connect(
         target = rng.uniform(lower, upper)
         a, b = trees
         if extend(a, target) != "trapped":
-            if connect(b, a[0][-1]) == "reached":
-                path_a = branch(a, len(a[0]) - 1)[::-1]
-                path_b = branch(b, len(b[0]) - 1)
+            if connect(b, a.node(len(a) - 1)) == "reached":
+                path_a = branch(a, len(a) - 1)[::-1]
+                path_b = branch(b, len(b) - 1)
                 path = path_a + path_b[1:]
                 if not np.allclose(path[0], q_start):
                     path = path[::-1]
@@ -129,32 +130,30 @@ def rrt_connect(
 
 
 class _Tree:
-    """An RRT tree: ``tree[0]`` its nodes, ``tree[1]`` their parents (-1 at the root).
-
-    The nodes are also kept in a growing array, so that the nearest-node
-    query does not rebuild one from the list at every extension.
-    """
+    """An RRT tree: its nodes in a growing array (for the nearest-node query,
+    which would otherwise rebuild an array at every extension) and their
+    parents (-1 at the root)."""
 
     def __init__(self, root: np.ndarray):
-        self._lists = ([root], [-1])
-        self._array = np.empty((16, root.size))
-        self._array[0] = root
-        self._count = 1
+        self._nodes = np.empty((16, root.size))
+        self._nodes[0] = root
+        self.parents = [-1]
 
-    def __getitem__(self, index: int) -> list:
-        return self._lists[index]
+    def __len__(self) -> int:
+        return len(self.parents)
+
+    def node(self, index: int) -> np.ndarray:
+        return self._nodes[index].copy()
 
     def add(self, q: np.ndarray, parent: int) -> None:
-        self._lists[0].append(q)
-        self._lists[1].append(parent)
-        if self._count == len(self._array):
-            self._array = np.concatenate([self._array, np.empty_like(self._array)])
-        self._array[self._count] = q
-        self._count += 1
+        if len(self) == len(self._nodes):
+            self._nodes = np.concatenate([self._nodes, np.empty_like(self._nodes)])
+        self._nodes[len(self)] = q
+        self.parents.append(parent)
 
     def nearest(self, q: np.ndarray) -> int:
         """Index of the node nearest to ``q`` (infinity norm)."""
-        return int(np.argmin(np.abs(self._array[: self._count] - q).max(axis=1)))
+        return int(np.argmin(np.abs(self._nodes[: len(self)] - q).max(axis=1)))
 
 
 def shortcut(
