@@ -149,8 +149,11 @@ def test_distances_leave_every_pair_active(setups):
 
 
 def test_replaced_pinocchio_data_is_used(setups):
+    """The Python loop reads results through element views of opt_data (the
+    batched queries do not use opt_data; they are compared in test_batch_distance)."""
     qs = sample_configurations(setups, "spatial", 28, 6)
     world = fresh_world(setups, "spatial")
+    world._batch = None
     world.distances(qs, ACTIVATION)
     world.data = world.model.createData()
     world.opt_data = fresh_opt_data(world)

@@ -21,9 +21,12 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .batch_distance import batch_for
 from .robot import Robot
 from .scene import Obstacle
 
+GJK_TOLERANCE = 1e-9  # see CollisionWorld.__init__
+EPA_TOLERANCE = 1e-7
 NEAR_CONTACT = 1e-4  # [m] hull distances below this are re-checked on the meshes
 
 
@@ -120,8 +123,8 @@ class CollisionWorld:
             # finite-difference step and stalls the line search. EPA must stay
             # at 1e-7: at 1e-9 it returns wrong depths (along a cylinder's
             # axis, or -1.8e308 on Panda hulls), measured in tests.
-            req.gjk_tolerance = 1e-9
-            req.epa_tolerance = 1e-7
+            req.gjk_tolerance = GJK_TOLERANCE
+            req.epa_tolerance = EPA_TOLERANCE
         self.parent_joint = np.array([g.parentJoint for g in self.opt_model.geometryObjects])
         # Joint-support masks: column c moves a body on joint j iff c supports j.
         nv = self.model.nv
@@ -176,6 +179,16 @@ class CollisionWorld:
             dtype=bool,
         )
         self._init_fast_paths()
+        # The optimiser's distance queries in one C++ call per batch when the
+        # extension is built (varplan_pin.batch_distance); same queries, same answers.
+        self._batch = batch_for(
+            self.opt_model,
+            self.pairs,
+            GJK_TOLERANCE,
+            EPA_TOLERANCE,
+            shape_cache=robot.batch_shape_cache,
+            cached_count=self.num_robot_geometries,
+        )
 
     def _init_fast_paths(self) -> None:
         """Index arrays for the per-call hot paths (see also :meth:`_element_views`)."""
@@ -213,6 +226,11 @@ class CollisionWorld:
         # Support masks of each pair's two bodies, (2, P, nv).
         self._pair_mask = self.support_mask[self.parent_joint[self.pairs.T]]
         self._any_disabled = any(g.disableCollision for g in self.opt_model.geometryObjects)
+        # Geometry placements in their parent joint's frame (the world for
+        # obstacles), homogeneous (G, 4, 4), for the batched queries.
+        self._geometry_placements = np.array(
+            [g.placement.homogeneous for g in self.opt_model.geometryObjects]
+        ).reshape(-1, 4, 4)
 
     def _chain_lengths(self) -> np.ndarray:
         """``L[i, j]``: bound [m] on the distance from joint ``i``'s origin to joint ``j``'s.
@@ -373,7 +391,7 @@ class CollisionWorld:
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         num_samples, nv = qs.shape
         values = np.full((num_samples, self.num_pairs), float(activation_distance))
-        model, gm, gd = self.model, self.opt_model, self.opt_data
+        model = self.model
         # One kinematics pass per sample, into that sample's own data, serves
         # both the sphere bounds and (below) the geometry placements and Jacobians.
         sample_data = self._sample_data(num_samples)
@@ -382,11 +400,11 @@ class CollisionWorld:
         for (sdata, oMi), q in zip(sample_data, qs, strict=False):
             kinematics(model, sdata, q)
             rows += [oMi[j].homogeneous for j in moving]
+        if rows:
+            placements = np.concatenate(rows).reshape(num_samples, len(moving), 4, 4)
+        else:
+            placements = np.empty((num_samples, 0, 4, 4))
         if np.isfinite(activation_distance):
-            if rows:
-                placements = np.concatenate(rows).reshape(num_samples, len(moving), 4, 4)
-            else:
-                placements = np.empty((num_samples, 0, 4, 4))
             cheap = self._pair_bounds(self._centres(placements))
             if lower_bounds is not None:
                 np.fmax(cheap, lower_bounds, out=cheap)  # a NaN bound is no bound
@@ -394,55 +412,23 @@ class CollisionWorld:
         else:
             cheap = np.full((num_samples, self.num_pairs), -np.inf)
             candidate = np.ones((num_samples, self.num_pairs), dtype=bool)
-        # Witness data of the evaluated pairs, turned into gradients in one go.
-        rec_s, rec_k, rec_n, rec_p1 = [], [], [], []
         jacobians = np.zeros((num_samples, 6, nv)) if gradient else None
         cand_s, cand_k = np.nonzero(candidate)  # grouped by sample, pairs ascending
+        hit_s = hit_k = normals = points = np.zeros(0, dtype=int)
         if cand_s.size:
-            # Each sample's candidate pairs are evaluated by one computeDistances
-            # call on the pairs activated for it: the same per-pair queries, in
-            # the same order, as one computeDistance each, without the Python
-            # calls. The order matters: Coal warm-starts each pair from its last
-            # query. All pairs are active again afterwards (computeCollisions
-            # users of opt_data expect it).
-            maps = np.zeros((num_samples, gm.ngeoms, gm.ngeoms), dtype=bool)
-            maps[cand_s, self.pairs[cand_k, 0], self.pairs[cand_k, 1]] = True
-            starts = np.searchsorted(cand_s, np.arange(num_samples + 1)).tolist()
-            pair_list = cand_k.tolist()
-            results, found = self._element_views()[1], []
-            one_by_one = self._any_disabled  # computeDistances skips disabled geometries
-            try:
-                for s in np.unique(cand_s).tolist():
-                    active = pair_list[starts[s] : starts[s + 1]]
-                    sdata = sample_data[s][0]
-                    if gradient:
-                        jacobians[s] = np.asarray(sdata.J).reshape(6, nv)
-                    pin.updateGeometryPlacements(model, sdata, gm, gd)
-                    if one_by_one:
-                        for k in active:
-                            pin.computeDistance(gm, gd, k)
-                    else:
-                        gd.setActiveCollisionPairs(gm, maps[s], True)
-                        pin.computeDistances(gm, gd)
-                    dists = [results[k].min_distance for k in active]
-                    found += dists
-                    if not gradient:
-                        continue
-                    hits = [
-                        k
-                        for k, d in zip(active, dists, strict=True)
-                        if not d >= activation_distance
-                    ]
-                    if hits:
-                        hit_results = [results[k] for k in hits]
-                        rec_s += [s] * len(hits)
-                        rec_k += hits
-                        # Copy now: the result objects are reused for the next sample.
-                        rec_n.append(np.array([r.normal for r in hit_results]))
-                        rec_p1 += [r.getNearestPoint1() for r in hit_results]
-            finally:
-                gd.setActiveCollisionPairs(gm, self._all_pairs_map, True)
-            found = np.array(found)
+            if self._batch is not None:
+                found, normals, points = self._batch.distances(
+                    self._world_placements(placements), cand_s, cand_k
+                )
+                hit = ~(found >= activation_distance)
+                hit_s, hit_k, normals, points = cand_s[hit], cand_k[hit], normals[hit], points[hit]
+            else:
+                found, hit_s, hit_k, normals, points = self._python_distances(
+                    sample_data, cand_s, cand_k, activation_distance, gradient
+                )
+            if gradient:
+                for s in np.unique(hit_s).tolist():
+                    jacobians[s] = np.asarray(sample_data[s][0].J).reshape(6, nv)
             keep = ~(found >= activation_distance)
             values[cand_s[keep], cand_k[keep]] = found[keep]
             cheap[cand_s, cand_k] = np.where(np.isnan(found), -np.inf, found)
@@ -457,21 +443,90 @@ class CollisionWorld:
         if not gradient:
             return values, None
         grads = np.zeros((num_samples, self.num_pairs, nv))
-        if rec_s:
-            s_idx, k_idx = np.array(rec_s), np.array(rec_k)
-            normals = np.concatenate(rec_n)
-            jac = jacobians[s_idx]  # (K, 6, N)
+        if hit_s.size:
+            jac = jacobians[hit_s]  # (K, 6, N)
             # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang,
             # the world-frame joint Jacobian restricted to the body's support.
             # Coal's witness points satisfy p2 = p1 + d n (signed d, checked in
             # the tests), so p2 x n = p1 x n: one row serves both bodies.
             row = np.einsum("ki,kin->kn", normals, jac[:, :3]) + np.einsum(
-                "ki,kin->kn", _cross(np.array(rec_p1), normals), jac[:, 3:]
+                "ki,kin->kn", _cross(points, normals), jac[:, 3:]
             )
-            grads[s_idx, k_idx] = row * (self._pair_mask[1][k_idx] - self._pair_mask[0][k_idx])
+            grads[hit_s, hit_k] = row * (self._pair_mask[1][hit_k] - self._pair_mask[0][hit_k])
         if np.any(bogus):
             grads[bogus] = 0.0  # the witness points of a failed EPA mean nothing
         return values, grads
+
+    def _world_placements(self, placements: np.ndarray) -> np.ndarray:
+        """World placements (S, G, 4, 4) of every geometry from the moving joints' (S, M, 4, 4)."""
+        out = np.empty((len(placements), *self._geometry_placements.shape))
+        out[...] = self._geometry_placements  # obstacles: their placement is in the world
+        moving = self._moving_geoms
+        out[:, moving] = placements[:, self._moving_slot] @ self._geometry_placements[moving]
+        return out
+
+    def _python_distances(
+        self,
+        sample_data: list,
+        cand_s: np.ndarray,
+        cand_k: np.ndarray,
+        activation_distance: float,
+        gradient: bool,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs ``cand_k`` at samples ``cand_s`` through Pinocchio, without the extension.
+
+        Returns the distances of every candidate and, for those below
+        ``activation_distance`` (if ``gradient``), their samples, pairs,
+        normals and witness points on the first body, as the extension does.
+        """
+        model, gm, gd = self.model, self.opt_model, self.opt_data
+        num_samples = len(sample_data)
+        # Each sample's candidate pairs are evaluated by one computeDistances
+        # call on the pairs activated for it: the same per-pair queries, in
+        # the same order, as one computeDistance each, without the Python
+        # calls. The order matters: Coal warm-starts each pair from its last
+        # query. All pairs are active again afterwards (computeCollisions
+        # users of opt_data expect it).
+        maps = np.zeros((num_samples, gm.ngeoms, gm.ngeoms), dtype=bool)
+        maps[cand_s, self.pairs[cand_k, 0], self.pairs[cand_k, 1]] = True
+        starts = np.searchsorted(cand_s, np.arange(num_samples + 1)).tolist()
+        pair_list = cand_k.tolist()
+        results, found = self._element_views()[1], []
+        rec_s, rec_k, rec_n, rec_p1 = [], [], [], []
+        one_by_one = self._any_disabled  # computeDistances skips disabled geometries
+        try:
+            for s in np.unique(cand_s).tolist():
+                active = pair_list[starts[s] : starts[s + 1]]
+                pin.updateGeometryPlacements(model, sample_data[s][0], gm, gd)
+                if one_by_one:
+                    for k in active:
+                        pin.computeDistance(gm, gd, k)
+                else:
+                    gd.setActiveCollisionPairs(gm, maps[s], True)
+                    pin.computeDistances(gm, gd)
+                dists = [results[k].min_distance for k in active]
+                found += dists
+                if not gradient:
+                    continue
+                hits = [
+                    k for k, d in zip(active, dists, strict=True) if not d >= activation_distance
+                ]
+                if hits:
+                    hit_results = [results[k] for k in hits]
+                    rec_s += [s] * len(hits)
+                    rec_k += hits
+                    # Copy now: the result objects are reused for the next sample.
+                    rec_n.append(np.array([r.normal for r in hit_results]))
+                    rec_p1 += [r.getNearestPoint1() for r in hit_results]
+        finally:
+            gd.setActiveCollisionPairs(gm, self._all_pairs_map, True)
+        return (
+            np.array(found),
+            np.array(rec_s, dtype=int),
+            np.array(rec_k, dtype=int),
+            np.concatenate(rec_n) if rec_n else np.zeros((0, 3)),
+            np.array(rec_p1, dtype=float).reshape(-1, 3),
+        )
 
     def propagated_bounds(
         self, bounds: np.ndarray, qs_then: np.ndarray, qs_now: np.ndarray

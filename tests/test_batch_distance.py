@@ -1,0 +1,184 @@
+"""The batched Coal queries (C++ extension) against Pinocchio's, and the fallback."""
+
+from __future__ import annotations
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import (
+    SPATIAL_TABLE,
+    box,
+    cylinder,
+    dh_robot,
+    random_configurations,
+    spatial_obstacles,
+    sphere,
+)
+
+from varplan_pin import batch_distance
+from varplan_pin.collision import EPA_TOLERANCE, GJK_TOLERANCE, CollisionWorld
+from varplan_pin.mbm import parse_spec, problem_scene
+from varplan_pin.scene import Obstacle
+
+needs_extension = pytest.mark.skipif(
+    not batch_distance.available(),
+    reason="varplan_pin._coal_batch is not built (.ci/run requires it)",
+)
+
+
+def panda_obstacles():
+    return [
+        sphere("ball", 0.15, [0.45, 0.1, 0.45]),
+        box("crate", [0.3, 0.3, 0.3], [0.3, -0.3, 0.3], rpy=(0.3, 0.1, 0.7)),
+        cylinder("pole", 0.05, 1.0, [-0.4, 0.3, 0.5], rpy=(0.5, 0.0, 0.2)),
+        Obstacle(
+            "pill",
+            "capsule",
+            {"radius": 0.06, "length": 0.3},
+            pin.SE3(np.eye(3), np.array([0.0, 0.5, 0.4])),
+        ),
+    ]
+
+
+def both_worlds(robot, obstacles):
+    """The same world with the extension and with Pinocchio's loop."""
+    batched, looped = CollisionWorld(robot, obstacles), CollisionWorld(robot, obstacles)
+    looped._batch = None
+    return batched, looped
+
+
+def near_path(robot, seed: int, count: int) -> np.ndarray:
+    """Configurations along a random segment: many pairs near contact, some inside."""
+    q0, q1 = random_configurations(robot, seed, 2)
+    t = np.linspace(0.0, 1.0, count)[:, None]
+    return (1.0 - t) * q0 + t * q1
+
+
+@needs_extension
+@pytest.mark.parametrize("activation", [0.1, np.inf])
+def test_panda_distances_and_gradients_equal_pinocchio(panda, activation):
+    batched, looped = both_worlds(panda, panda_obstacles())
+    assert batched._batch is not None
+    for seed in range(3):
+        qs = np.vstack([near_path(panda, seed, 24), random_configurations(panda, 10 + seed, 8)])
+        bounds_b, bounds_l = (np.empty((len(qs), batched.num_pairs)) for _ in range(2))
+        d_b, g_b = batched.distances(qs, activation, True, bounds_out=bounds_b)
+        d_l, g_l = looped.distances(qs, activation, True, bounds_out=bounds_l)
+        assert np.any(d_l < 0.0) and np.any((d_l > 0.0) & (d_l < 0.1))
+        np.testing.assert_allclose(d_b, d_l, atol=1e-9)
+        np.testing.assert_allclose(g_b, g_l, atol=1e-7)
+        np.testing.assert_allclose(bounds_b, bounds_l, atol=1e-9)
+        values_only, none = batched.distances(qs, activation, False)
+        assert none is None
+        np.testing.assert_allclose(values_only, d_l, atol=1e-9)
+
+
+@needs_extension
+def test_benchmark_scene_distances_equal_pinocchio():
+    scene = problem_scene(parse_spec("bookshelf_small:5"), goal="pose")
+    batched, looped = both_worlds(scene.robot, scene.obstacles)
+    qs = np.vstack([near_path(scene.robot, s, 16) for s in range(4)])
+    d_b, g_b = batched.distances(qs, 0.1, True)
+    d_l, g_l = looped.distances(qs, 0.1, True)
+    np.testing.assert_allclose(d_b, d_l, atol=1e-9)
+    np.testing.assert_allclose(g_b, g_l, atol=1e-7)
+
+
+@needs_extension
+def test_dh_chain_self_pairs_equal_pinocchio():
+    robot = dh_robot(SPATIAL_TABLE)
+    batched, looped = both_worlds(robot, spatial_obstacles())
+    assert np.any(batched.pairs[:, 1] < batched.num_robot_geometries)  # self pairs too
+    qs = random_configurations(robot, 3, 40)
+    d_b, g_b = batched.distances(qs)
+    d_l, g_l = looped.distances(qs)
+    np.testing.assert_allclose(d_b, d_l, atol=1e-9)
+    np.testing.assert_allclose(g_b, g_l, atol=1e-7)
+
+
+@needs_extension
+def test_rebuilt_hull_has_the_same_distances_as_coal():
+    """A hull rebuilt from its vertices (how the extension takes it) is the same hull."""
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(60, 3)) * [0.1, 0.05, 0.2]
+    mesh = coal.BVHModelOBBRSS()
+    mesh.beginModel(0, len(points))
+    mesh.addVertices(points)
+    mesh.endModel()
+    mesh.buildConvexHull(True, "Qt")
+    hull, cube = mesh.convex, coal.Box(0.2, 0.3, 0.1)
+    batch = batch_distance._coal_batch.BatchDistance(GJK_TOLERANCE, EPA_TOLERANCE)
+    batch.add_convex_hull(np.asarray(hull.points()))
+    batch.add_box(0.1, 0.15, 0.05)
+    batch.add_pair(0, 1)
+    request = coal.DistanceRequest()
+    request.enable_signed_distance = True
+    request.gjk_tolerance, request.epa_tolerance = GJK_TOLERANCE, EPA_TOLERANCE
+    placements, expected = [], []
+    for _ in range(30):
+        pose = pin.SE3.Random()
+        pose.translation = rng.uniform(-0.4, 0.4, 3)
+        result = coal.DistanceResult()
+        expected.append(coal.distance(hull, coal.Transform3s(), cube, pose, request, result))
+        placements.append([np.eye(4), pose.homogeneous])
+    placements = np.array(placements)
+    index = np.arange(30)
+    got, normals, witness = batch.distances(placements, index, np.zeros(30, dtype=int))
+    np.testing.assert_allclose(got, expected, atol=1e-8)
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-9)
+    assert witness.shape == (30, 3)
+
+
+@needs_extension
+def test_bad_batch_input_raises_clear_errors():
+    batch = batch_distance._coal_batch.BatchDistance(GJK_TOLERANCE, EPA_TOLERANCE)
+    batch.add_sphere(0.1)
+    batch.add_box(0.1, 0.1, 0.1)
+    with pytest.raises(IndexError, match="shape index"):
+        batch.add_pair(0, 5)
+    batch.add_pair(0, 1)
+    placements = np.tile(np.eye(4), (2, 2, 1, 1))
+    with pytest.raises(IndexError, match="out of range"):
+        batch.distances(placements, np.array([2]), np.array([0]))
+    with pytest.raises(IndexError, match="out of range"):
+        batch.distances(placements, np.array([0]), np.array([1]))
+    with pytest.raises(ValueError, match="lengths differ"):
+        batch.distances(placements, np.array([0, 1]), np.array([0]))
+    with pytest.raises(ValueError, match=r"\(S, G, 4, 4\)"):
+        batch.distances(np.zeros((2, 2, 3, 4)), np.array([0]), np.array([0]))
+    with pytest.raises(ValueError, match=r"\(V, 3\)"):
+        batch.add_convex_hull(np.zeros((10, 2)))
+
+
+def test_environment_variable_selects_the_python_loop(panda, monkeypatch):
+    monkeypatch.setenv(batch_distance.DISABLE_VARIABLE, "1")
+    assert not batch_distance.available()
+    world = CollisionWorld(panda, panda_obstacles())
+    assert world._batch is None
+    qs = random_configurations(panda, 5, 6)
+    values, grads = world.distances(qs, 0.1, True)
+    assert values.shape == (6, world.num_pairs) and grads.shape == (6, world.num_pairs, 7)
+
+
+@needs_extension
+def test_version_mismatch_falls_back_with_a_warning(monkeypatch):
+    monkeypatch.setattr(batch_distance._coal_batch, "COAL_VERSION", "0.0.0")
+    with pytest.warns(RuntimeWarning, match="built against Coal 0.0.0"):
+        assert not batch_distance.available()
+
+
+def test_unsupported_shape_falls_back(panda):
+    """A mesh obstacle has no equivalent in the extension: the loop answers."""
+    mesh = coal.BVHModelOBBRSS()
+    vertices = np.array([[0, 0, 0], [0.2, 0, 0], [0, 0.2, 0], [0, 0, 0.2]], dtype=float)
+    mesh.beginModel(4, 4)
+    mesh.addVertices(vertices)
+    mesh.addTriangles(np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]))
+    mesh.endModel()
+    geometry_model = pin.GeometryModel()
+    geometry_model.addGeometryObject(pin.GeometryObject("tet", 0, 0, pin.SE3.Identity(), mesh))
+    geometry_model.addGeometryObject(
+        pin.GeometryObject("ball", 0, 0, pin.SE3.Identity(), coal.Sphere(0.1))
+    )
+    assert batch_distance.batch_for(geometry_model, np.array([[0, 1]]), 1e-9, 1e-7) is None
