@@ -226,8 +226,9 @@ def needed_arrays(num_configs: int, num_pairs: int) -> dict[str, np.ndarray | fl
     return {"inf": np.inf, "zero": 0.0, "mixed": mixed}
 
 
+@pytest.mark.parametrize("batched", [True, False], ids=["extension", "python-loop"])
 @pytest.mark.parametrize("kind", ["inf", "zero", "mixed"])
-def test_clearance_bounds_many_equals_clearance_bounds_row_by_row(scene, kind):
+def test_clearance_bounds_many_equals_clearance_bounds_row_by_row(scene, kind, batched):
     """Same bounds and collision flags as one :meth:`clearance_bounds` call per configuration.
 
     Coal warm-starts each pair from its last query, so each side has a fresh
@@ -235,6 +236,8 @@ def test_clearance_bounds_many_equals_clearance_bounds_row_by_row(scene, kind):
     """
     qs = mixed_configurations(scene, seed=22, count=40)
     batch_world = CollisionWorld(scene.robot, scene.obstacles)
+    if not batched:
+        batch_world._batch = None
     single_world = CollisionWorld(scene.robot, scene.obstacles)
     needed = needed_arrays(len(qs), batch_world.num_pairs)[kind]
     bounds, colliding = batch_world.clearance_bounds_many(qs, needed)

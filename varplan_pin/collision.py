@@ -606,30 +606,38 @@ class CollisionWorld:
         rows = np.flatnonzero(low_mask.any(axis=1))
         if not rows.size:
             return bounds, colliding
-        model, data = self.model, self.data
-        gm, gd = self.opt_model, self.opt_data
-        compute = pin.computeDistance
-        for i in rows.tolist():
-            low = np.flatnonzero(low_mask[i])
-            pin.forwardKinematics(model, data, qs[i])
-            pin.updateGeometryPlacements(model, data, gm, gd)
-            hull = np.array([compute(gm, gd, k).min_distance for k in low.tolist()])
-            row = bounds[i]
-            row[low] = np.maximum(row[low], hull)
-            near = hull <= NEAR_CONTACT
-            has_mesh = self.pair_has_mesh[low]
-            refine = low[near & has_mesh].tolist()
-            hit = bool((hull[~has_mesh] <= 0.0).any())
-            if refine:
-                em, ed = self.exact_model, self.exact_data
+        low_rows, low_pairs = np.nonzero(low_mask[rows])  # grouped by row
+        if self._batch is not None:
+            placements = self._world_placements(self._gather_placements(qs[rows]))
+            hull = self._batch.distances(placements, low_rows, low_pairs)[0]
+        else:
+            model, data = self.model, self.data
+            gm, gd = self.opt_model, self.opt_data
+            compute, hull = pin.computeDistance, []
+            starts = np.searchsorted(low_rows, np.arange(len(rows) + 1)).tolist()
+            pairs = low_pairs.tolist()
+            for j, i in enumerate(rows.tolist()):
+                pin.forwardKinematics(model, data, qs[i])
+                pin.updateGeometryPlacements(model, data, gm, gd)
+                hull += [compute(gm, gd, k).min_distance for k in pairs[starts[j] : starts[j + 1]]]
+            hull = np.array(hull)
+        at = rows[low_rows]
+        bounds[at, low_pairs] = np.maximum(bounds[at, low_pairs], hull)
+        has_mesh = self.pair_has_mesh[low_pairs]
+        colliding[at[(hull <= 0.0) & ~has_mesh]] = True
+        # Meshes only near contact (see clearance_bounds).
+        refine = (hull <= NEAR_CONTACT) & has_mesh
+        if refine.any():
+            model, data, em, ed = self.model, self.data, self.exact_model, self.exact_data
+            for i in np.unique(at[refine]).tolist():
+                pin.forwardKinematics(model, data, qs[i])
                 pin.updateGeometryPlacements(model, data, em, ed)
-                for k in refine:
+                for k in low_pairs[refine & (at == i)].tolist():
                     d = pin.computeDistance(em, ed, k).min_distance
                     if d <= 0.0 or pin.computeCollision(em, ed, k):
-                        hit = True  # mesh-mesh contacts have no depth in Coal: report 0
+                        colliding[i] = True  # mesh-mesh contacts have no depth in Coal: report 0
                         d = min(d, 0.0)
-                    row[k] = d
-            colliding[i] = hit
+                    bounds[i, k] = d
         return bounds, colliding
 
     def _sphere_bounds_current(self) -> np.ndarray:
