@@ -182,3 +182,43 @@ def test_unsupported_shape_falls_back(panda):
         pin.GeometryObject("ball", 0, 0, pin.SE3.Identity(), coal.Sphere(0.1))
     )
     assert batch_distance.batch_for(geometry_model, np.array([[0, 1]]), 1e-9, 1e-7) is None
+
+
+@needs_extension
+def test_lower_bounds_skip_the_same_pairs_in_both_paths(panda):
+    """Given bounds (NaN meaning none) cull the same pairs in C++ as in Python."""
+    batched, looped = both_worlds(panda, panda_obstacles())
+    qs = near_path(panda, 4, 20)
+    rng = np.random.default_rng(5)
+    lower = rng.uniform(-0.05, 0.3, (len(qs), batched.num_pairs))
+    lower[rng.random(lower.shape) < 0.2] = np.nan
+    out_b, out_l = (np.empty_like(lower) for _ in range(2))
+    d_b, g_b = batched.distances(qs, 0.1, True, lower_bounds=lower, bounds_out=out_b)
+    d_l, g_l = looped.distances(qs, 0.1, True, lower_bounds=lower, bounds_out=out_l)
+    np.testing.assert_allclose(d_b, d_l, atol=1e-9)
+    np.testing.assert_allclose(g_b, g_l, atol=1e-7)
+    np.testing.assert_allclose(out_b, out_l, atol=1e-9)
+    skipped = lower >= 0.1
+    assert skipped.any() and np.all(d_b[skipped] == 0.1) and np.all(g_b[skipped] == 0.0)
+
+
+@needs_extension
+def test_evaluate_rejects_mismatched_arrays(panda):
+    world = CollisionWorld(panda, panda_obstacles())
+    joints = np.tile(np.eye(4), (3, len(world.moving_joints), 1, 1))
+    with pytest.raises(ValueError, match=r"lower bounds must have shape \(S, P\)"):
+        world._batch.evaluate(joints, np.zeros((2, world.num_pairs)), 0.1)
+    with pytest.raises(ValueError, match=r"joint placements must have shape"):
+        world._batch.evaluate(joints[:, :2], np.empty((0, 0)), 0.1)
+    fresh = batch_distance._coal_batch.BatchDistance(GJK_TOLERANCE, EPA_TOLERANCE)
+    fresh.add_sphere(0.1)
+    with pytest.raises(ValueError, match="culling arrays do not match"):
+        fresh.set_culling(
+            np.zeros(2, dtype=int),
+            np.zeros((1, 4, 4)),
+            np.zeros((1, 3)),
+            np.zeros(0, dtype=int),
+            np.zeros(0),
+            np.zeros((0, 3)),
+            np.zeros((0, 3)),
+        )

@@ -15,6 +15,9 @@
 #include <coal/shape/convex.h>
 #include <coal/shape/geometric_shapes.h>
 
+#include <algorithm>
+#include <cmath>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <vector>
@@ -112,6 +115,125 @@ class BatchDistance {
     return py::make_tuple(dist, normal, point);
   }
 
+  // Geometry data for `evaluate`: geometry g hangs on joint placement slot[g]
+  // (-1: fixed in the world) at local placement local[g] (4, 4); its bounding
+  // sphere has centre centres[g] (in that joint's frame, or the world) and
+  // radius radii[g]. Pair k is bounded by its spheres (kind 0, radius sum
+  // pair_radius[k]) or by sphere a against the world box lo[k]..hi[k] of the
+  // fixed body b (kind 1, radius pair_radius[k]).
+  void set_culling(IndexArray slot, Array local, Array centres, IndexArray kind,
+                   Array pair_radius, Array lo, Array hi) {
+    const py::ssize_t g = (py::ssize_t)shapes_.size(), p = (py::ssize_t)pairs_.size();
+    if (slot.size() != g || local.size() != 16 * g || centres.size() != 3 * g ||
+        kind.size() != p || pair_radius.size() != p || lo.size() != 3 * p || hi.size() != 3 * p)
+      throw std::invalid_argument("culling arrays do not match the shapes and pairs");
+    auto copy = [](auto& array, auto& out) {
+      out.assign(array.data(), array.data() + array.size());
+    };
+    copy(slot, slot_);
+    copy(local, local_);
+    copy(centres, centres_);
+    copy(kind, kind_);
+    copy(pair_radius, pair_radius_);
+    copy(lo, lo_);
+    copy(hi, hi_);
+    for (long long v : slot_) num_slots_ = std::max(num_slots_, (int)v + 1);
+  }
+
+  // Every pair at every sample, as CollisionWorld.distances: joint placements
+  // (S, M, 4, 4); optional certified lower bounds (S, P) (an empty array for
+  // none; NaN is no bound). A pair is queried when its sphere bound (or the
+  // given bound, if larger) is below `activation`. Returns (values (S, P):
+  // the distance where queried and below `activation`, `activation`
+  // elsewhere; bounds (S, P): the distance where queried (-inf for NaN), the
+  // cheap bound elsewhere; and for the queried pairs below `activation` (or
+  // NaN): their samples (H,), pairs (H,), normals (H, 3) and witness points
+  // on the first body (H, 3)).
+  py::tuple evaluate(Array joints, Array lower, double activation) {
+    if (slot_.empty() && !shapes_.empty()) throw std::logic_error("set_culling was not called");
+    auto J = joints.unchecked<4>();
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size(),
+                      G = (py::ssize_t)shapes_.size();
+    if (J.shape(1) < num_slots_ || J.shape(2) != 4 || J.shape(3) != 4)
+      throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    const bool have_lower = lower.size() > 0;
+    if (have_lower && (lower.ndim() != 2 || lower.shape(0) != S || lower.shape(1) != P))
+      throw std::invalid_argument("lower bounds must have shape (S, P)");
+    const double* low = have_lower ? lower.data() : nullptr;
+    const bool cull = std::isfinite(activation);
+    Array values({S, P}), bounds({S, P});
+    double* val = values.mutable_data();
+    double* bnd = bounds.mutable_data();
+    std::vector<long long> hs, hk;
+    std::vector<double> hn, hp;
+    {
+      py::gil_scoped_release release;
+      std::vector<coal::Transform3s> world(G);
+      std::vector<double> centre(3 * G);
+      std::vector<char> placed(G);
+      coal::DistanceResult result;
+      for (py::ssize_t s = 0; s < S; ++s) {
+        // Sphere centres of this sample (rotation times centre, plus translation).
+        for (py::ssize_t g = 0; g < G; ++g) {
+          placed[g] = 0;
+          const long long j = slot_[g];
+          const double* c = &centres_[3 * g];
+          for (int r = 0; r < 3; ++r) {
+            centre[3 * g + r] = j < 0 ? c[r]
+                                      : J(s, j, r, 0) * c[0] + J(s, j, r, 1) * c[1] +
+                                            J(s, j, r, 2) * c[2] + J(s, j, r, 3);
+          }
+        }
+        for (py::ssize_t k = 0; k < P; ++k) {
+          const py::ssize_t at = s * P + k;
+          double bound = -std::numeric_limits<double>::infinity();
+          const auto [a, b] = pairs_[k];
+          if (cull) {
+            const double* ca = &centre[3 * a];
+            double v[3];
+            for (int r = 0; r < 3; ++r) {
+              if (kind_[k] == 0) {
+                v[r] = ca[r] - centre[3 * b + r];
+              } else {
+                v[r] = std::max(std::max(lo_[3 * k + r] - ca[r], ca[r] - hi_[3 * k + r]), 0.0);
+              }
+            }
+            bound = std::sqrt((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]) - pair_radius_[k];
+            if (have_lower) bound = std::fmax(bound, low[at]);
+          }
+          val[at] = activation;
+          bnd[at] = bound;
+          if (!(bound < activation)) continue;
+          for (int g : {a, b}) {
+            if (!placed[g]) {
+              world[g] = transform_of(J, s, g);
+              placed[g] = 1;
+            }
+          }
+          result.clear();
+          const double d = functors_[k](world[a], world[b], requests_[k], result);
+          bnd[at] = std::isnan(d) ? -std::numeric_limits<double>::infinity() : d;
+          if (d >= activation) continue;
+          val[at] = d;
+          hs.push_back(s);
+          hk.push_back(k);
+          for (int c = 0; c < 3; ++c) {
+            hn.push_back(result.normal[c]);
+            hp.push_back(result.nearest_points[0][c]);
+          }
+        }
+      }
+    }
+    const py::ssize_t h = (py::ssize_t)hs.size();
+    IndexArray hit_s(h), hit_k(h);
+    Array normals({h, (py::ssize_t)3}), points({h, (py::ssize_t)3});
+    std::copy(hs.begin(), hs.end(), hit_s.mutable_data());
+    std::copy(hk.begin(), hk.end(), hit_k.mutable_data());
+    std::copy(hn.begin(), hn.end(), normals.mutable_data());
+    std::copy(hp.begin(), hp.end(), points.mutable_data());
+    return py::make_tuple(values, bounds, hit_s, hit_k, normals, points);
+  }
+
   int num_shapes() const { return (int)shapes_.size(); }
   int num_pairs() const { return (int)pairs_.size(); }
 
@@ -120,6 +242,25 @@ class BatchDistance {
     shape->computeLocalAABB();
     shapes_.push_back(std::move(shape));
     return (int)shapes_.size() - 1;
+  }
+
+  // World placement of geometry g at sample s: joint placement times local placement.
+  template <typename View>
+  coal::Transform3s transform_of(const View& J, py::ssize_t s, int g) const {
+    const double* m = &local_[16 * g];
+    const long long j = slot_[g];
+    coal::Matrix3s R;
+    coal::Vec3s t;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        R(r, c) = j < 0 ? m[4 * r + c]
+                        : J(s, j, r, 0) * m[c] + J(s, j, r, 1) * m[4 + c] + J(s, j, r, 2) * m[8 + c];
+      }
+      t[r] = j < 0 ? m[4 * r + 3]
+                   : J(s, j, r, 0) * m[3] + J(s, j, r, 1) * m[7] + J(s, j, r, 2) * m[11] +
+                         J(s, j, r, 3);
+    }
+    return coal::Transform3s(R, t);
   }
 
   template <typename View>
@@ -133,6 +274,9 @@ class BatchDistance {
     return coal::Transform3s(R, t);
   }
 
+  std::vector<long long> slot_, kind_;
+  std::vector<double> local_, centres_, pair_radius_, lo_, hi_;
+  int num_slots_ = 0;
   coal::DistanceRequest request_;  // the template of every pair's request
   std::vector<coal::DistanceRequest> requests_;
   std::vector<std::shared_ptr<coal::CollisionGeometry>> shapes_;
@@ -155,6 +299,8 @@ PYBIND11_MODULE(_coal_batch, m) {
       .def("add_shape_of", &BatchDistance::add_shape_of)
       .def("add_pair", &BatchDistance::add_pair)
       .def("distances", &BatchDistance::distances)
+      .def("set_culling", &BatchDistance::set_culling)
+      .def("evaluate", &BatchDistance::evaluate)
       .def_property_readonly("num_shapes", &BatchDistance::num_shapes)
       .def_property_readonly("num_pairs", &BatchDistance::num_pairs);
 }

@@ -190,6 +190,19 @@ class CollisionWorld:
             shape_cache=robot.batch_shape_cache,
             cached_count=self.num_robot_geometries,
         )
+        if self._batch is not None:
+            slot = np.full(len(self.parent_joint), -1)
+            slot[self._moving_geoms] = self._moving_slot
+            obstacle = self.obstacle_pair
+            self._batch.set_culling(
+                slot,
+                self._geometry_placements,
+                np.where((slot >= 0)[:, None], self.centres_in_joint, self._static_centres),
+                obstacle.astype(int),
+                np.where(obstacle, self.radii[self.pairs[:, 0]], self.pair_radius),
+                self.world_aabb_lo[self.pairs[:, 1]],
+                self.world_aabb_hi[self.pairs[:, 1]],
+            )
 
     def _init_fast_paths(self) -> None:
         """Index arrays for the per-call hot paths (see also :meth:`_element_views`)."""
@@ -391,7 +404,6 @@ class CollisionWorld:
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         num_samples, nv = qs.shape
-        values = np.full((num_samples, self.num_pairs), float(activation_distance))
         model = self.model
         # One kinematics pass per sample, into that sample's own data, serves
         # both the sphere bounds and (below) the geometry placements and Jacobians.
@@ -405,34 +417,22 @@ class CollisionWorld:
             placements = np.concatenate(rows).reshape(num_samples, len(moving), 4, 4)
         else:
             placements = np.empty((num_samples, 0, 4, 4))
-        if np.isfinite(activation_distance):
-            cheap = self._pair_bounds(self._centres(placements))
-            if lower_bounds is not None:
-                np.fmax(cheap, lower_bounds, out=cheap)  # a NaN bound is no bound
-            candidate = cheap < activation_distance
-        else:
-            cheap = np.full((num_samples, self.num_pairs), -np.inf)
-            candidate = np.ones((num_samples, self.num_pairs), dtype=bool)
         jacobians = np.zeros((num_samples, 6, nv)) if gradient else None
-        cand_s, cand_k = np.nonzero(candidate)  # grouped by sample, pairs ascending
-        hit_s = hit_k = normals = points = np.zeros(0, dtype=int)
-        if cand_s.size:
-            if self._batch is not None:
-                found, normals, points = self._batch.distances(
-                    self._world_placements(placements), cand_s, cand_k
-                )
-                hit = ~(found >= activation_distance)
-                hit_s, hit_k, normals, points = cand_s[hit], cand_k[hit], normals[hit], points[hit]
-            else:
-                found, hit_s, hit_k, normals, points = self._python_distances(
-                    sample_data, cand_s, cand_k, activation_distance, gradient
-                )
-            if gradient:
-                for s in np.unique(hit_s).tolist():
-                    jacobians[s] = np.asarray(sample_data[s][0].J).reshape(6, nv)
-            keep = ~(found >= activation_distance)
-            values[cand_s[keep], cand_k[keep]] = found[keep]
-            cheap[cand_s, cand_k] = np.where(np.isnan(found), -np.inf, found)
+        if self._batch is not None:
+            # Culling and queries in one C++ call (same bounds, same queries).
+            no_bounds = np.empty((0, 0))
+            values, cheap, hit_s, hit_k, normals, points = self._batch.evaluate(
+                placements,
+                no_bounds if lower_bounds is None else lower_bounds,
+                float(activation_distance),
+            )
+        else:
+            values, cheap, hit_s, hit_k, normals, points = self._python_distances(
+                sample_data, placements, activation_distance, gradient, lower_bounds
+            )
+        if gradient:
+            for s in np.unique(hit_s).tolist():
+                jacobians[s] = np.asarray(sample_data[s][0].J).reshape(6, nv)
         if bounds_out is not None:
             bounds_out[...] = cheap
         # EPA occasionally returns garbage depths (seen: -1.8e308 on Panda
@@ -469,19 +469,30 @@ class CollisionWorld:
     def _python_distances(
         self,
         sample_data: list,
-        cand_s: np.ndarray,
-        cand_k: np.ndarray,
+        placements: np.ndarray,
         activation_distance: float,
         gradient: bool,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The pairs ``cand_k`` at samples ``cand_s`` through Pinocchio, without the extension.
+        lower_bounds: np.ndarray | None,
+    ) -> tuple:
+        """:meth:`distances` through Pinocchio, without the extension.
 
-        Returns the distances of every candidate and, for those below
+        Returns what the extension's ``evaluate`` returns: values (S, P),
+        certified bounds (S, P) and, for the queried pairs below
         ``activation_distance`` (if ``gradient``), their samples, pairs,
-        normals and witness points on the first body, as the extension does.
+        normals and witness points on the first body.
         """
+        num_samples = len(placements)
+        values = np.full((num_samples, self.num_pairs), float(activation_distance))
+        if np.isfinite(activation_distance):
+            cheap = self._pair_bounds(self._centres(placements))
+            if lower_bounds is not None:
+                np.fmax(cheap, lower_bounds, out=cheap)  # a NaN bound is no bound
+            candidate = cheap < activation_distance
+        else:
+            cheap = np.full((num_samples, self.num_pairs), -np.inf)
+            candidate = np.ones((num_samples, self.num_pairs), dtype=bool)
+        cand_s, cand_k = np.nonzero(candidate)  # grouped by sample, pairs ascending
         model, gm, gd = self.model, self.opt_model, self.opt_data
-        num_samples = len(sample_data)
         # Each sample's candidate pairs are evaluated by one computeDistances
         # call on the pairs activated for it: the same per-pair queries, in
         # the same order, as one computeDistance each, without the Python
@@ -521,8 +532,14 @@ class CollisionWorld:
                     rec_p1 += [r.getNearestPoint1() for r in hit_results]
         finally:
             gd.setActiveCollisionPairs(gm, self._all_pairs_map, True)
+        if cand_s.size:
+            found = np.array(found)
+            keep = ~(found >= activation_distance)
+            values[cand_s[keep], cand_k[keep]] = found[keep]
+            cheap[cand_s, cand_k] = np.where(np.isnan(found), -np.inf, found)
         return (
-            np.array(found),
+            values,
+            cheap,
             np.array(rec_s, dtype=int),
             np.array(rec_k, dtype=int),
             np.concatenate(rec_n) if rec_n else np.zeros((0, 3)),
