@@ -104,10 +104,12 @@ class Pose(EndCondition):
 
     def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q = np.asarray(q, dtype=float)
+        frame = robot.tool_frame_id
         pin.computeJointJacobians(robot.model, robot.data, q)
-        pin.updateFramePlacements(robot.model, robot.data)
-        error = self.target.actInv(robot.data.oMf[robot.tool_frame_id])
-        j_local = pin.getFrameJacobian(robot.model, robot.data, robot.tool_frame_id, pin.LOCAL)
+        # The tool frame only (IK calls this tens of thousands of times a plan).
+        pin.updateFramePlacement(robot.model, robot.data, frame)
+        error = self.target.actInv(robot.data.oMf[frame])
+        j_local = pin.getFrameJacobian(robot.model, robot.data, frame, pin.LOCAL)
         j_local = np.asarray(j_local).reshape(6, robot.model.nv)  # (6,) when nv == 1
         return pin.log6(error).vector, pin.Jlog6(error) @ j_local
 
