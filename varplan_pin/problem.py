@@ -197,6 +197,9 @@ class Problem:
         slope_rows[:, -1] -= 1.0
         slope_rows[:, 0] += 1.0
         self._slope_rows = slope_rows
+        self._slope_outer = (slope_rows[:, :, None] * slope_rows[:, None, :]).reshape(
+            len(slope_rows), -1
+        )
 
     # ----------------------------------------------------------------- helpers
     def _pairs_rigid_with_tool(self, world: CollisionWorld) -> np.ndarray:
@@ -290,17 +293,17 @@ class Problem:
         reweighted least-squares majoriser ``r^2 / (2 sqrt(r^2 + eps^2))``.
         """
         p = self.control_points(x)
-        n = p.shape[1]
+        m, n = p.shape
         hess = self._action_hessian.copy()
         lam = self.options.slope_weight
         if lam > 0:
-            c = self._slope_rows
-            r = c @ p
+            r = self._slope_rows @ p
             weights = self.quad_weights[:, None] / np.sqrt(r * r + SLOPE_EPS**2)
-            # One (M, M) block c^T diag(w_j) c per joint j, all at once.
-            blocks = np.einsum("qa,qj,qb->jab", c, weights, c)
-            for j in range(n):
-                hess[j::n, j::n] += lam * blocks[j]
+            # One (M, M) block c^T diag(w_j) c per joint j, all at once, from
+            # the precomputed outer products of the rows of c.
+            blocks = (weights.T @ self._slope_outer).reshape(n, m, m)
+            joints = np.arange(n)
+            hess.reshape(m, n, m, n)[:, joints, :, joints] += lam * blocks
         return hess
 
     def action(self, x: np.ndarray) -> float:
