@@ -29,7 +29,7 @@ chooses ``s(t)`` so that every joint stays within its velocity limit
     constant between grid points (``s_dot^2`` linear in ``s``), so ``q(t)`` is
     exactly the planned path; accelerations jump at grid points (bang-bang).
     TOPP-RA imposes the constraints at its grid points only; the result is
-    then checked on a grid 8 times finer and, if some joint exceeds a limit
+    then checked on a grid 32 times finer and, if some joint exceeds a limit
     there, slowed down uniformly (``t -> c t``) until none does.
 
 Defaults: the velocity limits are the robot model's ``velocityLimit`` (from the
@@ -62,7 +62,7 @@ SCALE_GRID_POINTS = 20001
 """Points of the ``tau`` grid on which the ``"scale"`` method meets the limits."""
 TOPPRA_GRID_SEGMENTS = 1000
 """Uniform segments of the TOPP-RA grid in ``s`` (the knots are added)."""
-TOPPRA_CHECK_SUBDIVISION = 8
+TOPPRA_CHECK_SUBDIVISION = 32
 """Each TOPP-RA segment is checked at this many equal time steps."""
 TOPPRA_HINT = "pip install toppra (or pip install 'varplan_pin[timing]')"
 

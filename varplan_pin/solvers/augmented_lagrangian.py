@@ -380,19 +380,23 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
                 # from here only burn evaluations.
                 return x, iteration, True, "predicted decrease below tolerance"
             alpha = 1.0
-            for trial in range(6):
+            for _ in range(6):
                 candidate = np.clip(x + alpha * step, lo, hi)
                 decrease = grad @ (candidate - x)
                 if decrease >= 0:
                     alpha *= 0.5
                     continue
-                if trial == 0:
-                    # Full steps are accepted most of the time: evaluate the
-                    # derivatives with the value, reused by the next iteration.
-                    evaluated = augmented(candidate, True)
-                    trial_value = evaluated[0]
-                else:
-                    evaluated, trial_value = None, merit(candidate)
+                # Every trial point is evaluated with its derivatives, reused by
+                # the next iteration if accepted: full steps are accepted most
+                # of the time, and a backtracked one (the quadratic fit below)
+                # usually at its first try, where a value-only trial cost a
+                # second evaluation at the accepted point. MotionBenchMaker
+                # problems, evaluations over all solves: pose 2-11 6097 -> 5462,
+                # pose 20-29 4717 -> 4217, config 2-11 5221 -> 4570, medians
+                # 6-13 % lower; pose 40-47 4259 -> 4839 (two problems took a
+                # different course, the median fell 48.5 -> 43).
+                evaluated = augmented(candidate, True)
+                trial_value = evaluated[0]
                 if trial_value <= value + 1e-4 * decrease:
                     accepted = True
                     break
