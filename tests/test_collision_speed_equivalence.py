@@ -248,6 +248,9 @@ def test_any_in_collision_equals_in_collision_on_every_prefix(setups, which, chu
         block = qs[begin : begin + length]
         expected = bool(single[begin : begin + length].any())
         assert world.any_in_collision(block, chunk=chunk) == expected
+        hits = np.flatnonzero(single[begin : begin + length])
+        first = int(hits[0]) if hits.size else -1
+        assert world.first_in_collision(block, chunk=chunk) == first
     free = qs[~single]
     assert not world.any_in_collision(free, chunk=chunk)
 

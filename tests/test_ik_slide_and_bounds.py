@@ -188,6 +188,16 @@ def test_slide_respects_a_joint_bound_predicate(robot):
         assert is_free(out)
         assert residual_norm(robot, end, out) < END_TOL
         assert distance(out, reference) <= distance(q, reference) + 1e-12
+
+        def first_blocked(xs: np.ndarray, is_free=is_free) -> int:
+            blocked = [i for i, x in enumerate(xs) if not is_free(x)]
+            return blocked[0] if blocked else -1
+
+        # The batched test of the whole slide ends at the same iterate.
+        batched = closest_solution(
+            robot, end, q, reference, is_free=is_free, first_blocked=first_blocked
+        )
+        np.testing.assert_array_equal(batched, out)
         biting += 1
     assert biting >= 3
 

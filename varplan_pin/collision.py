@@ -758,6 +758,13 @@ class CollisionWorld:
     def any_in_collision(self, qs: np.ndarray, chunk: int = 1) -> bool:
         """True if any configuration of ``qs`` (S, N) collides, in the order given.
 
+        The exact-geometry answer; see :meth:`first_in_collision`.
+        """
+        return self.first_in_collision(qs, chunk) >= 0
+
+    def first_in_collision(self, qs: np.ndarray, chunk: int = 1) -> int:
+        """Index of the first configuration of ``qs`` (S, N) that collides, or -1.
+
         The exact-geometry answer. The hulls of the whole batch go through
         Pinocchio's broad phase in one call that stops at the first hull
         collision (see :meth:`_hull_pool`); only that configuration is then
@@ -774,25 +781,26 @@ class CollisionWorld:
             while begin < len(qs):
                 hits = np.flatnonzero(self._hull_flags(qs[begin:], stop_at_first=True))
                 if not hits.size:
-                    return False
+                    return -1
                 first = begin + int(hits[0])
                 if self._exact_flag(qs[first]):
-                    return True
+                    return first
                 begin = first + 1
-            return False
+            return -1
         begin, size = 0, max(1, int(chunk))
         while begin < len(qs):
             block = qs[begin : begin + size]
-            for q, bounds in zip(block, self._sphere_lower_bounds(block), strict=True):
+            bounds_of_block = self._sphere_lower_bounds(block)
+            for i, (q, bounds) in enumerate(zip(block, bounds_of_block, strict=True)):
                 near = np.flatnonzero(bounds <= 0.0)
                 if not near.size:
                     continue
                 pin.forwardKinematics(self.model, self.data, q)
                 if self._near_pairs_collide(near):
-                    return True
+                    return begin + i
             begin += len(block)
             size *= 2
-        return False
+        return -1
 
     def exact_min_distance(self, q: np.ndarray) -> tuple[float, int]:
         """Smallest pair distance on the exact geometry [m] and that pair's index.

@@ -90,6 +90,7 @@ def closest_solution(
     reference: np.ndarray,
     *,
     is_free=None,
+    first_blocked=None,
     max_step: float = 0.1,
     max_iterations: int = 60,
     tolerance: float = 1e-9,
@@ -108,6 +109,12 @@ def closest_solution(
         is_free: Optional predicate on configurations (e.g. not
             ``CollisionWorld.in_collision``): the slide stops at the last
             iterate for which it holds.
+        first_blocked: Optional batched form of the same test (e.g.
+            ``CollisionWorld.first_in_collision``): the index of the first
+            configuration of an (K, N) array for which ``is_free`` would be
+            False, or -1. Used instead of ``is_free`` on the iterates, which
+            do not depend on it: the whole slide is computed, then checked in
+            one call.
 
     Returns:
         A solution at least as close to ``reference`` as ``q`` is, or ``q``
@@ -119,6 +126,8 @@ def closest_solution(
     reference = np.asarray(reference, dtype=float)
     current = np.asarray(q, dtype=float).copy()
     last_good = current
+    per_iterate = is_free if first_blocked is None else None
+    iterates = []
     for _ in range(max_iterations):
         r, jac = end.residual_and_jacobian(robot, current)
         e = current - reference
@@ -128,11 +137,16 @@ def closest_solution(
         if biggest > max_step:
             step *= max_step / biggest
         current = np.clip(current + step, lo, hi)
-        if is_free is not None and not is_free(current):
+        if per_iterate is not None and not per_iterate(current):
             break
         last_good = current
+        iterates.append(current)
         if biggest < 1e-6:
             break
+    if first_blocked is not None and iterates:
+        blocked = first_blocked(np.array(iterates))
+        if blocked >= 0:
+            last_good = iterates[blocked - 1] if blocked > 0 else np.asarray(q, dtype=float).copy()
     solution, ok = solve_ik(robot, end, last_good, tolerance=tolerance, max_iterations=50)
     closer = np.linalg.norm(solution - reference) <= np.linalg.norm(q - reference)
     if ok and closer and (is_free is None or is_free(solution)):

@@ -85,7 +85,9 @@ def end_candidates(
                 continue
             is_free = not world.in_collision(q)
             if is_free and seeds:
-                q = closest_solution(robot, end, q, seeds[0], is_free=free_at)
+                q = closest_solution(
+                    robot, end, q, seeds[0], is_free=free_at, first_blocked=world.first_in_collision
+                )
             if is_free or len(found) - sum(free) < count:
                 found.append(q)
                 free.append(is_free)
