@@ -618,7 +618,8 @@ class CollisionWorld:
             ``(bounds, exact_collision)`` of shapes (S, P) and (S,).
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
-        bounds = self._sphere_lower_bounds(qs)
+        joints = self._gather_placements(qs)  # serves the spheres and the hull queries
+        bounds = self._pair_bounds(self._centres(joints))
         low_mask = bounds < needed
         colliding = np.zeros(len(qs), dtype=bool)
         rows = np.flatnonzero(low_mask.any(axis=1))
@@ -626,7 +627,7 @@ class CollisionWorld:
             return bounds, colliding
         low_rows, low_pairs = np.nonzero(low_mask[rows])  # grouped by row
         if self._batch is not None:
-            placements = self._world_placements(self._gather_placements(qs[rows]))
+            placements = self._world_placements(joints[rows])
             hull = self._batch.distances(placements, low_rows, low_pairs)[0]
         else:
             model, data = self.model, self.data
