@@ -46,11 +46,20 @@ GOAL_MODES = ("pose", "config")
 # README): a feasible RRT seed when the straight line collides, a clearance
 # tapered at the ends (grasp poses lie close to objects), a 10 s budget, and
 # the certified check with joint steps of at most 0.05 rad.
+# Pairs farther than 3 cm (three clearances) are not queried: the obstacle
+# constraints are almost linear in the distance and inactive beyond a few
+# millimetres unless their multiplier grew, and a pair that comes within
+# 3 cm at a trial point is queried there. Against the default 0.1 m, with
+# both in one process problem by problem: evaluations over problems 2-11
+# (pose) 5462 and 5462, (config) 4570 and 4571, the same median L2; the
+# solver's median time 70 -> 58 ms (pose), 59 -> 49 ms (config), plan time
+# per problem 0.91-0.93 times. 0.02 m began to change the course (5494).
 MBM_OPTIONS = PlannerOptions(
     initial_guess="auto",
     clearance_taper=0.15,
     time_limit=10.0,
     check_step=0.05,
+    activation_distance=0.03,
 )
 # The augmented Lagrangian's primal tolerances for the benchmark (scaled
 # units: 1e-4 is 0.1 mm of end error or 0.1 mm into the 1 cm margin).
