@@ -29,6 +29,7 @@ The matrices of the B-spline (sample and quadrature bases) are built once.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,21 @@ class ConstraintJacobian:
         return sp.csr_matrix(self.to_dense())
 
 
+@functools.lru_cache(maxsize=32)
+def _quadrature(num_control_points: int, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Gauss-Legendre derivative basis, weights and action matrix of a spline size (read-only).
+
+    The same for every problem of a size; building them took about 0.6 ms a
+    problem, and a plan builds several (line profiler).
+    """
+    nodes, weights = gauss_legendre_nodes(num_control_points, order)
+    basis_d1 = basis_matrix(nodes, num_control_points, order, 1)
+    action = basis_d1.T @ (weights[:, None] * basis_d1)
+    for array in (basis_d1, weights, action):
+        array.flags.writeable = False
+    return basis_d1, weights, action
+
+
 def penalty(m: np.ndarray, c1: float, c2: float) -> tuple[np.ndarray, np.ndarray]:
     """The paper's ``P(m) = -c1 (1 - exp(-m / c2))`` for ``m >= 0`` and ``dP/dm``.
 
@@ -131,10 +147,7 @@ class Problem:
         self.num_control_points = m = options.num_control_points
         self.order = options.order
         self.num_variables = n * m
-        nodes, weights = gauss_legendre_nodes(m, self.order)
-        self.quad_basis_d1 = basis_matrix(nodes, m, self.order, 1)
-        self.quad_weights = weights
-        self.hessian_action = self.quad_basis_d1.T @ (weights[:, None] * self.quad_basis_d1)
+        self.quad_basis_d1, self.quad_weights, self.hessian_action = _quadrature(m, self.order)
         w = options.joint_weights
         self.joint_weights = np.ones(n) if w is None else np.asarray(w, dtype=float)
         if self.joint_weights.size != n:
