@@ -1,10 +1,13 @@
-// Batched Coal distance queries for CollisionWorld.distances.
+// Batched Coal distance queries for CollisionWorld (see batch_distance.py).
 //
 // The Python loop around Coal (one computeDistances per sample, then one
-// attribute read per pair result) cost about twice the queries themselves;
-// this module runs the same per-pair queries (one coal::ComputeDistance per
-// pair, which keeps its GJK warm start like Pinocchio's) over every
-// (sample, pair) of a batch in one call and returns flat arrays.
+// attribute read per pair result) cost about twice the queries themselves.
+// This module runs the same per-pair queries (one coal::ComputeDistance per
+// pair, with its own request, so each keeps its GJK warm start as in
+// Pinocchio's GeometryData) over a whole batch in one call:
+// - `evaluate`: the optimiser's call, culling by bounding spheres (and
+//   given lower bounds), queries and the scatter of the results;
+// - `distances`: given (sample, pair) combinations only (the certified check).
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
