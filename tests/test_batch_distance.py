@@ -222,3 +222,15 @@ def test_evaluate_rejects_mismatched_arrays(panda):
             np.zeros((0, 3)),
             np.zeros((0, 3)),
         )
+
+
+def test_results_say_which_distance_path_served(monkeypatch):
+    """A plan's solver_stats (and the benchmark's records) name the distance path."""
+    from varplan_pin.planner import plan
+
+    scene = problem_scene(parse_spec("table_pick:10"), goal="config")
+    expected = "c++ batch" if batch_distance.available() else "python loop"
+    assert plan(scene).solver_stats["distance_queries"] == expected
+    monkeypatch.setenv(batch_distance.DISABLE_VARIABLE, "1")
+    result = plan(scene)
+    assert result.found and result.solver_stats["distance_queries"] == "python loop"

@@ -62,6 +62,7 @@ RECORD_KEYS = (
     "l2_length",  # float [rad] | None
     "iterations",  # int | None: outer iterations over all solves (None for peers)
     "evaluations",  # int | None: objective/constraint evaluations (None for peers)
+    "distance_queries",  # str | None: "c++ batch" or "python loop" (None for peers)
     "reason",  # str
 )
 
@@ -195,6 +196,7 @@ def _run_ours(problem, scene, goal, method, seed, time_limit) -> dict:
         found=bool(result.found),
         iterations=int(result.solver_stats.get("iterations", 0)),
         evaluations=int(result.solver_stats.get("function_evaluations", 0)),
+        distance_queries=result.solver_stats.get("distance_queries", ""),
         reason=result.reason,
     )
     p = np.asarray(result.control_points, dtype=float)

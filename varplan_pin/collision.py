@@ -315,6 +315,11 @@ class CollisionWorld:
     def num_pairs(self) -> int:
         return len(self.pairs)
 
+    @property
+    def distance_queries(self) -> str:
+        """Who answers the optimiser's queries: ``"c++ batch"`` or ``"python loop"``."""
+        return "c++ batch" if self._batch is not None else "python loop"
+
     # ------------------------------------------------------------- distances
     def _gather_placements(self, qs: np.ndarray) -> np.ndarray:
         """Homogeneous placements of the moving joints at every sample, (S, M, 4, 4)."""
