@@ -704,12 +704,6 @@ class CollisionWorld:
         pool = self._hull_pool()
         return np.asarray(pin.computeCollisionsInParallel(1, pool, block, True, stop_at_first))
 
-    def _exact_in_collision(self, q: np.ndarray) -> bool:
-        """:meth:`in_collision` without the broad phase: sphere culling, hulls, meshes."""
-        pin.forwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        near = np.flatnonzero(self._sphere_bounds_current() <= 0.0)
-        return bool(near.size) and self._near_pairs_collide(near)
-
     def _hull_pool(self):
         """Pinocchio's broad phase (a dynamic AABB tree) over the optimiser geometry.
 
@@ -729,10 +723,10 @@ class CollisionWorld:
         """Exact-geometry collision of ``q`` through the broad phase of the exact model.
 
         The check of a configuration the hull broad phase flagged: about
-        40 us against 75-100 us for :meth:`_exact_in_collision` (sphere
-        culling, hulls, then meshes, from Python), measured on 400 flagged
-        random Panda configurations in each of three MotionBenchMaker scenes,
-        with the same answers.
+        40 us against 75-100 us for the former Python path (sphere culling,
+        hulls, then meshes; the fallback of :meth:`first_in_collision` still
+        takes it), measured on 400 flagged random Panda configurations in each
+        of three MotionBenchMaker scenes, with the same answers.
         """
         if self._exact_broad_phase is None:
             self._exact_broad_phase = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(
