@@ -49,11 +49,11 @@ GOAL_MODES = ("pose", "config")
 # Pairs farther than 3 cm (three clearances) are not queried: the obstacle
 # constraints are almost linear in the distance and inactive beyond a few
 # millimetres unless their multiplier grew, and a pair that comes within
-# 3 cm at a trial point is queried there. Against the default 0.1 m, with
-# both in one process problem by problem: evaluations over problems 2-11
-# (pose) 5462 and 5462, (config) 4570 and 4571, the same median L2; the
-# solver's median time 70 -> 58 ms (pose), 59 -> 49 ms (config), plan time
-# per problem 0.91-0.93 times. 0.02 m began to change the course (5494).
+# 3 cm at a trial point is queried there. Against the default 0.1 m
+# (`python benchmarks/ab_bench.py pose '{"activation_distance": 0.1}' '{}'`):
+# evaluations over problems 2-11 (pose) 5462 and 5462, the same median L2,
+# plan time per problem 0.92 times; config mode 4570 and 4571. 0.02 m began
+# to change the course (5494).
 MBM_OPTIONS = PlannerOptions(
     initial_guess="auto",
     clearance_taper=0.15,
