@@ -129,8 +129,14 @@ def test_joint_limits_are_respected_when_they_bind():
     )
     q_true = np.array([-0.4, 1.2])
     target = robot.tool_position(q_true)
-    # Start on the forbidden (elbow-down) side.
-    q, ok = solve_ik(robot, Position(target), np.array([0.8, -1.2]), max_iterations=500)
+    # Start on the forbidden (elbow-down) side, on the far side of the target:
+    # the start is clipped to the straight arm and the first steps bend the
+    # elbow up. (From a start on the target's other side, such as (0.8, -1.2),
+    # the clipped arm swings straight onto the target's direction, a saddle of
+    # |h|^2 where the gradient has no elbow component: only rounding noise
+    # leaves it, and whether it does differs between the Python and compiled
+    # loops.)
+    q, ok = solve_ik(robot, Position(target), np.array([-1.2, -0.5]), max_iterations=500)
     assert ok
     assert robot.within_limits(q, tol=0.0)
     np.testing.assert_allclose(q, q_true, atol=1e-6)

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from .batch_distance import batch_for
+from .kinematics_kernel import kernel_for
 from .robot import Robot
 from .scene import Obstacle
 
@@ -190,6 +191,9 @@ class CollisionWorld:
             shape_cache=robot.batch_shape_cache,
             cached_count=self.num_robot_geometries,
         )
+        # Kinematics of whole batches in one C++ call when that extension is
+        # built (varplan_pin.kinematics_kernel); the same placements and Jacobians.
+        self._kernel = kernel_for(robot)
         if self._batch is not None:
             slot = np.full(len(self.parent_joint), -1)
             slot[self._moving_geoms] = self._moving_slot
@@ -323,6 +327,8 @@ class CollisionWorld:
     # ------------------------------------------------------------- distances
     def _gather_placements(self, qs: np.ndarray) -> np.ndarray:
         """Homogeneous placements of the moving joints at every sample, (S, M, 4, 4)."""
+        if self._kernel is not None:
+            return self._kernel.joint_placements(qs, self._moving_list)
         model, data, oMi = self.model, self.data, self._element_views()[0]
         moving, fk = self._moving_list, pin.forwardKinematics
         rows = []
@@ -410,19 +416,28 @@ class CollisionWorld:
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         num_samples, nv = qs.shape
         model = self.model
-        # One kinematics pass per sample, into that sample's own data, serves
-        # both the sphere bounds and (below) the geometry placements and Jacobians.
-        sample_data = self._sample_data(num_samples)
-        kinematics = pin.computeJointJacobians if gradient else pin.forwardKinematics
-        moving, rows = self._moving_list, []
-        for (sdata, oMi), q in zip(sample_data, qs, strict=False):
-            kinematics(model, sdata, q)
-            rows += [oMi[j].homogeneous for j in moving]
-        if rows:
-            placements = np.concatenate(rows).reshape(num_samples, len(moving), 4, 4)
+        jacobians = None
+        if self._batch is not None and self._kernel is not None:
+            # Kinematics of the whole batch in one call (the same values).
+            if gradient:
+                placements, jacobians = self._kernel.joint_placements_and_jacobians(
+                    qs, self._moving_list
+                )
+            else:
+                placements = self._kernel.joint_placements(qs, self._moving_list)
         else:
-            placements = np.empty((num_samples, 0, 4, 4))
-        jacobians = np.zeros((num_samples, 6, nv)) if gradient else None
+            # One kinematics pass per sample, into that sample's own data, serves
+            # both the sphere bounds and (below) the geometry placements and Jacobians.
+            sample_data = self._sample_data(num_samples)
+            kinematics = pin.computeJointJacobians if gradient else pin.forwardKinematics
+            moving, rows = self._moving_list, []
+            for (sdata, oMi), q in zip(sample_data, qs, strict=False):
+                kinematics(model, sdata, q)
+                rows += [oMi[j].homogeneous for j in moving]
+            if rows:
+                placements = np.concatenate(rows).reshape(num_samples, len(moving), 4, 4)
+            else:
+                placements = np.empty((num_samples, 0, 4, 4))
         if self._batch is not None:
             # Culling and queries in one C++ call (same bounds, same queries).
             no_bounds = np.empty((0, 0))
@@ -435,7 +450,8 @@ class CollisionWorld:
             values, cheap, hit_s, hit_k, normals, points = self._python_distances(
                 sample_data, placements, activation_distance, gradient, lower_bounds
             )
-        if gradient:
+        if gradient and jacobians is None:
+            jacobians = np.zeros((num_samples, 6, nv))
             for s in np.unique(hit_s).tolist():
                 jacobians[s] = np.asarray(sample_data[s][0].J).reshape(6, nv)
         if bounds_out is not None:

@@ -9,11 +9,12 @@ is an equality ``h(q) = 0`` on the end control point with its Jacobian.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 
+from .kinematics_kernel import kernel_for
 from .robot import Robot
 
 
@@ -73,6 +74,14 @@ class Position(EndCondition):
     def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         return robot.tool_jacobian(q)[:3]
 
+    def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        kernel = kernel_for(robot)
+        if kernel is None:
+            return self.residual(robot, q), self.jacobian(robot, q)
+        return kernel.position_residual_and_jacobian(
+            robot.tool_frame_id, self.target, np.asarray(q, dtype=float)
+        )
+
     def target_position(self, robot: Robot) -> np.ndarray:
         return self.target
 
@@ -91,6 +100,11 @@ class Pose(EndCondition):
     """
 
     target: pin.SE3
+    # The target as a 4 x 4 matrix, for the compiled kinematics.
+    target_matrix: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "target_matrix", np.array(self.target.homogeneous))
 
     @property
     def size(self) -> int:
@@ -105,6 +119,9 @@ class Pose(EndCondition):
     def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q = np.asarray(q, dtype=float)
         frame = robot.tool_frame_id
+        kernel = kernel_for(robot)
+        if kernel is not None:  # the same calls, compiled
+            return kernel.pose_residual_and_jacobian(frame, self.target_matrix, q)
         pin.computeJointJacobians(robot.model, robot.data, q)
         # The tool frame only (IK calls this tens of thousands of times a plan).
         pin.updateFramePlacement(robot.model, robot.data, frame)

@@ -7,7 +7,8 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
-from .ends import Configuration, EndCondition
+from .ends import Configuration, EndCondition, Pose, Position
+from .kinematics_kernel import kernel_for
 from .robot import Robot
 
 STALL_ITERATIONS = 10  # give up after this many steps without a 10 % gain
@@ -61,6 +62,23 @@ def solve_ik(
     if isinstance(end, Configuration):
         return end.q.copy(), True
     lo, hi = robot.lower, robot.upper
+    kernel = kernel_for(robot) if type(end) in (Pose, Position) else None
+    if kernel is not None:
+        # The loop below, compiled (about 10x faster; the same iterates to rounding).
+        pose = type(end) is Pose
+        q, converged, _ = kernel.solve_ik(
+            int(pose),
+            robot.tool_frame_id,
+            end.target_matrix if pose else end.target,
+            np.asarray(q0, dtype=float),
+            lo,
+            hi,
+            tolerance,
+            max_iterations,
+            damping,
+            -1 if stall_iterations is None else int(stall_iterations),
+        )
+        return q, bool(converged)
     q = np.clip(np.asarray(q0, dtype=float), lo, hi)
     best, best_at = np.inf, 0
     eye = np.eye(end.size)

@@ -76,11 +76,14 @@ class Robot:
     hull_cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
     # The same shapes for the batched distance queries (varplan_pin.batch_distance).
     batch_shape_cache: dict = field(default_factory=dict, repr=False, compare=False)
+    # The compiled kinematics of the model (varplan_pin.kinematics_kernel).
+    kernel_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["hull_cache"] = {}  # a cache does not travel (rebuilt on first use)
         state["batch_shape_cache"] = {}
+        state["kernel_cache"] = {}
         return state
 
     def __post_init__(self) -> None:

@@ -1,0 +1,261 @@
+// Compiled kinematics for the planner's hot loops (see kinematics_kernel.py).
+//
+// From Python, one Pinocchio call costs a few microseconds of binding
+// overhead around a kernel of about one: the optimiser's distance
+// evaluation ran one computeJointJacobians per sample and read every moving
+// joint's placement one by one, and inverse kinematics ran about 1700 Newton
+// steps a plan, each about ten binding calls. This module runs the same
+// Pinocchio algorithms (the pin wheel's own library, so the same code) over
+// a whole batch, or a whole Newton loop, in one call:
+// - `joint_placements` / `joint_placements_and_jacobians`: the placements of
+//   given joints at every sample (S, M, 4, 4) and the world-frame joint
+//   Jacobian data.J of every sample (S, 6, nv);
+// - `pose_residual_and_jacobian`, `position_residual_and_jacobian`: the
+//   end-condition residuals of varplan_pin.ends;
+// - `solve_ik`: varplan_pin.ik.solve_ik's damped least-squares loop.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+// Pinocchio 4's umbrella headers (its per-class headers moved between versions).
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/serialization.hpp>
+#include <pinocchio/spatial.hpp>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace py = pybind11;
+namespace pin = pinocchio;
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Vector = Eigen::VectorXd;
+
+enum class EndKind { kPosition = 0, kPose = 1 };
+
+class Kinematics {
+ public:
+  // `model_text`: pinocchio.Model.saveToString() of the robot's model.
+  explicit Kinematics(const std::string& model_text) {
+    model_.loadFromString(model_text);
+    data_ = pin::Data(model_);
+  }
+
+  int nq() const { return model_.nq; }
+  int nv() const { return model_.nv; }
+  int nframes() const { return (int)model_.nframes; }
+
+  py::array_t<double> joint_placements(Array qs, const std::vector<int>& joints) {
+    return batch(qs, joints, false)[0].cast<py::array_t<double>>();
+  }
+
+  py::tuple joint_placements_and_jacobians(Array qs, const std::vector<int>& joints) {
+    return batch(qs, joints, true);
+  }
+
+  py::tuple pose_residual_and_jacobian(int frame, Array target, Array q) {
+    check_frame(frame);
+    const pin::SE3 placement = se3_of(target);
+    Vector r(6);
+    RowMatrix jac(6, model_.nv);
+    pose_residual(frame, placement, vector_of(q, "q"), true, r, jac);
+    return py::make_tuple(to_array(r), to_array(jac));
+  }
+
+  py::tuple position_residual_and_jacobian(int frame, Array target, Array q) {
+    check_frame(frame);
+    const Eigen::Vector3d point = point_of(target);
+    Vector r(3);
+    RowMatrix jac(3, model_.nv);
+    position_residual(frame, point, vector_of(q, "q"), true, r, jac);
+    return py::make_tuple(to_array(r), to_array(jac));
+  }
+
+  // The loop of varplan_pin.ik.solve_ik, step for step (see there); `kind`
+  // 0 is a position target (3,), 1 a pose target (4, 4). `stall_iterations`
+  // < 0 never gives up early. Returns (q, converged, iterations).
+  py::tuple solve_ik(int kind, int frame, Array target, Array q0, Array lower, Array upper,
+                     double tolerance, int max_iterations, double damping,
+                     int stall_iterations) {
+    check_frame(frame);
+    const EndKind end = kind == 1 ? EndKind::kPose : EndKind::kPosition;
+    if (kind != 0 && kind != 1) throw std::invalid_argument("kind must be 0 or 1");
+    const int m = end == EndKind::kPose ? 6 : 3;
+    pin::SE3 pose = pin::SE3::Identity();
+    Eigen::Vector3d point = Eigen::Vector3d::Zero();
+    if (end == EndKind::kPose)
+      pose = se3_of(target);
+    else
+      point = point_of(target);
+    const Vector lo = vector_of(lower, "lower"), hi = vector_of(upper, "upper");
+    Vector q = vector_of(q0, "q0").cwiseMax(lo).cwiseMin(hi);
+    Vector r(m);
+    RowMatrix jac(m, model_.nv);
+    auto evaluate = [&](const Vector& at, bool with_jacobian) {
+      if (end == EndKind::kPose)
+        pose_residual(frame, pose, at, with_jacobian, r, jac);
+      else
+        position_residual(frame, point, at, with_jacobian, r, jac);
+    };
+    double best = std::numeric_limits<double>::infinity();
+    int best_at = 0, iteration = 0;
+    for (; iteration < max_iterations; ++iteration) {
+      evaluate(q, true);
+      const double err = std::sqrt(r.dot(r));
+      if (err < tolerance) return py::make_tuple(to_array(q), true, iteration);
+      if (err < 0.9 * best) {
+        best = err;
+        best_at = iteration;
+      } else if (stall_iterations >= 0 && iteration - best_at >= stall_iterations) {
+        break;
+      }
+      const double lam = damping + 1e-3 * err * err;
+      Eigen::MatrixXd gram = jac * jac.transpose();
+      gram.diagonal().array() += lam;
+      Eigen::LLT<Eigen::MatrixXd> llt(gram);
+      const Vector y = llt.info() == Eigen::Success ? Vector(llt.solve(r))
+                                                    : Vector(gram.partialPivLu().solve(r));
+      Vector step = jac.transpose() * y;
+      const double norm = std::sqrt(step.dot(step));
+      if (norm > 0.5) step *= 0.5 / norm;
+      q = (q - step).cwiseMax(lo).cwiseMin(hi);
+    }
+    evaluate(q, false);
+    return py::make_tuple(to_array(q), r.norm() < tolerance, iteration);
+  }
+
+ private:
+  void check_frame(int frame) const {
+    if (frame < 0 || frame >= (int)model_.nframes) throw std::out_of_range("frame out of range");
+  }
+
+  Vector vector_of(const Array& values, const char* name) const {
+    if (values.ndim() != 1 || values.shape(0) != model_.nq)
+      throw std::invalid_argument(std::string(name) + " must have shape (nq,)");
+    return Eigen::Map<const Vector>(values.data(), model_.nq);
+  }
+
+  static pin::SE3 se3_of(const Array& target) {
+    if (target.ndim() != 2 || target.shape(0) != 4 || target.shape(1) != 4)
+      throw std::invalid_argument("target must have shape (4, 4)");
+    const Eigen::Map<const Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> h(target.data());
+    return pin::SE3(Eigen::Matrix3d(h.topLeftCorner<3, 3>()), Eigen::Vector3d(h.topRightCorner<3, 1>()));
+  }
+
+  static Eigen::Vector3d point_of(const Array& target) {
+    if (target.ndim() != 1 || target.shape(0) != 3)
+      throw std::invalid_argument("target must have shape (3,)");
+    return Eigen::Vector3d(target.data()[0], target.data()[1], target.data()[2]);
+  }
+
+  // log6(target^-1 oMf) and Jlog6 * J_local, as varplan_pin.ends.Pose.
+  void pose_residual(int frame, const pin::SE3& target, const Vector& q, bool with_jacobian,
+                     Vector& r, RowMatrix& jac) {
+    if (with_jacobian)
+      pin::computeJointJacobians(model_, data_, q);
+    else
+      pin::forwardKinematics(model_, data_, q);
+    pin::updateFramePlacement(model_, data_, frame);
+    const pin::SE3 error = target.actInv(data_.oMf[frame]);
+    r = pin::log6(error).toVector();
+    if (!with_jacobian) return;
+    frame_jacobian_.setZero(6, model_.nv);
+    pin::getFrameJacobian(model_, data_, frame, pin::LOCAL, frame_jacobian_);
+    Eigen::Matrix<double, 6, 6> jlog;
+    pin::Jlog6(error, jlog);
+    jac = jlog * frame_jacobian_;
+  }
+
+  // oMf.translation - target and the LOCAL_WORLD_ALIGNED linear rows, as
+  // varplan_pin.ends.Position.
+  void position_residual(int frame, const Eigen::Vector3d& target, const Vector& q,
+                         bool with_jacobian, Vector& r, RowMatrix& jac) {
+    if (with_jacobian)
+      pin::computeJointJacobians(model_, data_, q);
+    else
+      pin::forwardKinematics(model_, data_, q);
+    pin::updateFramePlacement(model_, data_, frame);
+    r = data_.oMf[frame].translation() - target;
+    if (!with_jacobian) return;
+    frame_jacobian_.setZero(6, model_.nv);
+    pin::getFrameJacobian(model_, data_, frame, pin::LOCAL_WORLD_ALIGNED, frame_jacobian_);
+    jac = frame_jacobian_.topRows<3>();
+  }
+
+  py::tuple batch(const Array& qs, const std::vector<int>& joints, bool jacobians) {
+    if (qs.ndim() != 2 || qs.shape(1) != model_.nq)
+      throw std::invalid_argument("qs must have shape (S, nq)");
+    for (int j : joints)
+      if (j < 0 || j >= (int)model_.njoints) throw std::out_of_range("joint out of range");
+    const py::ssize_t count = qs.shape(0), m = (py::ssize_t)joints.size(), nv = model_.nv;
+    py::array_t<double> placements({count, m, (py::ssize_t)4, (py::ssize_t)4});
+    py::array_t<double> jac_out(jacobians ? std::vector<py::ssize_t>{count, 6, nv}
+                                          : std::vector<py::ssize_t>{0, 6, nv});
+    double* out = placements.mutable_data();
+    double* jout = jac_out.mutable_data();
+    for (py::ssize_t s = 0; s < count; ++s) {
+      const Eigen::Map<const Vector> q(qs.data() + s * model_.nq, model_.nq);
+      if (jacobians)
+        pin::computeJointJacobians(model_, data_, q);
+      else
+        pin::forwardKinematics(model_, data_, q);
+      for (py::ssize_t k = 0; k < m; ++k) {
+        Eigen::Map<Eigen::Matrix<double, 4, 4, Eigen::RowMajor>> h(out + (s * m + k) * 16);
+        h = data_.oMi[joints[k]].toHomogeneousMatrix();
+      }
+      if (jacobians) {
+        Eigen::Map<Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>> j(jout + s * 6 * nv, 6, nv);
+        j = data_.J;
+      }
+    }
+    return py::make_tuple(placements, jac_out);
+  }
+
+  static py::array_t<double> to_array(const Vector& v) {
+    py::array_t<double> out(v.size());
+    std::copy(v.data(), v.data() + v.size(), out.mutable_data());
+    return out;
+  }
+
+  static py::array_t<double> to_array(const RowMatrix& m) {
+    py::array_t<double> out({(py::ssize_t)m.rows(), (py::ssize_t)m.cols()});
+    std::copy(m.data(), m.data() + m.size(), out.mutable_data());
+    return out;
+  }
+
+  pin::Model model_;
+  pin::Data data_;
+  pin::Data::Matrix6x frame_jacobian_;
+};
+
+PYBIND11_MODULE(_pin_kernels, m) {
+  m.doc() = "Compiled kinematics for varplan_pin (see varplan_pin.kinematics_kernel).";
+  // The Pinocchio headers this was compiled against; the loader refuses the
+  // module when the installed Pinocchio differs (its model layout could).
+  m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  py::class_<Kinematics>(m, "Kinematics")
+      .def(py::init<const std::string&>(), py::arg("model_text"))
+      .def_property_readonly("nq", &Kinematics::nq)
+      .def_property_readonly("nv", &Kinematics::nv)
+      .def_property_readonly("nframes", &Kinematics::nframes)
+      .def("joint_placements", &Kinematics::joint_placements, py::arg("qs"), py::arg("joints"))
+      .def("joint_placements_and_jacobians", &Kinematics::joint_placements_and_jacobians,
+           py::arg("qs"), py::arg("joints"))
+      .def("pose_residual_and_jacobian", &Kinematics::pose_residual_and_jacobian,
+           py::arg("frame"), py::arg("target"), py::arg("q"))
+      .def("position_residual_and_jacobian", &Kinematics::position_residual_and_jacobian,
+           py::arg("frame"), py::arg("target"), py::arg("q"))
+      .def("solve_ik", &Kinematics::solve_ik, py::arg("kind"), py::arg("frame"),
+           py::arg("target"), py::arg("q0"), py::arg("lower"), py::arg("upper"),
+           py::arg("tolerance"), py::arg("max_iterations"), py::arg("damping"),
+           py::arg("stall_iterations"));
+}

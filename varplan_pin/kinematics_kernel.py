@@ -1,0 +1,84 @@
+"""Compiled kinematics for the hot loops, through the optional C++ extension.
+
+From Python, each Pinocchio call costs a few microseconds of binding overhead
+around a kernel of about one. The optimiser's distance evaluation ran one
+``computeJointJacobians`` per sample and read every moving joint's placement
+one element at a time (about 110 us for 32 Panda samples, against 17 us in
+one call), and inverse kinematics ran about 1700 Newton steps a plan at
+about 10 us each (about 1 us each compiled). The extension
+``varplan_pin._pin_kernels`` (built from ``_pin_kernels.cpp`` at install
+time, linked to the ``pin`` wheel's own ``libpinocchio_default``) runs the
+same Pinocchio algorithms over a batch, or over a whole Newton loop, in one
+call. Placements and Jacobians are bit for bit those of the Python calls;
+the IK loop agrees with :func:`varplan_pin.ik.solve_ik` to rounding (about
+1e-14 rad; its 6 x 6 solves are Eigen's Cholesky, not LAPACK's).
+
+The extension is optional: :func:`kernel_for` returns None, and callers keep
+their Python path, when it was not built, when it was built against another
+Pinocchio version than the one installed, or when the environment variable
+``VARPLAN_PURE_PYTHON`` is set to a non-empty value other than ``0`` (the
+same switch as :mod:`varplan_pin.batch_distance`).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import pinocchio as pin  # loads libpinocchio_default.so, which the extension links against
+
+from .robot import Robot
+
+try:
+    from . import _pin_kernels
+except ImportError:  # not built (no compiler, or no Pinocchio headers, at install time)
+    _pin_kernels = None
+
+DISABLE_VARIABLE = "VARPLAN_PURE_PYTHON"
+_warned = False
+
+
+def available() -> bool:
+    """True if the extension is built for the installed Pinocchio and not disabled."""
+    global _warned
+    if _pin_kernels is None or os.environ.get(DISABLE_VARIABLE, "0") not in ("", "0"):
+        return False
+    if _pin_kernels.PINOCCHIO_VERSION != pin.__version__:
+        if not _warned:
+            _warned = True
+            warnings.warn(
+                f"varplan_pin._pin_kernels was built against Pinocchio "
+                f"{_pin_kernels.PINOCCHIO_VERSION} but Pinocchio {pin.__version__} is "
+                "installed; using the Python calls (reinstall varplan_pin to rebuild it)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+        return False
+    return True
+
+
+def kernel_for(robot: Robot):
+    """The compiled kinematics of ``robot``'s model, or None (see :func:`available`).
+
+    Built once per robot (the model goes in by ``saveToString``, about a
+    millisecond) and kept in ``robot.kernel_cache``. Built again if the
+    model's frame count changed (a frame added after the first use).
+
+    Returns:
+        An object with ``joint_placements(qs, joints)`` -> (S, M, 4, 4),
+        ``joint_placements_and_jacobians(qs, joints)`` -> ((S, M, 4, 4),
+        (S, 6, nv)) (``data.J`` after ``computeJointJacobians``),
+        ``pose_residual_and_jacobian(frame, target_4x4, q)``,
+        ``position_residual_and_jacobian(frame, target_3, q)`` and
+        ``solve_ik(kind, frame, target, q0, lower, upper, tolerance,
+        max_iterations, damping, stall_iterations)`` -> ``(q, converged,
+        iterations)`` (``kind`` 0: position, 1: pose; ``stall_iterations``
+        < 0: never give up early).
+    """
+    if not available():
+        return None
+    cache = robot.kernel_cache
+    kernel = cache.get("kinematics")
+    if kernel is None or kernel.nframes != robot.model.nframes:
+        kernel = cache["kinematics"] = _pin_kernels.Kinematics(robot.model.saveToString())
+    return kernel
