@@ -193,11 +193,12 @@ def test_slide_respects_a_joint_bound_predicate(robot):
             blocked = [i for i, x in enumerate(xs) if not is_free(x)]
             return blocked[0] if blocked else -1
 
-        # The batched test of the whole slide ends at the same iterate.
+        # The batched test of the whole slide ends at the same iterate (to
+        # rounding: the batched slide runs compiled when the extension is built).
         batched = closest_solution(
             robot, end, q, reference, is_free=is_free, first_blocked=first_blocked
         )
-        np.testing.assert_array_equal(batched, out)
+        np.testing.assert_allclose(batched, out, rtol=0, atol=1e-9)
         biting += 1
     assert biting >= 3
 

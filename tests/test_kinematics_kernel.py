@@ -115,11 +115,28 @@ def test_compiled_ik_follows_the_python_loop(panda, monkeypatch):
     # A slide along the self-motion manifold uses the same residuals.
     q0 = next(q for q, ok in compiled[:30] if ok)
     reference = rng.uniform(panda.lower, panda.upper)
+    seen = {}
+
+    def first_blocked(label):
+        def check(iterates):  # records the slide; blocks it at its 5th iterate
+            seen[label] = np.array(iterates)
+            return min(4, len(iterates) - 1)
+
+        return check
+
     slid_python = closest_solution(panda, target, q0, reference)
+    blocked_python = closest_solution(
+        panda, target, q0, reference, first_blocked=first_blocked("python")
+    )
     monkeypatch.delenv(kinematics_kernel.DISABLE_VARIABLE)
     slid = closest_solution(panda, target, q0, reference)
+    blocked = closest_solution(panda, target, q0, reference, first_blocked=first_blocked("c++"))
     np.testing.assert_allclose(slid, slid_python, atol=1e-9)
+    np.testing.assert_allclose(blocked, blocked_python, atol=1e-9)
+    np.testing.assert_allclose(seen["c++"], seen["python"], atol=1e-9)
+    assert len(seen["c++"]) > 5
     assert np.linalg.norm(target.residual(panda, slid)) < 1e-9
+    assert np.linalg.norm(slid - reference) < np.linalg.norm(blocked - reference)
 
 
 @needs_extension

@@ -12,7 +12,8 @@
 //   Jacobian data.J of every sample (S, 6, nv);
 // - `pose_residual_and_jacobian`, `position_residual_and_jacobian`: the
 //   end-condition residuals of varplan_pin.ends;
-// - `solve_ik`: varplan_pin.ik.solve_ik's damped least-squares loop.
+// - `solve_ik`: varplan_pin.ik.solve_ik's damped least-squares loop;
+// - `slide`: the iterates of varplan_pin.ik.closest_solution's slide.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -86,30 +87,15 @@ class Kinematics {
   py::tuple solve_ik(int kind, int frame, Array target, Array q0, Array lower, Array upper,
                      double tolerance, int max_iterations, double damping,
                      int stall_iterations) {
-    check_frame(frame);
-    const EndKind end = kind == 1 ? EndKind::kPose : EndKind::kPosition;
-    if (kind != 0 && kind != 1) throw std::invalid_argument("kind must be 0 or 1");
-    const int m = end == EndKind::kPose ? 6 : 3;
-    pin::SE3 pose = pin::SE3::Identity();
-    Eigen::Vector3d point = Eigen::Vector3d::Zero();
-    if (end == EndKind::kPose)
-      pose = se3_of(target);
-    else
-      point = point_of(target);
+    const EndTarget end = end_target(kind, frame, target);
     const Vector lo = vector_of(lower, "lower"), hi = vector_of(upper, "upper");
     Vector q = vector_of(q0, "q0").cwiseMax(lo).cwiseMin(hi);
-    Vector r(m);
-    RowMatrix jac(m, model_.nv);
-    auto evaluate = [&](const Vector& at, bool with_jacobian) {
-      if (end == EndKind::kPose)
-        pose_residual(frame, pose, at, with_jacobian, r, jac);
-      else
-        position_residual(frame, point, at, with_jacobian, r, jac);
-    };
+    Vector r(end.rows);
+    RowMatrix jac(end.rows, model_.nv);
     double best = std::numeric_limits<double>::infinity();
     int best_at = 0, iteration = 0;
     for (; iteration < max_iterations; ++iteration) {
-      evaluate(q, true);
+      residual(end, q, true, r, jac);
       const double err = std::sqrt(r.dot(r));
       if (err < tolerance) return py::make_tuple(to_array(q), true, iteration);
       if (err < 0.9 * best) {
@@ -118,22 +104,80 @@ class Kinematics {
       } else if (stall_iterations >= 0 && iteration - best_at >= stall_iterations) {
         break;
       }
-      const double lam = damping + 1e-3 * err * err;
       Eigen::MatrixXd gram = jac * jac.transpose();
-      gram.diagonal().array() += lam;
-      Eigen::LLT<Eigen::MatrixXd> llt(gram);
-      const Vector y = llt.info() == Eigen::Success ? Vector(llt.solve(r))
-                                                    : Vector(gram.partialPivLu().solve(r));
-      Vector step = jac.transpose() * y;
+      gram.diagonal().array() += damping + 1e-3 * err * err;
+      Vector step = jac.transpose() * spd_solve(gram, r);
       const double norm = std::sqrt(step.dot(step));
       if (norm > 0.5) step *= 0.5 / norm;
       q = (q - step).cwiseMax(lo).cwiseMin(hi);
     }
-    evaluate(q, false);
+    residual(end, q, false, r, jac);
     return py::make_tuple(to_array(q), r.norm() < tolerance, iteration);
   }
 
+  // The slide of varplan_pin.ik.closest_solution (see there): SQP steps on
+  // min |q - reference|^2 s.t. h(q) = 0, capped at `max_step` per joint.
+  // Returns every iterate, (K, nq).
+  py::array_t<double> slide(int kind, int frame, Array target, Array q0, Array reference,
+                            Array lower, Array upper, double max_step, int max_iterations) {
+    const EndTarget end = end_target(kind, frame, target);
+    const Vector lo = vector_of(lower, "lower"), hi = vector_of(upper, "upper");
+    const Vector ref = vector_of(reference, "reference");
+    Vector current = vector_of(q0, "q0");
+    Vector r(end.rows);
+    RowMatrix jac(end.rows, model_.nv);
+    std::vector<Vector> iterates;
+    for (int iteration = 0; iteration < max_iterations; ++iteration) {
+      residual(end, current, true, r, jac);
+      const Vector e = current - ref;
+      Eigen::MatrixXd gram = jac * jac.transpose();
+      gram.diagonal().array() += 1e-9;
+      const Vector rhs = jac * e - r;
+      Vector step = -e + jac.transpose() * spd_solve(gram, rhs);
+      const double biggest = step.cwiseAbs().maxCoeff();
+      if (biggest > max_step) step *= max_step / biggest;
+      current = (current + step).cwiseMax(lo).cwiseMin(hi);
+      iterates.push_back(current);
+      if (biggest < 1e-6) break;
+    }
+    py::array_t<double> out({(py::ssize_t)iterates.size(), (py::ssize_t)model_.nq});
+    double* data = out.mutable_data();
+    for (const Vector& q : iterates) data = std::copy(q.data(), q.data() + q.size(), data);
+    return out;
+  }
+
  private:
+  struct EndTarget {
+    EndKind kind;
+    int frame;
+    int rows;
+    pin::SE3 pose;
+    Eigen::Vector3d point;
+  };
+
+  EndTarget end_target(int kind, int frame, const Array& target) const {
+    check_frame(frame);
+    if (kind == 1) return {EndKind::kPose, frame, 6, se3_of(target), Eigen::Vector3d::Zero()};
+    if (kind == 0) return {EndKind::kPosition, frame, 3, pin::SE3::Identity(), point_of(target)};
+    throw std::invalid_argument("kind must be 0 (position) or 1 (pose)");
+  }
+
+  void residual(const EndTarget& end, const Vector& q, bool with_jacobian, Vector& r,
+                RowMatrix& jac) {
+    if (end.kind == EndKind::kPose)
+      pose_residual(end.frame, end.pose, q, with_jacobian, r, jac);
+    else
+      position_residual(end.frame, end.point, q, with_jacobian, r, jac);
+  }
+
+  // `matrix^-1 rhs` for a small symmetric positive definite matrix, as
+  // varplan_pin.ik._spd_solve (Cholesky, LU when it is not positive definite).
+  static Vector spd_solve(const Eigen::MatrixXd& matrix, const Vector& rhs) {
+    Eigen::LLT<Eigen::MatrixXd> llt(matrix);
+    if (llt.info() == Eigen::Success) return llt.solve(rhs);
+    return matrix.partialPivLu().solve(rhs);
+  }
+
   void check_frame(int frame) const {
     if (frame < 0 || frame >= (int)model_.nframes) throw std::out_of_range("frame out of range");
   }
@@ -257,5 +301,8 @@ PYBIND11_MODULE(_pin_kernels, m) {
       .def("solve_ik", &Kinematics::solve_ik, py::arg("kind"), py::arg("frame"),
            py::arg("target"), py::arg("q0"), py::arg("lower"), py::arg("upper"),
            py::arg("tolerance"), py::arg("max_iterations"), py::arg("damping"),
-           py::arg("stall_iterations"));
+           py::arg("stall_iterations"))
+      .def("slide", &Kinematics::slide, py::arg("kind"), py::arg("frame"), py::arg("target"),
+           py::arg("q0"), py::arg("reference"), py::arg("lower"), py::arg("upper"),
+           py::arg("max_step"), py::arg("max_iterations"));
 }

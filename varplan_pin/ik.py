@@ -145,23 +145,41 @@ def closest_solution(
     current = np.asarray(q, dtype=float).copy()
     last_good = current
     per_iterate = is_free if first_blocked is None else None
-    iterates = []
-    for _ in range(max_iterations):
-        r, jac = end.residual_and_jacobian(robot, current)
-        e = current - reference
-        gram = jac @ jac.T + 1e-9 * np.eye(jac.shape[0])
-        step = -e + jac.T @ _spd_solve(gram, jac @ e - r)
-        biggest = float(np.max(np.abs(step)))
-        if biggest > max_step:
-            step *= max_step / biggest
-        current = np.clip(current + step, lo, hi)
-        if per_iterate is not None and not per_iterate(current):
-            break
-        last_good = current
-        iterates.append(current)
-        if biggest < 1e-6:
-            break
-    if first_blocked is not None and iterates:
+    kernel = kernel_for(robot) if per_iterate is None and type(end) in (Pose, Position) else None
+    if kernel is not None:
+        # The loop below, compiled (the same iterates to rounding).
+        pose = type(end) is Pose
+        iterates = kernel.slide(
+            int(pose),
+            robot.tool_frame_id,
+            end.target_matrix if pose else end.target,
+            current,
+            reference,
+            lo,
+            hi,
+            max_step,
+            max_iterations,
+        )
+        if len(iterates):
+            last_good = iterates[-1]
+    else:
+        iterates = []
+        for _ in range(max_iterations):
+            r, jac = end.residual_and_jacobian(robot, current)
+            e = current - reference
+            gram = jac @ jac.T + 1e-9 * np.eye(jac.shape[0])
+            step = -e + jac.T @ _spd_solve(gram, jac @ e - r)
+            biggest = float(np.max(np.abs(step)))
+            if biggest > max_step:
+                step *= max_step / biggest
+            current = np.clip(current + step, lo, hi)
+            if per_iterate is not None and not per_iterate(current):
+                break
+            last_good = current
+            iterates.append(current)
+            if biggest < 1e-6:
+                break
+    if first_blocked is not None and len(iterates):
         blocked = first_blocked(np.array(iterates))
         if blocked >= 0:
             last_good = iterates[blocked - 1] if blocked > 0 else np.asarray(q, dtype=float).copy()
