@@ -66,12 +66,26 @@ def test_panda_distances_and_gradients_equal_pinocchio(panda, activation):
         d_b, g_b = batched.distances(qs, activation, True, bounds_out=bounds_b)
         d_l, g_l = looped.distances(qs, activation, True, bounds_out=bounds_l)
         assert np.any(d_l < 0.0) and np.any((d_l > 0.0) & (d_l < 0.1))
-        np.testing.assert_allclose(d_b, d_l, atol=1e-9)
-        np.testing.assert_allclose(g_b, g_l, atol=1e-7)
-        np.testing.assert_allclose(bounds_b, bounds_l, atol=1e-9)
+        # To EPA's tolerance in penetration: the extension's box gaps skip
+        # pairs the loop queries, so the queries' warm starts differ, and
+        # EPA's normals of penetrating pairs differ by up to a few 1e-5.
+        np.testing.assert_allclose(d_b, d_l, atol=EPA_TOLERANCE)
+        np.testing.assert_allclose(g_b, g_l, atol=1e-4)
+        assert_bounds_certified(batched, qs, bounds_b, bounds_l)
         values_only, none = batched.distances(qs, activation, False)
         assert none is None
-        np.testing.assert_allclose(values_only, d_l, atol=1e-9)
+        np.testing.assert_allclose(values_only, d_l, atol=EPA_TOLERANCE)
+
+
+def assert_bounds_certified(world, qs, bounds_c, bounds_python, activation=0.1):
+    """The extension's bounds are lower bounds, at least the loop's cheap ones,
+    and the distance itself below ``activation``."""
+    exact, _ = world.distances(qs, np.inf, False)
+    assert np.all(bounds_c <= exact + EPA_TOLERANCE)
+    cheap = np.abs(bounds_python - exact) > EPA_TOLERANCE  # the loop did not query these
+    assert np.all(bounds_c[cheap] >= bounds_python[cheap] - EPA_TOLERANCE)
+    below = bounds_c < activation
+    np.testing.assert_allclose(bounds_c[below], exact[below], atol=EPA_TOLERANCE)
 
 
 @needs_extension
@@ -79,10 +93,18 @@ def test_benchmark_scene_distances_equal_pinocchio():
     scene = problem_scene(parse_spec("bookshelf_small:5"), goal="pose")
     batched, looped = both_worlds(scene.robot, scene.obstacles)
     qs = np.vstack([near_path(scene.robot, s, 16) for s in range(4)])
-    d_b, g_b = batched.distances(qs, 0.1, True)
-    d_l, g_l = looped.distances(qs, 0.1, True)
-    np.testing.assert_allclose(d_b, d_l, atol=1e-9)
-    np.testing.assert_allclose(g_b, g_l, atol=1e-7)
+    bounds_b, bounds_l = (np.empty((len(qs), batched.num_pairs)) for _ in range(2))
+    d_b, g_b = batched.distances(qs, 0.1, True, bounds_out=bounds_b)
+    d_l, g_l = looped.distances(qs, 0.1, True, bounds_out=bounds_l)
+    np.testing.assert_allclose(d_b, d_l, atol=EPA_TOLERANCE)
+    np.testing.assert_allclose(g_b, g_l, atol=1e-4)  # EPA normals, see above
+    assert_bounds_certified(batched, qs, bounds_b, bounds_l)
+    # The box gaps clear pairs that the bounding spheres do not: fewer pairs
+    # beyond the activation distance are queried (their bound is their distance).
+    exact, _ = batched.distances(qs, np.inf, False)
+    wasted_b = (np.abs(bounds_b - exact) <= EPA_TOLERANCE) & (exact >= 0.1)
+    wasted_l = (np.abs(bounds_l - exact) <= EPA_TOLERANCE) & (exact >= 0.1)
+    assert np.count_nonzero(wasted_b) < 0.8 * np.count_nonzero(wasted_l)
 
 
 @needs_extension
@@ -195,9 +217,12 @@ def test_lower_bounds_skip_the_same_pairs_in_both_paths(panda):
     out_b, out_l = (np.empty_like(lower) for _ in range(2))
     d_b, g_b = batched.distances(qs, 0.1, True, lower_bounds=lower, bounds_out=out_b)
     d_l, g_l = looped.distances(qs, 0.1, True, lower_bounds=lower, bounds_out=out_l)
-    np.testing.assert_allclose(d_b, d_l, atol=1e-9)
-    np.testing.assert_allclose(g_b, g_l, atol=1e-7)
-    np.testing.assert_allclose(out_b, out_l, atol=1e-9)
+    np.testing.assert_allclose(d_b, d_l, atol=EPA_TOLERANCE)
+    np.testing.assert_allclose(g_b, g_l, atol=1e-4)  # EPA normals, see above
+    # (The given bounds are made up, not certified.) Pairs the extension did
+    # not clear are queried by both paths, to the same distance.
+    below = out_b < 0.1
+    np.testing.assert_allclose(out_b[below], out_l[below], atol=EPA_TOLERANCE)
     skipped = lower >= 0.1
     assert skipped.any() and np.all(d_b[skipped] == 0.1) and np.all(g_b[skipped] == 0.0)
 

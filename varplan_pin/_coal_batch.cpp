@@ -6,7 +6,8 @@
 // pair, with its own request, so each keeps its GJK warm start as in
 // Pinocchio's GeometryData) over a whole batch in one call:
 // - `evaluate`: the optimiser's call, culling by bounding spheres (and
-//   given lower bounds), queries and the scatter of the results;
+//   given lower bounds), then by oriented bounding boxes, queries and the
+//   scatter of the results;
 // - `distances`: given (sample, pair) combinations only (the certified check).
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -67,8 +68,7 @@ class BatchDistance {
   int add_shape_of(const BatchDistance& other, int index) {
     if (index < 0 || index >= (int)other.shapes_.size())
       throw std::out_of_range("shape index out of range");
-    shapes_.push_back(other.shapes_[index]);
-    return (int)shapes_.size() - 1;
+    return add(other.shapes_[index]);
   }
 
   // Declares pair k = (a, b) of shape indices; pairs are numbered in order.
@@ -146,10 +146,10 @@ class BatchDistance {
   // Every pair at every sample, as CollisionWorld.distances: joint placements
   // (S, M, 4, 4); optional certified lower bounds (S, P) (an empty array for
   // none; NaN is no bound). A pair is queried when its sphere bound (or the
-  // given bound, if larger) is below `activation`. Returns (values (S, P):
-  // the distance where queried and below `activation`, `activation`
-  // elsewhere; bounds (S, P): the distance where queried (-inf for NaN), the
-  // cheap bound elsewhere; and for the queried pairs below `activation` (or
+  // given bound, if larger) and then its box gap (box_gap) are below
+  // `activation`. Returns (values (S, P): the distance where queried and
+  // below `activation`, `activation` elsewhere; bounds (S, P): the distance
+  // where queried (-inf for NaN), the best cheap bound elsewhere; and for the queried pairs below `activation` (or
   // NaN): their samples (H,), pairs (H,), normals (H, 3) and witness points
   // on the first body (H, 3)).
   py::tuple evaluate(Array joints, Array lower, double activation) {
@@ -213,6 +213,11 @@ class BatchDistance {
               placed[g] = 1;
             }
           }
+          if (cull && box_culling_) {
+            const double gap = box_gap(world[a], a, world[b], b);
+            if (gap > bound) bnd[at] = bound = gap;
+            if (!(bound < activation)) continue;
+          }
           result.clear();
           const double d = functors_[k](world[a], world[b], requests_[k], result);
           bnd[at] = std::isnan(d) ? -std::numeric_limits<double>::infinity() : d;
@@ -238,13 +243,46 @@ class BatchDistance {
   }
 
   int num_shapes() const { return (int)shapes_.size(); }
+  bool box_culling() const { return box_culling_; }
+  void set_box_culling(bool on) { box_culling_ = on; }
   int num_pairs() const { return (int)pairs_.size(); }
 
  private:
   int add(std::shared_ptr<coal::CollisionGeometry> shape) {
     shape->computeLocalAABB();
+    const coal::AABB& box = shape->aabb_local;
+    box_centre_.push_back(0.5 * (box.min_ + box.max_));
+    box_half_.push_back(0.5 * (box.max_ - box.min_));
     shapes_.push_back(std::move(shape));
     return (int)shapes_.size() - 1;
+  }
+
+  // A lower bound on the distance between shapes a and b placed at ta and
+  // tb: the largest gap between their oriented bounding boxes (the local
+  // AABBs, which contain the shapes) along the boxes' six face normals.
+  // Projections onto a unit axis shrink distances, so each gap is a lower
+  // bound (the separating-axis test, without the nine edge axes). About a
+  // tenth of a GJK query on the Panda's hulls; it clears the elongated links
+  // that their bounding spheres do not.
+  double box_gap(const coal::Transform3s& ta, int a, const coal::Transform3s& tb, int b) const {
+    const coal::Matrix3s& ra = ta.getRotation();
+    const coal::Matrix3s& rb = tb.getRotation();
+    const coal::Vec3s d = (rb * box_centre_[b] + tb.getTranslation()) -
+                          (ra * box_centre_[a] + ta.getTranslation());
+    const coal::Matrix3s c = ra.transpose() * rb;  // b's axes in a's frame
+    const coal::Vec3s da = ra.transpose() * d, db = rb.transpose() * d;
+    const coal::Vec3s& ea = box_half_[a];
+    const coal::Vec3s& eb = box_half_[b];
+    double gap = -std::numeric_limits<double>::infinity();
+    for (int i = 0; i < 3; ++i) {
+      const double reach_b = eb[0] * std::abs(c(i, 0)) + eb[1] * std::abs(c(i, 1)) +
+                             eb[2] * std::abs(c(i, 2));
+      gap = std::max(gap, std::abs(da[i]) - ea[i] - reach_b);
+      const double reach_a = ea[0] * std::abs(c(0, i)) + ea[1] * std::abs(c(1, i)) +
+                             ea[2] * std::abs(c(2, i));
+      gap = std::max(gap, std::abs(db[i]) - eb[i] - reach_a);
+    }
+    return gap;
   }
 
   // World placement of geometry g at sample s: joint placement times local placement.
@@ -285,6 +323,8 @@ class BatchDistance {
   std::vector<std::shared_ptr<coal::CollisionGeometry>> shapes_;
   std::vector<coal::ComputeDistance> functors_;
   std::vector<std::pair<int, int>> pairs_;
+  std::vector<coal::Vec3s> box_centre_, box_half_;  // local AABB of each shape
+  bool box_culling_ = true;  // box_gap after the spheres (off: spheres only)
 };
 
 PYBIND11_MODULE(_coal_batch, m) {
@@ -304,6 +344,7 @@ PYBIND11_MODULE(_coal_batch, m) {
       .def("distances", &BatchDistance::distances)
       .def("set_culling", &BatchDistance::set_culling)
       .def("evaluate", &BatchDistance::evaluate)
+      .def_property("box_culling", &BatchDistance::box_culling, &BatchDistance::set_box_culling)
       .def_property_readonly("num_shapes", &BatchDistance::num_shapes)
       .def_property_readonly("num_pairs", &BatchDistance::num_pairs);
 }
