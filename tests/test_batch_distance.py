@@ -259,3 +259,18 @@ def test_results_say_which_distance_path_served(monkeypatch):
     monkeypatch.setenv(batch_distance.DISABLE_VARIABLE, "1")
     result = plan(scene)
     assert result.found and result.solver_stats["distance_queries"] == "python loop"
+
+
+@needs_extension
+def test_sphere_culling_alone_queries_what_the_loop_queries(panda):
+    """With the box gaps off, the extension queries exactly the loop's pairs."""
+    batched, looped = both_worlds(panda, panda_obstacles())
+    assert batched._batch.box_culling
+    batched._batch.box_culling = False
+    qs = np.vstack([near_path(panda, 6, 24), random_configurations(panda, 16, 8)])
+    bounds_b, bounds_l = (np.empty((len(qs), batched.num_pairs)) for _ in range(2))
+    d_b, g_b = batched.distances(qs, 0.1, True, bounds_out=bounds_b)
+    d_l, g_l = looped.distances(qs, 0.1, True, bounds_out=bounds_l)
+    np.testing.assert_allclose(d_b, d_l, atol=1e-9)
+    np.testing.assert_allclose(g_b, g_l, atol=1e-7)
+    np.testing.assert_allclose(bounds_b, bounds_l, atol=1e-9)
