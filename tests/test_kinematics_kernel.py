@@ -200,3 +200,18 @@ def test_kernel_is_cached_per_robot_and_not_pickled():
     copy = pickle.loads(pickle.dumps(robot))
     assert copy.kernel_cache == {}
     assert kinematics_kernel.kernel_for(copy) is not kernel
+
+
+@needs_extension
+def test_jacobian_differences_equal_the_python_loop(panda, monkeypatch):
+    for name, robot in robots(panda):
+        q_target, q = random_configurations(robot, 31, 2)
+        for end in (Pose(robot.tool_placement(q_target)), Position(robot.tool_position(q_target))):
+            compiled = end.jacobian_differences(robot, q, 1e-6)
+            monkeypatch.setenv(kinematics_kernel.DISABLE_VARIABLE, "1")
+            python = end.jacobian_differences(robot, q, 1e-6)
+            monkeypatch.delenv(kinematics_kernel.DISABLE_VARIABLE)
+            assert compiled.shape == (robot.model.nv, end.size, robot.model.nv), name
+            # The same Jacobians at the same shifted points: the same differences.
+            np.testing.assert_allclose(compiled, python, rtol=0, atol=1e-15, err_msg=name)
+            assert np.abs(compiled).max() > 1e-7  # the Jacobian does change

@@ -13,7 +13,8 @@
 // - `pose_residual_and_jacobian`, `position_residual_and_jacobian`: the
 //   end-condition residuals of varplan_pin.ends;
 // - `solve_ik`: varplan_pin.ik.solve_ik's damped least-squares loop;
-// - `slide`: the iterates of varplan_pin.ik.closest_solution's slide.
+// - `slide`: the iterates of varplan_pin.ik.closest_solution's slide;
+// - `jacobian_differences`: the central differences of an end Jacobian.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -143,6 +144,30 @@ class Kinematics {
     py::array_t<double> out({(py::ssize_t)iterates.size(), (py::ssize_t)model_.nq});
     double* data = out.mutable_data();
     for (const Vector& q : iterates) data = std::copy(q.data(), q.data() + q.size(), data);
+    return out;
+  }
+
+  // Central differences of the end Jacobian: D[i] = J(q + step e_i) - J(q - step e_i)
+  // (not yet divided by 2 step), (nv, rows, nv), for varplan_pin.problem's
+  // curvature term (2 nv Jacobians in one call).
+  py::array_t<double> jacobian_differences(int kind, int frame, Array target, Array q0,
+                                           double step) {
+    const EndTarget end = end_target(kind, frame, target);
+    const Vector q = vector_of(q0, "q");
+    const py::ssize_t n = model_.nv, m = end.rows;
+    py::array_t<double> out({n, m, n});
+    double* data = out.mutable_data();
+    Vector r(m);
+    RowMatrix plus(m, n), minus(m, n);
+    for (py::ssize_t i = 0; i < n; ++i) {
+      Vector shifted = q;
+      shifted[i] += step;
+      residual(end, shifted, true, r, plus);
+      shifted = q;
+      shifted[i] -= step;
+      residual(end, shifted, true, r, minus);
+      Eigen::Map<RowMatrix>(data + i * m * n, m, n) = plus - minus;
+    }
     return out;
   }
 
@@ -304,5 +329,7 @@ PYBIND11_MODULE(_pin_kernels, m) {
            py::arg("stall_iterations"))
       .def("slide", &Kinematics::slide, py::arg("kind"), py::arg("frame"), py::arg("target"),
            py::arg("q0"), py::arg("reference"), py::arg("lower"), py::arg("upper"),
-           py::arg("max_step"), py::arg("max_iterations"));
+           py::arg("max_step"), py::arg("max_iterations"))
+      .def("jacobian_differences", &Kinematics::jacobian_differences, py::arg("kind"),
+           py::arg("frame"), py::arg("target"), py::arg("q"), py::arg("step"));
 }

@@ -46,6 +46,27 @@ class EndCondition(ABC):
         """Factors applied to the residual rows by the problem's scaling."""
         return np.ones(self.size)
 
+    def jacobian_differences(self, robot: Robot, q: np.ndarray, step: float) -> np.ndarray:
+        """``J(q + step e_i) - J(q - step e_i)`` for every joint ``i``, (N, size, N).
+
+        Divided by ``2 step``, the central-difference derivatives of the
+        Jacobian (the problem's curvature term).
+        """
+        q = np.asarray(q, dtype=float)
+        out = np.empty((q.size, self.size, q.size))
+        for i in range(q.size):
+            dq = np.zeros(q.size)
+            dq[i] = step
+            out[i] = self.jacobian(robot, q + dq) - self.jacobian(robot, q - dq)
+        return out
+
+    def _compiled_differences(self, robot: Robot, q: np.ndarray, step: float, kind: int, target):
+        kernel = kernel_for(robot)
+        if kernel is None:
+            return EndCondition.jacobian_differences(self, robot, q, step)
+        q = np.asarray(q, dtype=float)
+        return kernel.jacobian_differences(kind, robot.tool_frame_id, target, q, step)
+
     def position_error(self, robot: Robot, q: np.ndarray) -> float:
         """Tool position error [m] (for configurations: of the tool point)."""
         return float(np.linalg.norm(self.target_position(robot) - robot.tool_position(q)))
@@ -81,6 +102,9 @@ class Position(EndCondition):
         return kernel.position_residual_and_jacobian(
             robot.tool_frame_id, self.target, np.asarray(q, dtype=float)
         )
+
+    def jacobian_differences(self, robot: Robot, q: np.ndarray, step: float) -> np.ndarray:
+        return self._compiled_differences(robot, q, step, 0, self.target)
 
     def target_position(self, robot: Robot) -> np.ndarray:
         return self.target
@@ -129,6 +153,9 @@ class Pose(EndCondition):
         j_local = pin.getFrameJacobian(robot.model, robot.data, frame, pin.LOCAL)
         j_local = np.asarray(j_local).reshape(6, robot.model.nv)  # (6,) when nv == 1
         return pin.log6(error).vector, pin.Jlog6(error) @ j_local
+
+    def jacobian_differences(self, robot: Robot, q: np.ndarray, step: float) -> np.ndarray:
+        return self._compiled_differences(robot, q, step, 1, self.target_matrix)
 
     def target_position(self, robot: Robot) -> np.ndarray:
         return self.target.translation.copy()

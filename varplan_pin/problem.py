@@ -261,14 +261,17 @@ class Problem:
         the obstacle distances dominate the cost. Two points are kept. The
         returned arrays are shared: callers must not modify them.
         """
+        # Points are compared by their bytes: a few times faster than
+        # np.array_equal, which cost about 2 ms a benchmark plan.
+        key = np.asarray(x, dtype=float).tobytes()
         for point, have, value in self._memo.get(kind, ()):
-            if have >= need and np.array_equal(point, x):
+            if have >= need and point == key:
                 return value
         return None
 
     def _remember(self, kind: str, x: np.ndarray, have: int, value: tuple) -> tuple:
         entries = self._memo.setdefault(kind, [])
-        entries.insert(0, (np.array(x, dtype=float, copy=True), have, value))
+        entries.insert(0, (np.asarray(x, dtype=float).tobytes(), have, value))
         del entries[MEMO_SIZE:]
         return value
 
@@ -380,15 +383,9 @@ class Problem:
         cached = self._curvature.get(label)
         if cached is not None and np.max(np.abs(cached[0] - q)) <= CURVATURE_REUSE:
             return cached[1]
-        n, step = self.num_joints, 1e-6
+        step = 1e-6
         scale = end.residual_scale(self.length_scale)[:, None]
-        derivatives = np.empty((n, end.size, n))
-        for i in range(n):
-            dq = np.zeros(n)
-            dq[i] = step
-            jp = end.jacobian(self.robot, q + dq)
-            jm = end.jacobian(self.robot, q - dq)
-            derivatives[i] = (jp - jm) * scale / (2 * step)
+        derivatives = end.jacobian_differences(self.robot, q, step) * scale / (2 * step)
         self._curvature[label] = (np.array(q, dtype=float, copy=True), derivatives)
         return derivatives
 
