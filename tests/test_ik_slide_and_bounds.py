@@ -243,7 +243,9 @@ def test_clearance_bounds_many_equals_clearance_bounds_row_by_row(scene, kind, b
     """Same bounds and collision flags as one :meth:`clearance_bounds` call per configuration.
 
     Coal warm-starts each pair from its last query, so each side has a fresh
-    world and both see the same queries in the same order.
+    world and both see the same queries in the same order. The extension's
+    oriented-box gaps clear some pairs before their hull query: there its
+    bound is the gap, at least what the pair needs and at most the hull bound.
     """
     qs = mixed_configurations(scene, seed=22, count=40)
     batch_world = CollisionWorld(scene.robot, scene.obstacles)
@@ -255,11 +257,22 @@ def test_clearance_bounds_many_equals_clearance_bounds_row_by_row(scene, kind, b
     assert bounds.shape == (len(qs), batch_world.num_pairs)
     assert colliding.shape == (len(qs),) and colliding.dtype == bool
     rows = np.broadcast_to(needed, bounds.shape)
+    boxed = 0
     for i, q in enumerate(qs):
         expected, hit = single_world.clearance_bounds(q, np.array(rows[i]))
-        np.testing.assert_allclose(bounds[i], expected, rtol=0.0, atol=BOUND_TOL, err_msg=f"{i}")
+        if batched:
+            gap = np.abs(bounds[i] - expected) > BOUND_TOL
+            assert np.all(bounds[i][gap] >= rows[i][gap]), f"configuration {i}"
+            assert np.all(bounds[i][gap] <= expected[gap]), f"configuration {i}"
+            boxed += np.count_nonzero(gap)
+        else:
+            np.testing.assert_allclose(
+                bounds[i], expected, rtol=0.0, atol=BOUND_TOL, err_msg=f"{i}"
+            )
         assert bool(colliding[i]) == hit, f"configuration {i}"
     assert 0 < np.count_nonzero(colliding) < len(qs)
+    if batched and kind != "inf":
+        assert boxed > 0  # the box gaps did clear pairs
 
 
 def test_clearance_bounds_many_are_lower_bounds_of_the_exact_distances(scene, world):

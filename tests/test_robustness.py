@@ -76,3 +76,13 @@ def test_random_scene_gives_a_verified_path_or_a_clear_failure(scene):
     assert np.all(result.control_points <= robot.upper + 1e-9)
     assert scene.start.position_error(robot, result.control_points[0]) < 1e-3
     assert scene.goal.position_error(robot, result.control_points[-1]) < 1e-3
+
+
+def test_random_configuration_draws_what_generator_uniform_draws(panda):
+    """The cheaper formula gives rng.uniform's samples, bit for bit, and the same stream."""
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    for _ in range(500):
+        np.testing.assert_array_equal(
+            panda.random_configuration(a), b.uniform(panda.lower, panda.upper)
+        )
+    assert a.random() == b.random()

@@ -8,7 +8,8 @@
 // - `evaluate`: the optimiser's call, culling by bounding spheres (and
 //   given lower bounds), then by oriented bounding boxes, queries and the
 //   scatter of the results;
-// - `distances`: given (sample, pair) combinations only (the certified check).
+// - `clearance`: certified bounds, each pair as far as it needs (the verifier);
+// - `distances`: given (sample, pair) combinations only.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
@@ -176,43 +177,20 @@ class BatchDistance {
       std::vector<char> placed(G);
       coal::DistanceResult result;
       for (py::ssize_t s = 0; s < S; ++s) {
-        // Sphere centres of this sample (rotation times centre, plus translation).
-        for (py::ssize_t g = 0; g < G; ++g) {
-          placed[g] = 0;
-          const long long j = slot_[g];
-          const double* c = &centres_[3 * g];
-          for (int r = 0; r < 3; ++r) {
-            centre[3 * g + r] = j < 0 ? c[r]
-                                      : J(s, j, r, 0) * c[0] + J(s, j, r, 1) * c[1] +
-                                            J(s, j, r, 2) * c[2] + J(s, j, r, 3);
-          }
-        }
+        sphere_centres(J, s, centre, placed);
         for (py::ssize_t k = 0; k < P; ++k) {
           const py::ssize_t at = s * P + k;
           double bound = -std::numeric_limits<double>::infinity();
           const auto [a, b] = pairs_[k];
           if (cull) {
-            const double* ca = &centre[3 * a];
-            double v[3];
-            for (int r = 0; r < 3; ++r) {
-              if (kind_[k] == 0) {
-                v[r] = ca[r] - centre[3 * b + r];
-              } else {
-                v[r] = std::max(std::max(lo_[3 * k + r] - ca[r], ca[r] - hi_[3 * k + r]), 0.0);
-              }
-            }
-            bound = std::sqrt((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]) - pair_radius_[k];
+            bound = sphere_bound(centre, k);
             if (have_lower) bound = std::fmax(bound, low[at]);
           }
           val[at] = activation;
           bnd[at] = bound;
           if (!(bound < activation)) continue;
-          for (int g : {a, b}) {
-            if (!placed[g]) {
-              world[g] = transform_of(J, s, g);
-              placed[g] = 1;
-            }
-          }
+          place(J, s, a, world, placed);
+          place(J, s, b, world, placed);
           if (cull && box_culling_) {
             const double gap = box_gap(world[a], a, world[b], b);
             if (gap > bound) bnd[at] = bound = gap;
@@ -242,12 +220,104 @@ class BatchDistance {
     return py::make_tuple(values, bounds, hit_s, hit_k, normals, points);
   }
 
+  // Certified lower bounds for the verifier (CollisionWorld.clearance_bounds_many):
+  // joint placements (S, M, 4, 4) and the bound each pair needs (S, P) [m].
+  // A pair's bound is its sphere bound, then its box gap, then its distance,
+  // each computed only where the cheaper one is below what it needs. Returns
+  // (bounds (S, P), queried (S, P): the distance where it was computed, NaN
+  // elsewhere; a query that fails (NaN) gives -inf in both).
+  py::tuple clearance(Array joints, Array needed) {
+    if (slot_.empty() && !shapes_.empty()) throw std::logic_error("set_culling was not called");
+    auto J = joints.unchecked<4>();
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size(),
+                      G = (py::ssize_t)shapes_.size();
+    if (J.shape(1) < num_slots_ || J.shape(2) != 4 || J.shape(3) != 4)
+      throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    if (needed.ndim() != 2 || needed.shape(0) != S || needed.shape(1) != P)
+      throw std::invalid_argument("needed bounds must have shape (S, P)");
+    const double* need = needed.data();
+    const double nan = std::numeric_limits<double>::quiet_NaN();
+    Array bounds({S, P}), queried({S, P});
+    double* bnd = bounds.mutable_data();
+    double* qd = queried.mutable_data();
+    {
+      py::gil_scoped_release release;
+      std::vector<coal::Transform3s> world(G);
+      std::vector<double> centre(3 * G);
+      std::vector<char> placed(G);
+      coal::DistanceResult result;
+      for (py::ssize_t s = 0; s < S; ++s) {
+        sphere_centres(J, s, centre, placed);
+        for (py::ssize_t k = 0; k < P; ++k) {
+          const py::ssize_t at = s * P + k;
+          double bound = sphere_bound(centre, k);
+          qd[at] = nan;
+          bnd[at] = bound;
+          if (!(bound < need[at])) continue;
+          const auto [a, b] = pairs_[k];
+          place(J, s, a, world, placed);
+          place(J, s, b, world, placed);
+          bound = std::max(bound, box_gap(world[a], a, world[b], b));
+          bnd[at] = bound;
+          if (!(bound < need[at])) continue;
+          result.clear();
+          const double d = functors_[k](world[a], world[b], requests_[k], result);
+          // A failed query (NaN) bounds nothing: -inf, a collision unless meshes clear it.
+          qd[at] = std::isnan(d) ? -std::numeric_limits<double>::infinity() : d;
+          bnd[at] = std::isnan(d) ? qd[at] : std::max(bound, d);
+        }
+      }
+    }
+    return py::make_tuple(bounds, queried);
+  }
+
   int num_shapes() const { return (int)shapes_.size(); }
   bool box_culling() const { return box_culling_; }
   void set_box_culling(bool on) { box_culling_ = on; }
   int num_pairs() const { return (int)pairs_.size(); }
 
  private:
+  // World centres of the bounding spheres at sample s (rotation times
+  // centre, plus translation); marks every shape as not yet placed.
+  template <typename View>
+  void sphere_centres(const View& J, py::ssize_t s, std::vector<double>& centre,
+                      std::vector<char>& placed) const {
+    for (size_t g = 0; g < shapes_.size(); ++g) {
+      placed[g] = 0;
+      const long long j = slot_[g];
+      const double* c = &centres_[3 * g];
+      for (int r = 0; r < 3; ++r) {
+        centre[3 * g + r] = j < 0 ? c[r]
+                                  : J(s, j, r, 0) * c[0] + J(s, j, r, 1) * c[1] +
+                                        J(s, j, r, 2) * c[2] + J(s, j, r, 3);
+      }
+    }
+  }
+
+  // Sphere-sphere (kind 0) or sphere-world box (kind 1) bound of pair k.
+  double sphere_bound(const std::vector<double>& centre, py::ssize_t k) const {
+    const auto [a, b] = pairs_[k];
+    const double* ca = &centre[3 * a];
+    double v[3];
+    for (int r = 0; r < 3; ++r) {
+      if (kind_[k] == 0) {
+        v[r] = ca[r] - centre[3 * b + r];
+      } else {
+        v[r] = std::max(std::max(lo_[3 * k + r] - ca[r], ca[r] - hi_[3 * k + r]), 0.0);
+      }
+    }
+    return std::sqrt((v[0] * v[0] + v[1] * v[1]) + v[2] * v[2]) - pair_radius_[k];
+  }
+
+  template <typename View>
+  void place(const View& J, py::ssize_t s, int g, std::vector<coal::Transform3s>& world,
+             std::vector<char>& placed) const {
+    if (!placed[g]) {
+      world[g] = transform_of(J, s, g);
+      placed[g] = 1;
+    }
+  }
+
   int add(std::shared_ptr<coal::CollisionGeometry> shape) {
     shape->computeLocalAABB();
     const coal::AABB& box = shape->aabb_local;
@@ -344,6 +414,7 @@ PYBIND11_MODULE(_coal_batch, m) {
       .def("distances", &BatchDistance::distances)
       .def("set_culling", &BatchDistance::set_culling)
       .def("evaluate", &BatchDistance::evaluate)
+      .def("clearance", &BatchDistance::clearance)
       .def_property("box_culling", &BatchDistance::box_culling, &BatchDistance::set_box_culling)
       .def_property_readonly("num_shapes", &BatchDistance::num_shapes)
       .def_property_readonly("num_pairs", &BatchDistance::num_pairs);

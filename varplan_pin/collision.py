@@ -633,24 +633,32 @@ class CollisionWorld:
 
         ``needed`` is (S, P) or broadcasts to it. The sphere bounds of all
         configurations are computed at once; Coal is called only for the
-        configurations that have a pair below its ``needed``.
+        pairs below their ``needed``. With the extension, the oriented-box
+        gaps of those pairs come first (a pair they clear is not queried: its
+        bound is the gap, certified but below its hull distance).
 
         Returns:
             ``(bounds, exact_collision)`` of shapes (S, P) and (S,).
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         joints = self._gather_placements(qs)  # serves the spheres and the hull queries
-        bounds = self._pair_bounds(self._centres(joints))
-        low_mask = bounds < needed
         colliding = np.zeros(len(qs), dtype=bool)
-        rows = np.flatnonzero(low_mask.any(axis=1))
-        if not rows.size:
-            return bounds, colliding
-        low_rows, low_pairs = np.nonzero(low_mask[rows])  # grouped by row
         if self._batch is not None:
-            placements = self._world_placements(joints[rows])
-            hull = self._batch.distances(placements, low_rows, low_pairs)[0]
+            # Spheres, then oriented boxes, then hulls, each pair only as far
+            # as it needs, in one C++ call.
+            need = np.ascontiguousarray(np.broadcast_to(needed, (len(qs), self.num_pairs)))
+            bounds, queried = self._batch.clearance(joints, need)
+            at, low_pairs = np.nonzero(~np.isnan(queried))
+            hull = queried[at, low_pairs]
+            if not at.size:
+                return bounds, colliding
         else:
+            bounds = self._pair_bounds(self._centres(joints))
+            low_mask = bounds < needed
+            rows = np.flatnonzero(low_mask.any(axis=1))
+            if not rows.size:
+                return bounds, colliding
+            low_rows, low_pairs = np.nonzero(low_mask[rows])  # grouped by row
             model, data = self.model, self.data
             gm, gd = self.opt_model, self.opt_data
             compute, hull = pin.computeDistance, []
@@ -661,8 +669,8 @@ class CollisionWorld:
                 pin.updateGeometryPlacements(model, data, gm, gd)
                 hull += [compute(gm, gd, k).min_distance for k in pairs[starts[j] : starts[j + 1]]]
             hull = np.array(hull)
-        at = rows[low_rows]
-        bounds[at, low_pairs] = np.maximum(bounds[at, low_pairs], hull)
+            at = rows[low_rows]
+            bounds[at, low_pairs] = np.maximum(bounds[at, low_pairs], hull)
         has_mesh = self.pair_has_mesh[low_pairs]
         colliding[at[(hull <= 0.0) & ~has_mesh]] = True
         # Meshes only near contact (see clearance_bounds).

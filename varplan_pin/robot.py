@@ -264,8 +264,10 @@ class Robot:
         return np.array([self.tool_position(q) for q in np.atleast_2d(qs)])
 
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
-        lo, hi = self.lower, self.upper
-        return rng.uniform(lo, hi)
+        """A uniform sample within the joint limits: ``rng.uniform(lower, upper)``,
+        draw for draw, computed as Generator.uniform does at a fraction of its cost."""
+        lo = self.lower
+        return lo + (self.upper - lo) * rng.random(lo.size)
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         q = np.asarray(q)
