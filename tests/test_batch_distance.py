@@ -274,3 +274,25 @@ def test_sphere_culling_alone_queries_what_the_loop_queries(panda):
     np.testing.assert_allclose(d_b, d_l, atol=1e-9)
     np.testing.assert_allclose(g_b, g_l, atol=1e-7)
     np.testing.assert_allclose(bounds_b, bounds_l, atol=1e-9)
+
+
+@needs_extension
+@pytest.mark.parametrize("spec", ["cage:4", "bookshelf_small:5"])
+def test_first_hull_collision_equals_the_broad_phase(spec):
+    """The compiled first-hit test agrees with Pinocchio's broad phase on the hulls."""
+    from varplan_pin import kinematics_kernel
+
+    if not kinematics_kernel.available():
+        pytest.skip("varplan_pin._pin_kernels is not built")
+    scene = problem_scene(parse_spec(spec), goal="pose")
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    qs = random_configurations(scene.robot, 12, 300)
+    flags = world.hull_collisions(qs)  # the broad phase, every configuration
+    assert 0.1 < flags.mean() < 0.9
+    joints = world._kernel.joint_placements(qs, world._moving_list)
+    single = np.array([world._batch.first_collision(joints[i : i + 1]) == 0 for i in range(300)])
+    np.testing.assert_array_equal(single, flags)
+    for begin in (0, 17, 150):
+        expected = np.flatnonzero(flags[begin:])
+        assert world._first_hull_hit(qs, begin) == begin + int(expected[0])
+    assert world._batch.first_collision(joints[~flags]) == -1

@@ -14,6 +14,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <coal/collision.h>
 #include <coal/collision_data.h>
 #include <coal/config.hh>
 #include <coal/distance.h>
@@ -271,6 +272,42 @@ class BatchDistance {
     return py::make_tuple(bounds, queried);
   }
 
+  // Index of the first sample, in order, at which some pair collides on
+  // these shapes, or -1: joint placements (S, M, 4, 4). Pairs whose spheres
+  // or oriented boxes are apart are not queried; the others get Coal's
+  // boolean collision test (as Pinocchio's computeCollisions runs it).
+  int first_collision(Array joints) {
+    if (slot_.empty() && !shapes_.empty()) throw std::logic_error("set_culling was not called");
+    auto J = joints.unchecked<4>();
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size(),
+                      G = (py::ssize_t)shapes_.size();
+    if (J.shape(1) < num_slots_ || J.shape(2) != 4 || J.shape(3) != 4)
+      throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    py::gil_scoped_release release;
+    if (collision_functors_.empty()) {
+      for (const auto& [a, b] : pairs_)
+        collision_functors_.emplace_back(shapes_[a].get(), shapes_[b].get());
+    }
+    std::vector<coal::Transform3s> world(G);
+    std::vector<double> centre(3 * G);
+    std::vector<char> placed(G);
+    coal::CollisionRequest request;
+    coal::CollisionResult result;
+    for (py::ssize_t s = 0; s < S; ++s) {
+      sphere_centres(J, s, centre, placed);
+      for (py::ssize_t k = 0; k < P; ++k) {
+        if (sphere_bound(centre, k) > 0.0) continue;
+        const auto [a, b] = pairs_[k];
+        place(J, s, a, world, placed);
+        place(J, s, b, world, placed);
+        if (box_gap(world[a], a, world[b], b) > 0.0) continue;
+        result.clear();
+        if (collision_functors_[k](world[a], world[b], request, result) > 0) return (int)s;
+      }
+    }
+    return -1;
+  }
+
   int num_shapes() const { return (int)shapes_.size(); }
   bool box_culling() const { return box_culling_; }
   void set_box_culling(bool on) { box_culling_ = on; }
@@ -392,6 +429,7 @@ class BatchDistance {
   std::vector<coal::DistanceRequest> requests_;
   std::vector<std::shared_ptr<coal::CollisionGeometry>> shapes_;
   std::vector<coal::ComputeDistance> functors_;
+  std::vector<coal::ComputeCollision> collision_functors_;  // built on first use
   std::vector<std::pair<int, int>> pairs_;
   std::vector<coal::Vec3s> box_centre_, box_half_;  // local AABB of each shape
   bool box_culling_ = true;  // box_gap after the spheres (off: spheres only)
@@ -415,6 +453,7 @@ PYBIND11_MODULE(_coal_batch, m) {
       .def("set_culling", &BatchDistance::set_culling)
       .def("evaluate", &BatchDistance::evaluate)
       .def("clearance", &BatchDistance::clearance)
+      .def("first_collision", &BatchDistance::first_collision)
       .def_property("box_culling", &BatchDistance::box_culling, &BatchDistance::set_box_culling)
       .def_property_readonly("num_shapes", &BatchDistance::num_shapes)
       .def_property_readonly("num_pairs", &BatchDistance::num_pairs);
