@@ -510,3 +510,58 @@ def test_at_a_pose_end_the_links_rigid_with_the_tool_have_no_constraint(pose_goa
     scene = mbm.problem_scene(mbm.get_problem("box", 3), "pose")
     position = make_problem(scene, scene.options, goal=Position(robot.tool_position(scene.start.q)))
     np.testing.assert_array_equal(position.pair_clearance[-1], position.sample_clearance[-1])
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    num_samples=st.integers(1, 6),
+    num_cols=st.integers(1, 5),
+    num_points=st.integers(2, 6),
+)
+def test_sparse_constraint_jacobian_equals_the_dense_one(seed, num_samples, num_cols, num_points):
+    """The sparse form answers as the dense form with zeros at the missing gradients."""
+    from varplan_pin.problem import ConstraintJacobian, SparseConstraintJacobian
+
+    rng = np.random.default_rng(seed)
+    n = 3
+    basis = rng.normal(size=(num_samples, num_points))
+    mask = rng.random((num_samples, num_cols)) < 0.4
+    hit_s, hit_c = np.nonzero(mask)
+    order = rng.permutation(len(hit_s))  # hits come in no particular order
+    hit_s, hit_c = hit_s[order], hit_c[order]
+    grads = rng.normal(size=(len(hit_s), n))
+    sparse = SparseConstraintJacobian(basis, num_cols, hit_s, hit_c, grads)
+    dense_grads = np.zeros((num_samples, num_cols, n))
+    dense_grads[hit_s, hit_c] = grads
+    dense = ConstraintJacobian(basis, dense_grads)
+    np.testing.assert_array_equal(sparse.point_grads, dense_grads)
+    np.testing.assert_allclose(sparse.to_dense(), dense.to_dense(), atol=1e-13)
+    v = rng.normal(size=num_samples * num_cols)
+    np.testing.assert_allclose(sparse.rmatvec(v), dense.rmatvec(v), atol=1e-12)
+    np.testing.assert_allclose(sparse.rmatvec(v), dense.to_dense().T @ v, atol=1e-12)
+    rows = rng.choice(num_samples * num_cols, size=min(4, num_samples * num_cols), replace=False)
+    np.testing.assert_allclose(sparse.rows(rows), dense.rows(rows), atol=1e-13)
+
+
+def test_distance_constraints_equal_the_penalty_of_every_pair(planar_scene, x_bent, monkeypatch):
+    """g at the active pairs only (the others share one value) equals the dense penalty."""
+    problem = make_problem(planar_scene, planar_scene.options)  # a fresh memo
+    seen = {}
+    original = problem.world.distance_hits
+
+    def recording(*args, **kwargs):
+        seen["out"] = original(*args, **kwargs)
+        return seen["out"]
+
+    monkeypatch.setattr(problem.world, "distance_hits", recording)
+    o = problem.options
+    g, jac = problem.inequalities(x_bent)
+    dist, (hit_s, hit_k, rows) = seen["out"]
+    grads = np.zeros((*dist.shape, problem.num_joints))
+    grads[hit_s, hit_k] = rows
+    value, slope = penalty(dist - problem.pair_clearance, o.penalty_c1, o.penalty_c2)
+    scale = o.penalty_c2 / (o.penalty_c1 * problem.length_scale)
+    assert np.any(dist < o.activation_distance) and np.any(dist >= o.activation_distance)
+    np.testing.assert_array_equal(g, (value * scale).ravel())
+    np.testing.assert_array_equal(jac.point_grads, (slope * scale)[:, :, None] * grads)

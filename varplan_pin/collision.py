@@ -394,6 +394,34 @@ class CollisionWorld:
     ) -> tuple[np.ndarray, np.ndarray | None]:
         """Signed distances of every pair at configurations ``qs`` (optimiser geometry).
 
+        The dense form of :meth:`distance_hits` (same arguments): returns
+        ``(D, G)``, ``D`` of shape (S, P) [m], ``G`` of shape (S, P, N) (or
+        None without ``gradient``), zero where a pair is not below
+        ``activation_distance``.
+        """
+        values, hits = self.distance_hits(
+            qs, activation_distance, gradient, lower_bounds=lower_bounds, bounds_out=bounds_out
+        )
+        if hits is None:
+            return values, None
+        hit_s, hit_k, rows = hits
+        grads = np.zeros((*values.shape, self.model.nv))
+        grads[hit_s, hit_k] = rows
+        return values, grads
+
+    def distance_hits(
+        self,
+        qs: np.ndarray,
+        activation_distance: float = np.inf,
+        gradient: bool = True,
+        lower_bounds: np.ndarray | None = None,
+        bounds_out: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple | None]:
+        """Signed distances of every pair at ``qs``, and gradients where they are nonzero.
+
+        The optimiser's call: a few dozen of the (S x P) pairs are below the
+        activation distance, and only they have a gradient.
+
         Args:
             qs: Configurations, shape (S, N).
             activation_distance: Distances above it are reported as exactly
@@ -410,8 +438,10 @@ class CollisionWorld:
                 computed, the best cheap bound elsewhere.
 
         Returns:
-            ``(D, G)``: ``D`` of shape (S, P) [m], ``G`` of shape (S, P, N)
-            (or None).
+            ``(D, hits)``: ``D`` of shape (S, P) [m]; ``hits`` (None without
+            ``gradient``) is ``(s, k, G)``: the samples (H,) and pairs (H,)
+            below ``activation_distance`` with a gradient, and their
+            gradients ``dd/dq`` (H, N), in no particular order.
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         num_samples, nv = qs.shape
@@ -464,20 +494,19 @@ class CollisionWorld:
             values = np.where(bogus, floor, values)
         if not gradient:
             return values, None
-        grads = np.zeros((num_samples, self.num_pairs, nv))
-        if hit_s.size:
-            jac = jacobians[hit_s]  # (K, 6, N)
-            # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang,
-            # the world-frame joint Jacobian restricted to the body's support.
-            # Coal's witness points satisfy p2 = p1 + d n (signed d, checked in
-            # the tests), so p2 x n = p1 x n: one row serves both bodies.
-            row = np.einsum("ki,kin->kn", normals, jac[:, :3]) + np.einsum(
-                "ki,kin->kn", _cross(points, normals), jac[:, 3:]
-            )
-            grads[hit_s, hit_k] = row * (self._pair_mask[1][hit_k] - self._pair_mask[0][hit_k])
         if np.any(bogus):
-            grads[bogus] = 0.0  # the witness points of a failed EPA mean nothing
-        return values, grads
+            keep = ~bogus[hit_s, hit_k]  # the witness points of a failed EPA mean nothing
+            hit_s, hit_k, normals, points = hit_s[keep], hit_k[keep], normals[keep], points[keep]
+        jac = jacobians[hit_s]  # (K, 6, N)
+        # d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang,
+        # the world-frame joint Jacobian restricted to the body's support.
+        # Coal's witness points satisfy p2 = p1 + d n (signed d, checked in
+        # the tests), so p2 x n = p1 x n: one row serves both bodies.
+        row = np.einsum("ki,kin->kn", normals, jac[:, :3]) + np.einsum(
+            "ki,kin->kn", _cross(points, normals), jac[:, 3:]
+        )
+        rows = row * (self._pair_mask[1][hit_k] - self._pair_mask[0][hit_k])
+        return values, (hit_s, hit_k, rows)
 
     def _world_placements(self, placements: np.ndarray) -> np.ndarray:
         """World placements (S, G, 4, 4) of every geometry from the moving joints' (S, M, 4, 4)."""
