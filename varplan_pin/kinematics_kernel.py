@@ -75,10 +75,16 @@ def kernel_for(robot: Robot):
         iterations)`` (``kind`` 0: position, 1: pose; ``stall_iterations``
         < 0: never give up early).
     """
-    if not available():
+    # The hot path (residuals call this tens of thousands of times a
+    # benchmark run): the switch and the cached kernel; the version check
+    # of available() only when a kernel is built.
+    if _pin_kernels is None or os.environ.get(DISABLE_VARIABLE, "0") not in ("", "0"):
         return None
     cache = robot.kernel_cache
     kernel = cache.get("kinematics")
-    if kernel is None or kernel.nframes != robot.model.nframes:
-        kernel = cache["kinematics"] = _pin_kernels.Kinematics(robot.model.saveToString())
+    if kernel is not None and kernel.nframes == robot.model.nframes:
+        return kernel
+    if not available():
+        return None
+    kernel = cache["kinematics"] = _pin_kernels.Kinematics(robot.model.saveToString())
     return kernel

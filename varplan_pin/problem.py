@@ -254,7 +254,7 @@ class Problem:
         # (samples, certified lower bounds of every pair there) of the last
         # distance evaluation, see :meth:`CollisionWorld.propagated_bounds`.
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
-        self._inactive: np.ndarray | None = None  # see _inactive_penalty
+        self._inactive: tuple | None = None  # see _inactive_penalty
         self._action_hessian = np.kron(self.hessian_action, np.diag(self.joint_weights))
         slope_rows = self.quad_basis_d1.copy()
         slope_rows[:, -1] -= 1.0
@@ -489,8 +489,8 @@ class Problem:
         """
         o = self.options
         scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
-        clearance = np.broadcast_to(self.pair_clearance, dist.shape)
-        g = self._inactive_penalty(dist.shape).copy()
+        inactive, clearance = self._inactive_penalty(dist.shape)
+        g = inactive.copy()
         act_s, act_k = np.nonzero(dist < o.activation_distance)
         value, slope = penalty(
             dist[act_s, act_k] - clearance[act_s, act_k], o.penalty_c1, o.penalty_c2
@@ -508,10 +508,12 @@ class Problem:
         )
         return self._remember("inequalities", x, 2, (g.ravel(), jacobian))
 
-    def _inactive_penalty(self, shape: tuple[int, int]) -> np.ndarray:
-        """The penalty (S, P) of every pair at exactly the activation distance (unscaled)."""
-        if self._inactive is None or self._inactive.shape != shape:
+    def _inactive_penalty(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """The penalty (S, P) of every pair at exactly the activation distance
+        (unscaled), and the pairs' clearances (S, P) [m]; kept per shape."""
+        if self._inactive is None or self._inactive[0].shape != shape:
             o = self.options
-            margin = o.activation_distance - np.broadcast_to(self.pair_clearance, shape)
-            self._inactive = penalty(margin, o.penalty_c1, o.penalty_c2)[0]
+            clearance = np.ascontiguousarray(np.broadcast_to(self.pair_clearance, shape))
+            margin = o.activation_distance - clearance
+            self._inactive = (penalty(margin, o.penalty_c1, o.penalty_c2)[0], clearance)
         return self._inactive
