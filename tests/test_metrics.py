@@ -218,3 +218,24 @@ def test_thin_wall_between_joint_steps_is_caught():
     result = verify_path(world, path, 0.01, robot.lower, robot.upper)
     assert not result.collision_free
     assert result.first_collision[1:] in (("link2_0", "wall"), ("wall", "link2_0"))
+
+
+def test_reported_minimum_is_the_exact_clearance_at_its_configuration():
+    """After tightening, the smallest bound is a full one: the distance there, not a cheap gap."""
+    from varplan_pin.metrics import tighten_minimum
+
+    robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
+    world = CollisionWorld(robot, [sphere("ball", 0.2, [1.2, 1.2, 0.0])])
+    path = greville_line([-0.5, 0.0], [0.3, 0.2])
+    result = verify_path(world, path, 0.01, robot.lower, robot.upper)
+    exact = np.array([world.exact_min_distance(q)[0] for q in result.configurations])
+    loose = result.min_distance.copy()
+    assert np.all(loose <= exact + 1e-7)
+    assert np.min(loose) < np.min(exact) - 0.05  # the certification needed no more
+    tighten_minimum(world, result)
+    i = int(np.argmin(result.min_distance))
+    # Primitives only: the optimiser geometry is the exact one.
+    np.testing.assert_allclose(result.min_distance[i], exact[i], atol=1e-7)
+    np.testing.assert_allclose(np.min(result.min_distance), np.min(exact), atol=1e-7)
+    assert np.all(result.min_distance <= exact + 1e-7)  # still lower bounds
+    assert np.all(result.min_distance >= loose)

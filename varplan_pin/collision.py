@@ -717,6 +717,20 @@ class CollisionWorld:
                     bounds[i, k] = d
         return bounds, colliding
 
+    def full_bounds_many(self, qs: np.ndarray, below: float = np.inf) -> np.ndarray:
+        """Every pair's optimiser-geometry distance at every configuration, (S, P) [m].
+
+        Certified lower bounds of the exact distances (hulls contain their
+        meshes; primitives are exact), for reporting a clearance rather than
+        certifying one. Pairs whose cheap bound is at least ``below`` [m]
+        keep that bound instead (they cannot be nearer than ``below``).
+        """
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if self._batch is not None:
+            need = np.full((len(qs), self.num_pairs), float(below))
+            return self._batch.clearance(self._gather_placements(qs), need)[0]
+        return self.distances(qs, np.inf, False)[0]
+
     def _sphere_bounds_current(self) -> np.ndarray:
         """Sphere / AABB lower bounds of every pair at the placements in ``self.data``."""
         oMi = self._element_views()[0]

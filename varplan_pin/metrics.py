@@ -111,6 +111,47 @@ class Verification:
     complete: bool = True
 
 
+TIGHTEN_LIMIT = 256  # configurations re-checked, at most, for the reported minimum
+
+
+def tighten_minimum(world: CollisionWorld, verification: Verification) -> None:
+    """Tightens, in place, the smallest of ``verification.min_distance``.
+
+    The certification asks each pair for a bound only as tight as it needs,
+    so the smallest bound can be a cheap one (a sphere or box gap) far below
+    the clearance. The configuration with the smallest bound gets the
+    optimiser-geometry distance of every pair (convex hulls of meshes,
+    primitives exact; :meth:`CollisionWorld.full_bounds_many`), giving a
+    value ``v``; then every configuration whose bound is still below ``v``
+    gets the distances of its pairs whose bounds are below ``v`` (no other
+    pair can be nearer), in batches of 4, 8, 16, ..., lowering ``v`` as it
+    goes, until no bound is below ``v`` without having been checked (or
+    :data:`TIGHTEN_LIMIT` configurations were). Every value stays a
+    certified lower bound of the exact clearance at its configuration.
+    Colliding configurations keep their values. Done once per plan, for
+    the reported ``min_distance``.
+    """
+    d_all, qs = verification.min_distance, verification.configurations
+    if not d_all.size or verification.colliding_s.size:
+        return  # a colliding path's minimum is its collision
+    done = np.zeros(len(d_all), dtype=bool)
+    i = int(np.argmin(d_all))
+    d_all[i] = max(d_all[i], float(np.min(world.full_bounds_many(qs[i : i + 1]), initial=np.inf)))
+    done[i] = True
+    batch, checked = 4, 1
+    while checked < TIGHTEN_LIMIT:
+        best = float(np.min(d_all[done]))
+        open_ = np.flatnonzero(~done & (d_all < best))
+        if not open_.size:
+            return
+        chosen = open_[np.argsort(d_all[open_], kind="stable")[:batch]]
+        bounds = world.full_bounds_many(qs[chosen], below=best)
+        d_all[chosen] = np.maximum(d_all[chosen], np.min(bounds, axis=1, initial=np.inf))
+        done[chosen] = True
+        checked += len(chosen)
+        batch *= 2
+
+
 def verify_path(
     world: CollisionWorld,
     path: BSplinePath,

@@ -29,6 +29,7 @@ from .metrics import (
     l2_length,
     monotonic_optimum,
     path_length,
+    tighten_minimum,
     verify_path,
 )
 from .options import PlannerOptions
@@ -540,6 +541,7 @@ def _result(scene, options, problem, world, best: Attempt, attempts, solves, tim
     p = best.control_points
     path = BSplinePath(p, options.order)
     ver = best.verification
+    tighten_minimum(world, ver)  # the reported clearance, not a cheap bound
     fine = path(np.linspace(0.0, 1.0, FINE_SAMPLES))
     kappa_s = np.linspace(0.0, 1.0, 201)
     kappa = curvature(path, kappa_s)
