@@ -155,12 +155,8 @@ class BatchDistance {
   // NaN): their samples (H,), pairs (H,), normals (H, 3) and witness points
   // on the first body (H, 3)).
   py::tuple evaluate(Array joints, Array lower, double activation) {
-    if (slot_.empty() && !shapes_.empty()) throw std::logic_error("set_culling was not called");
-    auto J = joints.unchecked<4>();
-    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size(),
-                      G = (py::ssize_t)shapes_.size();
-    if (J.shape(1) < num_slots_ || J.shape(2) != 4 || J.shape(3) != 4)
-      throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    const auto J = joint_view(joints);
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
     const bool have_lower = lower.size() > 0;
     if (have_lower && (lower.ndim() != 2 || lower.shape(0) != S || lower.shape(1) != P))
       throw std::invalid_argument("lower bounds must have shape (S, P)");
@@ -173,9 +169,8 @@ class BatchDistance {
     std::vector<double> hn, hp;
     {
       py::gil_scoped_release release;
-      std::vector<coal::Transform3s> world(G);
-      std::vector<double> centre(3 * G);
-      std::vector<char> placed(G);
+      Scratch scratch(shapes_.size());
+      auto& [world, centre, placed] = scratch;
       coal::DistanceResult result;
       for (py::ssize_t s = 0; s < S; ++s) {
         sphere_centres(J, s, centre, placed);
@@ -228,12 +223,8 @@ class BatchDistance {
   // (bounds (S, P), queried (S, P): the distance where it was computed, NaN
   // elsewhere; a query that fails (NaN) gives -inf in both).
   py::tuple clearance(Array joints, Array needed) {
-    if (slot_.empty() && !shapes_.empty()) throw std::logic_error("set_culling was not called");
-    auto J = joints.unchecked<4>();
-    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size(),
-                      G = (py::ssize_t)shapes_.size();
-    if (J.shape(1) < num_slots_ || J.shape(2) != 4 || J.shape(3) != 4)
-      throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    const auto J = joint_view(joints);
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
     if (needed.ndim() != 2 || needed.shape(0) != S || needed.shape(1) != P)
       throw std::invalid_argument("needed bounds must have shape (S, P)");
     const double* need = needed.data();
@@ -243,9 +234,8 @@ class BatchDistance {
     double* qd = queried.mutable_data();
     {
       py::gil_scoped_release release;
-      std::vector<coal::Transform3s> world(G);
-      std::vector<double> centre(3 * G);
-      std::vector<char> placed(G);
+      Scratch scratch(shapes_.size());
+      auto& [world, centre, placed] = scratch;
       coal::DistanceResult result;
       for (py::ssize_t s = 0; s < S; ++s) {
         sphere_centres(J, s, centre, placed);
@@ -277,20 +267,15 @@ class BatchDistance {
   // or oriented boxes are apart are not queried; the others get Coal's
   // boolean collision test (as Pinocchio's computeCollisions runs it).
   int first_collision(Array joints) {
-    if (slot_.empty() && !shapes_.empty()) throw std::logic_error("set_culling was not called");
-    auto J = joints.unchecked<4>();
-    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size(),
-                      G = (py::ssize_t)shapes_.size();
-    if (J.shape(1) < num_slots_ || J.shape(2) != 4 || J.shape(3) != 4)
-      throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    const auto J = joint_view(joints);
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
     py::gil_scoped_release release;
     if (collision_functors_.empty()) {
       for (const auto& [a, b] : pairs_)
         collision_functors_.emplace_back(shapes_[a].get(), shapes_[b].get());
     }
-    std::vector<coal::Transform3s> world(G);
-    std::vector<double> centre(3 * G);
-    std::vector<char> placed(G);
+    Scratch scratch(shapes_.size());
+    auto& [world, centre, placed] = scratch;
     coal::CollisionRequest request;
     coal::CollisionResult result;
     for (py::ssize_t s = 0; s < S; ++s) {
@@ -314,6 +299,25 @@ class BatchDistance {
   int num_pairs() const { return (int)pairs_.size(); }
 
  private:
+  // Per-call buffers of the culling: world placements, sphere centres, and
+  // whether each shape is placed yet at the current sample.
+  struct Scratch {
+    explicit Scratch(size_t shapes) : world(shapes), centre(3 * shapes), placed(shapes) {}
+    std::vector<coal::Transform3s> world;
+    std::vector<double> centre;
+    std::vector<char> placed;
+  };
+
+  // Checked view of joint placements (S, M, 4, 4) for the culling calls.
+  py::detail::unchecked_reference<double, 4> joint_view(const Array& joints) const {
+    if (slot_.empty() && !shapes_.empty()) throw std::logic_error("set_culling was not called");
+    if (joints.ndim() != 4) throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    auto J = joints.unchecked<4>();
+    if (J.shape(1) < num_slots_ || J.shape(2) != 4 || J.shape(3) != 4)
+      throw std::invalid_argument("joint placements must have shape (S, M, 4, 4)");
+    return J;
+  }
+
   // World centres of the bounding spheres at sample s (rotation times
   // centre, plus translation); marks every shape as not yet placed.
   template <typename View>
