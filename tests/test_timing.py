@@ -22,6 +22,7 @@ from varplan_pin.planner import plan
 from varplan_pin.scene import load_scene
 from varplan_pin.timing import (
     DEFAULT_ACCELERATION_FACTOR,
+    STATIC_TOLERANCE,
     PiecewiseConstantAcceleration,
     QuinticScaling,
     Trajectory,
@@ -204,7 +205,7 @@ def test_bare_path_and_static_path():
 def test_scale_meets_limits_on_random_paths(p, vmax, factor):
     path = BSplinePath(p, 4)
     traj = time_parameterize(path, max_velocity=vmax, max_acceleration=factor * vmax)
-    if np.ptp(p, axis=0).max() == 0:
+    if np.ptp(p, axis=0).max() <= STATIC_TOLERANCE:
         assert traj.duration == 0.0
         return
     vel, acc = traj.limit_usage(4001)
@@ -321,3 +322,12 @@ def test_plot_trajectory_writes_a_png(trajs, tmp_path):
     assert both.stat().st_size > 10_000
     with pytest.raises(InputError, match="traj: "):
         plot_trajectory([], tmp_path / "none.png")
+
+
+def test_rounding_level_motion_is_at_rest():
+    """Control points a few ulps apart (found by hypothesis) give a path at rest."""
+    p = np.full((6, 3), 0.1)
+    p[2, 1] = np.nextafter(0.1, 1.0)
+    p[4, 0] = np.nextafter(0.1, 0.0)
+    traj = time_parameterize(BSplinePath(p, 4), max_velocity=0.109375)
+    assert traj.duration == 0.0

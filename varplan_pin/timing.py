@@ -471,8 +471,15 @@ def _import_toppra():
     return toppra
 
 
+# [rad or m] Control points spread less than this in every joint: a path at
+# rest. Motion at the level of rounding noise has no meaningful derivatives
+# (hypothesis found control points 0.1 apart by a few ulps, whose timing
+# was set by the noise), and no robot resolves it.
+STATIC_TOLERANCE = 1e-12
+
+
 def _is_static(path: BSplinePath) -> bool:
-    return bool(np.all(np.ptp(path.control_points, axis=0) == 0.0))
+    return bool(np.all(np.ptp(path.control_points, axis=0) <= STATIC_TOLERANCE))
 
 
 def _static(path, names, vmax, amax, method) -> Trajectory:
