@@ -6,16 +6,24 @@ scoped and must not be mutated by tests.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from hypothesis import settings
 
 from varplan_pin.collision import CollisionWorld
 from varplan_pin.dh import chain_from_dict, chain_to_robot, load_dh_file
 from varplan_pin.example_robots import load_example_robot
 from varplan_pin.scene import Obstacle, load_scene
+
+# CI draws the same examples on every run (a landing must not depend on
+# which random examples a run drew); locally the examples vary, to find new
+# failures. `.ci/run` sets HYPOTHESIS_PROFILE=ci.
+settings.register_profile("ci", derandomize=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = ROOT / "scenes"
