@@ -157,9 +157,9 @@ def test_bad_kernel_input_raises_clear_errors(panda):
     with pytest.raises(IndexError, match="joint out of range"):
         kernel.joint_placements(np.zeros((3, 7)), [99])
     with pytest.raises(IndexError, match="frame out of range"):
-        kernel.pose_residual_and_jacobian(10_000, np.eye(4), np.zeros(7))
+        kernel.residual_and_jacobian(1, 10_000, np.eye(4), np.zeros(7))
     with pytest.raises(ValueError, match=r"target must have shape \(4, 4\)"):
-        kernel.pose_residual_and_jacobian(panda.tool_frame_id, np.eye(3), np.zeros(7))
+        kernel.residual_and_jacobian(1, panda.tool_frame_id, np.eye(3), np.zeros(7))
     with pytest.raises(ValueError, match=r"q0 must have shape \(nq,\)"):
         kernel.solve_ik(
             1,

@@ -10,8 +10,7 @@
 // - `joint_placements` / `joint_placements_and_jacobians`: the placements of
 //   given joints at every sample (S, M, 4, 4) and the world-frame joint
 //   Jacobian data.J of every sample (S, 6, nv);
-// - `pose_residual_and_jacobian`, `position_residual_and_jacobian`: the
-//   end-condition residuals of varplan_pin.ends;
+// - `residual_and_jacobian`: the end-condition residuals of varplan_pin.ends;
 // - `solve_ik`: varplan_pin.ik.solve_ik's damped least-squares loop;
 // - `slide`: the iterates of varplan_pin.ik.closest_solution's slide;
 // - `jacobian_differences`: the central differences of an end Jacobian.
@@ -64,21 +63,13 @@ class Kinematics {
     return batch(qs, joints, true);
   }
 
-  py::tuple pose_residual_and_jacobian(int frame, Array target, Array q) {
-    check_frame(frame);
-    const pin::SE3 placement = se3_of(target);
-    Vector r(6);
-    RowMatrix jac(6, model_.nv);
-    pose_residual(frame, placement, vector_of(q, "q"), true, r, jac);
-    return py::make_tuple(to_array(r), to_array(jac));
-  }
-
-  py::tuple position_residual_and_jacobian(int frame, Array target, Array q) {
-    check_frame(frame);
-    const Eigen::Vector3d point = point_of(target);
-    Vector r(3);
-    RowMatrix jac(3, model_.nv);
-    position_residual(frame, point, vector_of(q, "q"), true, r, jac);
+  // The residual and Jacobian of an end condition (`kind` 0: position
+  // target (3,), 1: pose target (4, 4)), as varplan_pin.ends computes them.
+  py::tuple residual_and_jacobian(int kind, int frame, Array target, Array q) {
+    const EndTarget end = end_target(kind, frame, target);
+    Vector r(end.rows);
+    RowMatrix jac(end.rows, model_.nv);
+    residual(end, vector_of(q, "q"), true, r, jac);
     return py::make_tuple(to_array(r), to_array(jac));
   }
 
@@ -319,9 +310,7 @@ PYBIND11_MODULE(_pin_kernels, m) {
       .def("joint_placements", &Kinematics::joint_placements, py::arg("qs"), py::arg("joints"))
       .def("joint_placements_and_jacobians", &Kinematics::joint_placements_and_jacobians,
            py::arg("qs"), py::arg("joints"))
-      .def("pose_residual_and_jacobian", &Kinematics::pose_residual_and_jacobian,
-           py::arg("frame"), py::arg("target"), py::arg("q"))
-      .def("position_residual_and_jacobian", &Kinematics::position_residual_and_jacobian,
+      .def("residual_and_jacobian", &Kinematics::residual_and_jacobian, py::arg("kind"),
            py::arg("frame"), py::arg("target"), py::arg("q"))
       .def("solve_ik", &Kinematics::solve_ik, py::arg("kind"), py::arg("frame"),
            py::arg("target"), py::arg("q0"), py::arg("lower"), py::arg("upper"),

@@ -454,7 +454,7 @@ class CollisionWorld:
                     qs, self._moving_list
                 )
             else:
-                placements = self._kernel.joint_placements(qs, self._moving_list)
+                placements = self._gather_placements(qs)
         else:
             # One kinematics pass per sample, into that sample's own data, serves
             # both the sphere bounds and (below) the geometry placements and Jacobians.

@@ -38,8 +38,24 @@ class EndCondition(ABC):
     def to_dict(self) -> dict:
         """JSON-friendly form, the inverse of :func:`end_from_dict`."""
 
+    @property
+    def kernel_target(self) -> tuple[int, np.ndarray] | None:
+        """``(kind, target)`` of this condition for the compiled kinematics
+        (:mod:`varplan_pin.kinematics_kernel`; kind 0: position, 1: pose),
+        or None when it has no compiled form."""
+        return None
+
     def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(h(q), dh/dq)`` together (one kinematics pass where possible)."""
+        spec = self.kernel_target
+        kernel = kernel_for(robot) if spec is not None else None
+        if kernel is not None:  # the same calls, compiled
+            kind, target = spec
+            q = np.asarray(q, dtype=float)
+            return kernel.residual_and_jacobian(kind, robot.tool_frame_id, target, q)
+        return self._python_residual_and_jacobian(robot, q)
+
+    def _python_residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple:
         return self.residual(robot, q), self.jacobian(robot, q)
 
     def residual_scale(self, length_scale: float) -> np.ndarray:
@@ -53,19 +69,17 @@ class EndCondition(ABC):
         Jacobian (the problem's curvature term).
         """
         q = np.asarray(q, dtype=float)
+        spec = self.kernel_target
+        kernel = kernel_for(robot) if spec is not None else None
+        if kernel is not None:  # the same Jacobians, compiled
+            kind, target = spec
+            return kernel.jacobian_differences(kind, robot.tool_frame_id, target, q, step)
         out = np.empty((q.size, self.size, q.size))
         for i in range(q.size):
             dq = np.zeros(q.size)
             dq[i] = step
             out[i] = self.jacobian(robot, q + dq) - self.jacobian(robot, q - dq)
         return out
-
-    def _compiled_differences(self, robot: Robot, q: np.ndarray, step: float, kind: int, target):
-        kernel = kernel_for(robot)
-        if kernel is None:
-            return EndCondition.jacobian_differences(self, robot, q, step)
-        q = np.asarray(q, dtype=float)
-        return kernel.jacobian_differences(kind, robot.tool_frame_id, target, q, step)
 
     def position_error(self, robot: Robot, q: np.ndarray) -> float:
         """Tool position error [m] (for configurations: of the tool point)."""
@@ -95,16 +109,9 @@ class Position(EndCondition):
     def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         return robot.tool_jacobian(q)[:3]
 
-    def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        kernel = kernel_for(robot)
-        if kernel is None:
-            return self.residual(robot, q), self.jacobian(robot, q)
-        return kernel.position_residual_and_jacobian(
-            robot.tool_frame_id, self.target, np.asarray(q, dtype=float)
-        )
-
-    def jacobian_differences(self, robot: Robot, q: np.ndarray, step: float) -> np.ndarray:
-        return self._compiled_differences(robot, q, step, 0, self.target)
+    @property
+    def kernel_target(self) -> tuple[int, np.ndarray]:
+        return 0, self.target
 
     def target_position(self, robot: Robot) -> np.ndarray:
         return self.target
@@ -140,12 +147,13 @@ class Pose(EndCondition):
     def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
         return self.residual_and_jacobian(robot, q)[1]
 
-    def residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    @property
+    def kernel_target(self) -> tuple[int, np.ndarray]:
+        return 1, self.target_matrix
+
+    def _python_residual_and_jacobian(self, robot: Robot, q: np.ndarray) -> tuple:
         q = np.asarray(q, dtype=float)
         frame = robot.tool_frame_id
-        kernel = kernel_for(robot)
-        if kernel is not None:  # the same calls, compiled
-            return kernel.pose_residual_and_jacobian(frame, self.target_matrix, q)
         pin.computeJointJacobians(robot.model, robot.data, q)
         # The tool frame only (IK calls this tens of thousands of times a plan).
         pin.updateFramePlacement(robot.model, robot.data, frame)
@@ -153,9 +161,6 @@ class Pose(EndCondition):
         j_local = pin.getFrameJacobian(robot.model, robot.data, frame, pin.LOCAL)
         j_local = np.asarray(j_local).reshape(6, robot.model.nv)  # (6,) when nv == 1
         return pin.log6(error).vector, pin.Jlog6(error) @ j_local
-
-    def jacobian_differences(self, robot: Robot, q: np.ndarray, step: float) -> np.ndarray:
-        return self._compiled_differences(robot, q, step, 1, self.target_matrix)
 
     def target_position(self, robot: Robot) -> np.ndarray:
         return self.target.translation.copy()

@@ -7,7 +7,7 @@ import math
 import numpy as np
 from scipy.linalg import lapack
 
-from .ends import Configuration, EndCondition, Pose, Position
+from .ends import Configuration, EndCondition
 from .kinematics_kernel import kernel_for
 from .robot import Robot
 
@@ -62,14 +62,15 @@ def solve_ik(
     if isinstance(end, Configuration):
         return end.q.copy(), True
     lo, hi = robot.lower, robot.upper
-    kernel = kernel_for(robot) if type(end) in (Pose, Position) else None
+    spec = end.kernel_target
+    kernel = kernel_for(robot) if spec is not None else None
     if kernel is not None:
         # The loop below, compiled (about 10x faster; the same iterates to rounding).
-        pose = type(end) is Pose
+        kind, target = spec
         q, converged, _ = kernel.solve_ik(
-            int(pose),
+            kind,
             robot.tool_frame_id,
-            end.target_matrix if pose else end.target,
+            target,
             np.asarray(q0, dtype=float),
             lo,
             hi,
@@ -145,14 +146,15 @@ def closest_solution(
     current = np.asarray(q, dtype=float).copy()
     last_good = current
     per_iterate = is_free if first_blocked is None else None
-    kernel = kernel_for(robot) if per_iterate is None and type(end) in (Pose, Position) else None
+    spec = end.kernel_target
+    kernel = kernel_for(robot) if per_iterate is None and spec is not None else None
     if kernel is not None:
         # The loop below, compiled (the same iterates to rounding).
-        pose = type(end) is Pose
+        kind, target = spec
         iterates = kernel.slide(
-            int(pose),
+            kind,
             robot.tool_frame_id,
-            end.target_matrix if pose else end.target,
+            target,
             current,
             reference,
             lo,

@@ -68,12 +68,15 @@ def kernel_for(robot: Robot):
         An object with ``joint_placements(qs, joints)`` -> (S, M, 4, 4),
         ``joint_placements_and_jacobians(qs, joints)`` -> ((S, M, 4, 4),
         (S, 6, nv)) (``data.J`` after ``computeJointJacobians``),
-        ``pose_residual_and_jacobian(frame, target_4x4, q)``,
-        ``position_residual_and_jacobian(frame, target_3, q)`` and
-        ``solve_ik(kind, frame, target, q0, lower, upper, tolerance,
-        max_iterations, damping, stall_iterations)`` -> ``(q, converged,
-        iterations)`` (``kind`` 0: position, 1: pose; ``stall_iterations``
-        < 0: never give up early).
+        ``residual_and_jacobian(kind, frame, target, q)``,
+        ``jacobian_differences(kind, frame, target, q, step)``,
+        ``slide(kind, frame, target, q0, reference, lower, upper, max_step,
+        max_iterations)`` -> iterates (K, nq) and ``solve_ik(kind, frame,
+        target, q0, lower, upper, tolerance, max_iterations, damping,
+        stall_iterations)`` -> ``(q, converged, iterations)``. ``kind`` 0 is
+        a position target (3,), 1 a pose target (4, 4) (see
+        ``EndCondition.kernel_target``); ``stall_iterations`` < 0 never
+        gives up early.
     """
     # The hot path (residuals call this tens of thousands of times a
     # benchmark run): the switch and the cached kernel; the version check

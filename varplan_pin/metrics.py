@@ -132,15 +132,12 @@ def tighten_minimum(world: CollisionWorld, verification: Verification) -> None:
     the reported ``min_distance``.
     """
     d_all, qs = verification.min_distance, verification.configurations
-    if not d_all.size or verification.colliding_s.size:
+    if verification.colliding_s.size:
         return  # a colliding path's minimum is its collision
     done = np.zeros(len(d_all), dtype=bool)
-    i = int(np.argmin(d_all))
-    d_all[i] = max(d_all[i], float(np.min(world.full_bounds_many(qs[i : i + 1]), initial=np.inf)))
-    done[i] = True
-    batch, checked = 4, 1
+    batch, checked = 1, 0
     while checked < TIGHTEN_LIMIT:
-        best = float(np.min(d_all[done]))
+        best = float(np.min(d_all[done], initial=np.inf))  # every pair, first
         open_ = np.flatnonzero(~done & (d_all < best))
         if not open_.size:
             return
@@ -149,7 +146,7 @@ def tighten_minimum(world: CollisionWorld, verification: Verification) -> None:
         d_all[chosen] = np.maximum(d_all[chosen], np.min(bounds, axis=1, initial=np.inf))
         done[chosen] = True
         checked += len(chosen)
-        batch *= 2
+        batch = max(4, 2 * batch)
 
 
 def verify_path(
