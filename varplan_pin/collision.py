@@ -778,8 +778,8 @@ class CollisionWorld:
         in one call, then sphere and oriented-box culling and Coal's boolean
         test of the remaining pairs, stopping at the first collision. The
         same answers as the broad phase (checked on 6000 random Panda
-        configurations in three benchmark scenes), about 1.4x faster on the
-        RRT's short edges.
+        configurations in three benchmark scenes), 1.0-1.5 times as fast on
+        the RRT's short edges (``benchmarks/micro_bench.py``).
         """
         if self._batch is not None and self._kernel is not None:
             hit = self._batch.first_collision(

@@ -3,9 +3,10 @@
 From Python, each Pinocchio call costs a few microseconds of binding overhead
 around a kernel of about one. The optimiser's distance evaluation ran one
 ``computeJointJacobians`` per sample and read every moving joint's placement
-one element at a time (about 110 us for 32 Panda samples, against 17 us in
-one call), and inverse kinematics ran about 1700 Newton steps a plan at
-about 10 us each (about 1 us each compiled). The extension
+one element at a time (about 170 us for 32 Panda samples, against 15 us in
+one call; ``benchmarks/micro_bench.py``), and inverse kinematics ran about
+1700 Newton steps a plan, a random start about 9 times slower than compiled.
+The extension
 ``varplan_pin._pin_kernels`` (built from ``_pin_kernels.cpp`` at install
 time, linked to the ``pin`` wheel's own ``libpinocchio_default``) runs the
 same Pinocchio algorithms over a batch, or over a whole Newton loop, in one

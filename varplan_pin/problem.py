@@ -91,8 +91,7 @@ class SparseConstraintJacobian:
     grads[h]`` and zero elsewhere: the obstacle constraints of the
     signed-distance measure, of which a few dozen of the (S x C) have a
     gradient. The products with the Jacobian then cost a (M x H) by (H x N)
-    product instead of passes over a dense (S, C, N) array (about 0.1 ms per
-    evaluation on the benchmark).
+    product instead of passes over a dense (S, C, N) array.
     """
 
     basis: np.ndarray  # (S, M)
