@@ -6,6 +6,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import dh_robot, planar_chain_dict
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from varplan_pin.ends import Configuration, Pose, Position
 from varplan_pin.ik import ik_solutions, solve_ik
@@ -155,3 +157,41 @@ def test_single_joint_arm():
     q, ok = solve_ik(robot, Pose(pose), np.array([0.1]))
     assert ok
     np.testing.assert_allclose(q, [angle], atol=1e-8)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), spread=st.floats(0.0, 2.0))
+def test_samples_near_a_configuration_stay_within_the_limits(seed, spread):
+    """Robot.random_configuration_near: clipped to the limits for any spread, and
+    the draw depends only on the generator (same seed, same sample)."""
+    robot = dh_robot(planar_chain_dict([1.0, 0.8, 0.6, 0.4]))
+    rng = np.random.default_rng(seed)
+    centre = robot.random_configuration(rng)
+    q = robot.random_configuration_near(centre, np.random.default_rng(seed), spread)
+    assert robot.within_limits(q, tol=0.0)
+    again = robot.random_configuration_near(centre, np.random.default_rng(seed), spread)
+    assert np.array_equal(q, again)
+
+
+def test_samples_near_a_configuration_scatter_by_the_spread(panda):
+    """The offsets have a standard deviation of ``spread`` times each joint's range
+    (away from the limits, where clipping does not bite)."""
+    rng = np.random.default_rng(0)
+    centre = 0.5 * (panda.lower + panda.upper)
+    qs = np.array([panda.random_configuration_near(centre, rng, 0.02) for _ in range(4000)])
+    ratio = qs.std(axis=0) / (0.02 * (panda.upper - panda.lower))
+    assert np.allclose(ratio, 1.0, atol=0.05)
+    assert np.allclose(qs.mean(axis=0), centre, atol=0.01)
+
+
+def test_ik_solutions_from_starts_around_a_configuration_solve_the_end(panda):
+    """``around``: the random starts are drawn near a configuration; what comes back
+    still solves the end condition, within the limits."""
+    rng = np.random.default_rng(3)
+    q_ref = panda.random_configuration(rng)
+    end = Pose(panda.tool_placement(q_ref))
+    found = ik_solutions(panda, end, rng, count=3, around=q_ref)
+    assert found
+    for q in found:
+        assert np.linalg.norm(end.residual(panda, q)) < TOL
+        assert panda.within_limits(q)

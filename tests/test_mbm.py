@@ -170,3 +170,25 @@ def test_a_goal_pose_reached_by_few_ik_starts_gets_a_collision_free_solution():
     for q in free:
         assert not world.in_collision(q)
         assert np.linalg.norm(scene.goal.residual(scene.robot, q)) < 1e-6
+
+
+def test_goal_candidates_include_the_branch_nearest_to_the_start():
+    """bookshelf_tall 35, pose goal: the goal pose has a collision-free solution
+    3.07 rad from the start (the best of 192 slid IK solutions), which four
+    uniform IK starts missed (nearest 3.60 rad). Starts drawn around the start
+    configuration find it, and the candidates are distinct solutions."""
+    from varplan_pin.initial_guess import SAME_SOLUTION, end_candidates
+
+    scene = mbm.problem_scene(mbm.get_problem("bookshelf_tall", 35), "pose")
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    goals = end_candidates(
+        scene.robot, world, scene.goal, np.random.default_rng(0), near=[scene.start.q]
+    )
+    free = [q for q, ok in zip(goals.configurations, goals.collision_free, strict=True) if ok]
+    nearest = min(float(np.linalg.norm(q - scene.start.q)) for q in free)
+    assert nearest < 3.1
+    for i, a in enumerate(free):
+        assert not world.in_collision(a)
+        assert np.linalg.norm(scene.goal.residual(scene.robot, a)) < 1e-6
+        for b in free[i + 1 :]:
+            assert np.max(np.abs(a - b)) >= SAME_SOLUTION

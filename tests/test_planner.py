@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from varplan_pin.collision import CollisionWorld
 from varplan_pin.ends import Position
@@ -304,7 +306,10 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
     )
     result = plan(scene, seed=0, max_restarts=6)
     assert not result.found
-    assert len(free_guesses) == 7  # one warm-up per attempt
+    # One warm-up per attempt index. A skipped line is not an attempt: the plan
+    # goes on until 7 attempts were made, here until the bound on the indices.
+    assert result.solver_stats["attempts"] < 7
+    assert len(free_guesses) == planner.SKIPPED_INDICES * 7 + 1
     assert 1 <= len(line_guesses) < len(free_guesses)
     for i, a in enumerate(line_guesses):
         for b in line_guesses[i + 1 :]:
@@ -353,3 +358,44 @@ def test_a_settled_line_is_solved_again_only_with_a_larger_budget(monkeypatch):
     for i, (a, budget_a) in enumerate(solved):
         for b, budget_b in solved[i + 1 :]:
             assert np.max(np.abs(a - b)) >= planner.SAME_GUESS or budget_b > budget_a
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_start=st.integers(1, 3),
+    n_goal=st.integers(1, 8),
+    count=st.integers(1, 5),
+)
+def test_spread_out_puts_distinct_pairs_first_and_keeps_every_pair(seed, n_start, n_goal, count):
+    """spread_out is a permutation of the ranked pairs whose first pairs (up to
+    ``count``) are mutually distinct, in their ranked order, and the first
+    pair stays first."""
+    from varplan_pin.initial_guess import EndCandidates, ranked_pairs, spread_out
+
+    rng = np.random.default_rng(seed)
+
+    def candidates(n):  # clustered: several within the gap of each other
+        centres = rng.normal(size=(2, 3))
+        qs = [centres[rng.integers(2)] + 0.3 * rng.random(3) for _ in range(n)]
+        return EndCandidates(qs, [bool(b) for b in rng.random(n) < 0.8])
+
+    starts, goals = candidates(n_start), candidates(n_goal)
+    pairs = ranked_pairs(starts, goals)
+    spread = spread_out(pairs, starts, goals, count=count, min_gap=0.25)
+    assert sorted(spread) == sorted(pairs)
+    assert spread[0] == pairs[0]
+
+    def distinct(p, r):
+        ds = np.max(np.abs(starts.configurations[p[0]] - starts.configurations[r[0]]))
+        dg = np.max(np.abs(goals.configurations[p[1]] - goals.configurations[r[1]]))
+        return ds > 0.25 or dg > 0.25
+
+    # The head is the greedy choice: distinct pairs in ranked order.
+    greedy = []
+    for p in pairs:
+        if len(greedy) < count and all(distinct(p, r) for r in greedy):
+            greedy.append(p)
+    assert spread[: len(greedy)] == greedy
+    rest = spread[len(greedy) :]
+    assert rest == [p for p in pairs if p not in greedy]

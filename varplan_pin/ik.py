@@ -201,11 +201,15 @@ def ik_solutions(
     near: np.ndarray | None = None,
     tolerance: float = 1e-9,
     patient: bool = False,
+    around: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     """Up to ``count`` distinct IK solutions from random starts.
 
     Args:
         near: If given, the first start is this configuration.
+        around: If given, the random starts are drawn around this
+            configuration (:meth:`Robot.random_configuration_near`) instead
+            of uniformly within the joint limits.
         patient: Give each start up to 200 steps and 20 stalled ones instead
             of :data:`RANDOM_START_ITERATIONS` and :data:`STALL_ITERATIONS`
             (for targets that the quick starts rarely reach).
@@ -216,7 +220,12 @@ def ik_solutions(
     attempts = attempts or 4 * count
     found: list[np.ndarray] = []
     for i in range(attempts):
-        q0 = near if (i == 0 and near is not None) else robot.random_configuration(rng)
+        if i == 0 and near is not None:
+            q0 = near
+        elif around is not None:
+            q0 = robot.random_configuration_near(around, rng)
+        else:
+            q0 = robot.random_configuration(rng)
         q, ok = solve_ik(
             robot,
             end,

@@ -19,6 +19,26 @@ from .ends import Configuration, EndCondition
 from .ik import STALL_ITERATIONS, closest_solution, ik_solutions, solve_ik
 from .robot import Robot
 
+# One quick IK round in this many draws its starts uniformly within the joint
+# limits, the others around the other end of the path (when it is known).
+# Measured on 98 MotionBenchMaker pose problems (every 7th, IK from random
+# starts, each solution slid toward the start): the nearest collision-free
+# goal among the first 8 solutions has a median distance of 3.40 rad from the
+# start with starts around it (spread 0.5 rad), against 3.47 rad with uniform
+# starts (3.61 with 4 of them, the planner's search before), and 3.40 rad for
+# the best of 192 solutions per problem. Uniform rounds keep the variety the
+# restarts need: with one round in four, two bookshelf_tall problems found a
+# single collision-free candidate and failed; one in two solves all 699.
+NEAR_ROUNDS_EVERY = 2
+SAME_SOLUTION = 1e-2  # [rad] slid solutions closer than this are one candidate
+# The search ends once this many collision-free solutions per wanted
+# candidate were slid (duplicates included): the nearest branches are found by
+# then. Stopping at the first ``wanted_free`` distinct ones instead left
+# the median L2 length of the full pose benchmark at 3.58 rad; 4 and 6 both
+# give 3.57 (the straight line to the best of 192 slid solutions: 3.47).
+SLIDES_PER_CANDIDATE = 4
+DISTINCT_PAIR_GAP = 0.25  # [rad] see spread_out
+
 
 @dataclass
 class EndCandidates:
@@ -48,14 +68,22 @@ def end_candidates(
     """IK solutions of ``end``, collision-free ones first.
 
     Starts IK from each configuration in ``near`` (e.g. the other end: the
-    solution closest to it usually gives the shortest path), then draws random
-    IK starts until ``wanted_free`` collision-free solutions are found
-    (keeping at most ``count`` solutions in all) or ``attempts`` starts were
-    tried (then as many patient starts, see :func:`ik_solutions`, if none was
-    collision-free): in cluttered scenes most IK solutions collide. Each collision-free
-    solution then slides along its self-motion manifold toward ``near[0]``
-    while it stays collision-free (:func:`closest_solution`): the free end
-    the least-movement objective wants, and a shorter straight guess.
+    solution closest to it usually gives the shortest path), then from random
+    starts, in rounds of four: with ``near``, every other round draws its
+    starts around ``near[0]`` (:meth:`Robot.random_configuration_near`), the
+    others uniformly. Each collision-free solution slides along its
+    self-motion manifold toward ``near[0]`` while it stays collision-free
+    (:func:`closest_solution`): the free end the least-action objective
+    wants, and a shorter straight guess. Solutions that slide to the same
+    place are kept once.
+
+    The search ends when ``wanted_free`` collision-free solutions are found
+    (without ``near``), or when ``SLIDES_PER_CANDIDATE * wanted_free``
+    collision-free solutions were slid (with ``near``: so that the nearest
+    branches are among them), or after ``attempts`` starts; then as many
+    patient starts (see :func:`ik_solutions`) if none was collision-free: in
+    cluttered scenes most IK solutions collide. At most ``count`` colliding
+    solutions are kept.
     """
     if isinstance(end, Configuration):
         return EndCandidates([end.q.copy()], [not world.in_collision(end.q)])
@@ -67,6 +95,7 @@ def end_candidates(
         return not world.in_collision(q)
 
     rounds = max(1, attempts // 4)
+    slid = 0  # collision-free solutions slid, duplicates included
     for round_index in range(2 * rounds + len(seeds)):
         # Quick random starts first; patient ones (a second budget of
         # attempts) only if those found no collision-free solution: measured
@@ -79,7 +108,20 @@ def end_candidates(
             q, ok = solve_ik(robot, end, seeds[round_index], stall_iterations=STALL_ITERATIONS)
             batch = [q] if ok else []
         else:
-            batch = ik_solutions(robot, end, rng, count=4, attempts=4, patient=patient)
+            # Most quick starts are drawn around the other end: they converge
+            # more often (about 45 % against 31 %) and onto the branches of
+            # the self-motion manifold nearest to it, which the least-action
+            # path wants; every fourth round draws uniformly, for variety.
+            near_round = seeds and not patient and round_index % NEAR_ROUNDS_EVERY != 0
+            batch = ik_solutions(
+                robot,
+                end,
+                rng,
+                count=4,
+                attempts=4,
+                patient=patient,
+                around=seeds[0] if near_round else None,
+            )
         for q in batch:
             if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
                 continue
@@ -88,10 +130,19 @@ def end_candidates(
                 q = closest_solution(
                     robot, end, q, seeds[0], is_free=free_at, first_blocked=world.first_in_collision
                 )
+                # Starts on one branch slide to the same nearest solution:
+                # keep one of them, so that the candidates differ.
+                slid += 1
+                if any(np.max(np.abs(q - f)) < SAME_SOLUTION for f in found):
+                    continue
             if is_free or len(found) - sum(free) < count:
                 found.append(q)
                 free.append(is_free)
-        if sum(free) >= wanted_free:
+        if seeds:
+            done = any(free) and slid >= SLIDES_PER_CANDIDATE * wanted_free
+        else:
+            done = sum(free) >= wanted_free
+        if done:
             break
     if not found:
         best = np.inf
@@ -125,6 +176,37 @@ def ranked_pairs(start: EndCandidates, goal: EndCandidates) -> list[tuple[int, i
             pairs.append((clash, float(np.linalg.norm(qg - qs)), i, j))
     pairs.sort()
     return [(i, j) for _, _, i, j in pairs]
+
+
+def spread_out(
+    pairs: list[tuple[int, int]],
+    start: EndCandidates,
+    goal: EndCandidates,
+    count: int = 4,
+    min_gap: float = DISTINCT_PAIR_GAP,
+) -> list[tuple[int, int]]:
+    """``pairs`` (ranked) with the first ``count`` ones mutually distinct.
+
+    A pair is distinct from another when its start or its goal configuration
+    differs from the other's by more than ``min_gap`` [rad] in some joint.
+    The planner's restarts cycle through the first pairs: a slide that a
+    collision stopped leaves several candidates a few hundredths of a radian
+    apart, and restarting from those repeats the failure of the first
+    (bookshelf_tall:31, pose: three failed attempts on one branch).
+    The order among the distinct pairs, and among the others after them, is
+    kept.
+    """
+    chosen: list[tuple[int, int]] = []
+    rest: list[tuple[int, int]] = []
+    for i, j in pairs:
+        qs, qg = start.configurations[i], goal.configurations[j]
+        similar = any(
+            np.max(np.abs(qs - start.configurations[a])) <= min_gap
+            and np.max(np.abs(qg - goal.configurations[b])) <= min_gap
+            for a, b in chosen
+        )
+        (rest if similar or len(chosen) >= count else chosen).append((i, j))
+    return chosen + rest
 
 
 def interpolate(q_start: np.ndarray, q_goal: np.ndarray, num_control_points: int) -> np.ndarray:

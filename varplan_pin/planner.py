@@ -21,7 +21,14 @@ from .collision import CollisionWorld
 from .ends import Configuration, EndCondition
 from .errors import InputError
 from .ik import solve_ik
-from .initial_guess import EndCandidates, end_candidates, interpolate, perturbed, ranked_pairs
+from .initial_guess import (
+    EndCandidates,
+    end_candidates,
+    interpolate,
+    perturbed,
+    ranked_pairs,
+    spread_out,
+)
 from .metrics import (
     FINE_SAMPLES,
     Verification,
@@ -173,13 +180,21 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
     if failure:
         return _failed(scene, options, robot, failure, timing, t0)
 
-    pairs = ranked_pairs(starts, goals)
+    pairs = spread_out(ranked_pairs(starts, goals), starts, goals)
     attempts: list[Attempt] = []
     solver_time = guess_time = verify_time = 0.0
     solves: list[SolverOutput] = []  # every solve: warm-up, refinements, restarts
     tried_lines: list[tuple[np.ndarray, float]] = []  # failed line guesses, their budgets
-    for attempt_index in range(options.max_restarts + 1):
-        if time.perf_counter() > deadline:
+    # A line guess skipped as a repeat (below) is not an attempt: it costs
+    # nothing, and counting it ended bars (seed 0) after 5 of its 9 attempts,
+    # 2 s into a 180 s budget. The index still advances (the next guess
+    # differs); SKIPPED_INDICES bounds the loop.
+    attempt_index = -1
+    while len(attempts) <= options.max_restarts:
+        attempt_index += 1
+        if time.perf_counter() > deadline or attempt_index > SKIPPED_INDICES * (
+            options.max_restarts + 1
+        ):
             break
         # Attempts are bounded by iteration counts (deterministic); the time
         # limit is only the overall safety net.
@@ -277,6 +292,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
 
 
 MAX_REFINEMENTS = 3
+SKIPPED_INDICES = 3  # attempt indices at most per allowed attempt (see _plan)
 # [rad] A line guess (after its obstacle-free warm-up) this close to an
 # earlier one in every control point is not solved again. Measured on
 # bookshelf_small:32 (pose): three line attempts in a row settled on the same

@@ -269,6 +269,19 @@ class Robot:
         lo = self.lower
         return lo + (self.upper - lo) * rng.random(lo.size)
 
+    def random_configuration_near(
+        self, q: np.ndarray, rng: np.random.Generator, spread: float = 0.1
+    ) -> np.ndarray:
+        """A Gaussian sample around ``q``, clipped to the joint limits.
+
+        Args:
+            spread: Standard deviation per joint, as a fraction of that
+                joint's range (0.1: about 0.3-0.6 rad on a Panda).
+        """
+        lo, hi = self.lower, self.upper
+        offset = spread * (hi - lo) * rng.standard_normal(lo.size)
+        return np.minimum(np.maximum(np.asarray(q, dtype=float) + offset, lo), hi)
+
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         q = np.asarray(q)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
