@@ -256,8 +256,8 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
 
 def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypatch):
     """The first seeding RRT gets FIRST_SEED_SAMPLES; when it finds nothing, the
-    straight line stands in with FALLBACK_EVALUATIONS, and later seeds get the full
-    SEED_SAMPLES."""
+    straight line stands in with FALLBACK_EVALUATIONS, and later seeds get
+    SEED_SAMPLES, doubled for every seed that found nothing before."""
     from varplan_pin import planner
 
     scene = load_scene(SCENES[0].parent / "shelves.yaml")
@@ -273,11 +273,13 @@ def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypa
         return solve(problem, x0, *args, **kwargs)
 
     spy_on_solves(monkeypatch, spy)
-    plan(scene, seed=0, initial_guess="auto", max_restarts=1, time_limit=30)
+    plan(scene, seed=0, initial_guess="auto", max_restarts=3, time_limit=30)
     assert samples[0] == planner.FIRST_SEED_SAMPLES < planner.SEED_SAMPLES
     assert budgets[0] == planner.FALLBACK_EVALUATIONS
-    if len(samples) > 1:
-        assert samples[1] == planner.SEED_SAMPLES
+    assert len(samples) >= 3  # every attempt seeds first here, and every seed fails
+    for failed_before, count in enumerate(samples[1:], start=1):
+        doublings = min(failed_before, planner.MAX_SEED_DOUBLINGS)
+        assert count == planner.SEED_SAMPLES * 2**doublings
 
 
 def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(monkeypatch):

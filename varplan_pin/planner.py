@@ -190,6 +190,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
     # 2 s into a 180 s budget. The index still advances (the next guess
     # differs); SKIPPED_INDICES bounds the loop.
     attempt_index = -1
+    failed_seeds = 0  # seeding RRTs that found nothing (each doubles the next one's samples)
     while len(attempts) <= options.max_restarts:
         attempt_index += 1
         if time.perf_counter() > deadline or attempt_index > SKIPPED_INDICES * (
@@ -210,7 +211,9 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             options,
             rng,
             attempt_deadline,
+            SEED_SAMPLES * 2 ** min(failed_seeds, MAX_SEED_DOUBLINGS),
         )
+        failed_seeds += after_failed_seed
         guess_time += time.perf_counter() - t_guess
         line_budget = _line_budget(options, after_failed_seed and attempt_index == 0)
         if not seeded:
@@ -321,6 +324,11 @@ FIRST_SEED_SAMPLES = 600
 FALLBACK_EVALUATIONS = 200
 LINE_EVALUATIONS = 800  # the other straight-line attempts
 SEED_SAMPLES = 2000  # later attempts
+# Each seeding RRT-Connect that found no path doubles the samples of the next
+# (up to 2000 * 2^5): narrow passages need more, and the time limit is the
+# budget. Before, bars (seed 2) gave up after 1.7 s of its 180 s, every RRT
+# at 2000 samples having failed and every line guess settling on a tried one.
+MAX_SEED_DOUBLINGS = 5
 VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
 
@@ -433,6 +441,7 @@ def _initial_guess(
     options: PlannerOptions,
     rng: np.random.Generator,
     deadline: float,
+    seed_samples: int = 2000,
 ) -> tuple[np.ndarray, bool, bool]:
     """The guess of one attempt, whether it is a feasible (seeded) one, and
     whether it is the straight line standing in for a seed RRT-Connect did
@@ -464,7 +473,7 @@ def _initial_guess(
             robot.upper,
             rng,
             edge_step=SEED_EDGE_STEP,
-            max_samples=FIRST_SEED_SAMPLES if attempt_index == 0 else SEED_SAMPLES,
+            max_samples=FIRST_SEED_SAMPLES if attempt_index == 0 else seed_samples,
             time_limit=budget,
         )
         if path is not None:
