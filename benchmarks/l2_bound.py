@@ -2,82 +2,101 @@
 
 Usage::
 
-    python benchmarks/l2_bound.py [--candidates 16] [--families F,G] [--start K --count N]
-        [--workers 2]
+    python benchmarks/l2_bound.py [--solutions 64] [--families F,G] [--start K --count N]
+        [--no-plan] [--workers 2]
 
-For every problem (default: all 699 valid ones) it draws up to
-``--candidates`` collision-free IK solutions of the goal pose, as the planner
-does (``initial_guess.end_candidates``, IK seeded from the start, each
-solution slid toward the start along its self-motion manifold, seed 0), and
-reports two medians over the problems:
+For every problem (default: all 699 valid ones) it computes:
 
-* the L2 length of the straight joint-space line from the start to the
-  nearest of these goal configurations;
-* the L2 length of the optimum *without obstacles* (the planner's own
-  transcription and solver, free goal end), started from each of these lines,
-  the shortest over the candidates.
+* **reference**: the L2 length of the straight joint-space line from the
+  start to the nearest collision-free solution of the goal pose among
+  ``3 * --solutions`` IK solutions, each slid toward the start along its
+  self-motion manifold (``ik.closest_solution``). A third of the IK starts
+  are uniform within the joint limits, a third Gaussian around the start
+  with 0.5 rad, a third with 1 rad. With no obstacle in the way the
+  planner's objective (the action) would take that line; the nearest of so
+  many solutions stands in for the nearest point of the goal's manifold;
+* **planned** (unless ``--no-plan``): the L2 length of the planner's path,
+  and the straight line from the start to the goal configuration it chose,
+  whether that line is collision-free, and the ratios planned / line
+  (the detour) and line / reference (the goal choice).
 
-The second is what the planner's objective reaches when no obstacle is in
-the way, from the goal configurations its IK finds: a reference for the pose
-mode's median L2 target (paths that avoid obstacles are longer, never
-shorter, than the obstacle-free optimum of their own basin).
+It prints the medians and quartiles. A path that must go around an obstacle
+is longer than the line between its ends, and the reference is (nearly) the
+shortest such line, so the reference's median bounds what the pose mode's
+median L2 length can reach, and the two ratios say where the rest goes.
 """
 
 from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
-import time
 
 import numpy as np
 
+SPREADS = (None, 0.5, 1.0)  # [rad] uniform starts, then Gaussian ones around the start
 
-def bound(spec: str, candidates: int) -> tuple[str, float, float]:
-    from varplan_pin.bspline import BSplinePath
+
+def measure(spec: str, solutions: int, with_plan: bool) -> dict:
     from varplan_pin.collision import CollisionWorld
-    from varplan_pin.initial_guess import end_candidates, interpolate
-    from varplan_pin.mbm import AL_OPTIONS, parse_spec, problem_scene
-    from varplan_pin.metrics import l2_length
-    from varplan_pin.planner import make_problem
-    from varplan_pin.problem import Problem
-    from varplan_pin.solvers import get_solver
+    from varplan_pin.ik import RANDOM_START_ITERATIONS, STALL_ITERATIONS, closest_solution, solve_ik
+    from varplan_pin.mbm import parse_spec, problem_scene
+    from varplan_pin.planner import plan
+    from varplan_pin.sampling import edge_free
 
     scene = problem_scene(parse_spec(spec), goal="pose")
-    options = scene.options
-    world = CollisionWorld(scene.robot, scene.obstacles)
-    problem = make_problem(scene, options, world)
-    free = Problem(scene.robot, world, problem.start, problem.goal, options, with_obstacles=False)
-    q0 = problem.start.q
-    goals = end_candidates(
-        scene.robot,
-        world,
-        problem.goal,
-        np.random.default_rng(0),
-        near=[q0],
-        wanted_free=candidates,
-        count=candidates,
-    )
-    solve = get_solver("al")
-    lines, optima = [], []
-    s = np.linspace(0.0, 1.0, 400)
-    for q, ok in zip(goals.configurations, goals.collision_free, strict=True):
-        if not ok:
-            continue
-        line = interpolate(q0, q, options.num_control_points)
-        out = solve(free, line.ravel(), time.perf_counter() + 10.0, **AL_OPTIONS)
-        lines.append(float(np.linalg.norm(q - q0)))
-        optima.append(l2_length(BSplinePath(free.control_points(out.x), options.order)(s)))
-    return spec, min(lines, default=np.nan), min(optima, default=np.nan)
+    robot, end, q0 = scene.robot, scene.goal, scene.start.q
+    world = CollisionWorld(robot, scene.obstacles)
+    rng = np.random.default_rng(1)
+    nearest = np.inf
+    for spread in SPREADS:
+        found = tries = 0
+        while found < solutions and tries < 10 * solutions:
+            tries += 1
+            if spread is None:
+                start = robot.random_configuration(rng)
+            else:
+                offset = spread * rng.standard_normal(q0.size)
+                start = np.clip(q0 + offset, robot.lower, robot.upper)
+            q, ok = solve_ik(
+                robot,
+                end,
+                start,
+                max_iterations=RANDOM_START_ITERATIONS,
+                stall_iterations=STALL_ITERATIONS,
+            )
+            if not ok:
+                continue
+            found += 1
+            slid = closest_solution(robot, end, q, q0, max_iterations=100)
+            if not world.in_collision(slid):
+                nearest = min(nearest, float(np.linalg.norm(slid - q0)))
+    row = {"spec": spec, "reference": nearest}
+    if with_plan:
+        result = plan(scene)
+        goal = result.control_points[-1]
+        row.update(
+            found=result.found,
+            planned=result.metrics.get("l2_length", np.nan),
+            line=float(np.linalg.norm(goal - q0)),
+            line_free=bool(edge_free(world, q0, goal, 0.02)),
+        )
+    return row
+
+
+def quartiles(values: np.ndarray) -> str:
+    q1, q2, q3 = np.nanpercentile(values, [25, 50, 75])
+    return f"median {q2:.4f} (quartiles {q1:.4f}, {q3:.4f})"
 
 
 def main() -> None:
     from varplan_pin.mbm import load_problems
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--candidates", type=int, default=16)
+    parser.add_argument("--solutions", type=int, default=64, help="IK solutions per start kind")
     parser.add_argument("--families", help="comma-separated families (default: all)")
     parser.add_argument("--start", type=int, help="first index per family (default: all)")
     parser.add_argument("--count", type=int, default=10)
+    parser.add_argument("--no-plan", action="store_true", help="only the reference")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     problems = load_problems()
@@ -89,15 +108,25 @@ def main() -> None:
             indices = [i for i in indices if args.start <= i < args.start + args.count]
         specs += [f"{family}:{i}" for i in indices]
     with cf.ProcessPoolExecutor(args.workers) as pool:
-        rows = list(pool.map(bound, specs, [args.candidates] * len(specs)))
-    lines = np.array([r[1] for r in rows])
-    optima = np.array([r[2] for r in rows])
-    print(
-        f"{len(rows)} problems, up to {args.candidates} collision-free goal IK solutions each\n"
-        f"straight line to the nearest: median {np.nanmedian(lines):.3f} rad\n"
-        f"obstacle-free optimum (shortest over the candidates): median "
-        f"{np.nanmedian(optima):.3f} rad"
-    )
+        rows = list(
+            pool.map(measure, specs, [args.solutions] * len(specs), [not args.no_plan] * len(specs))
+        )
+    reference = np.array([r["reference"] for r in rows])
+    reference[~np.isfinite(reference)] = np.nan  # no collision-free solution found
+    print(f"{len(rows)} problems, {len(SPREADS)} x {args.solutions} slid IK solutions each")
+    print(f"reference (line to the nearest free one) [rad]: {quartiles(reference)}")
+    if args.no_plan:
+        return
+    planned = np.array([r["planned"] for r in rows])
+    line = np.array([r["line"] for r in rows])
+    free = np.array([r["line_free"] for r in rows])
+    found = sum(r["found"] for r in rows)
+    print(f"planned, verified {found}/{len(rows)} [rad]: {quartiles(planned)}")
+    print(f"line to the planned goal [rad]: {quartiles(line)}")
+    print(f"collision-free line to the planned goal: {free.mean():.1%} of the problems")
+    print(f"detour, planned / line: {quartiles(planned / line)}")
+    print(f"goal choice, line / reference: {quartiles(line / reference)}")
+    print(f"planned / reference: {quartiles(planned / reference)}")
 
 
 if __name__ == "__main__":
