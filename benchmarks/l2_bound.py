@@ -3,7 +3,7 @@
 Usage::
 
     python benchmarks/l2_bound.py [--solutions 64] [--families F,G] [--start K --count N]
-        [--no-plan] [--workers 2]
+        [--no-plan] [--seeds 1] [--workers 2] [--out rows.jsonl]
 
 For every problem (default: all 699 valid ones) it computes:
 
@@ -18,7 +18,9 @@ For every problem (default: all 699 valid ones) it computes:
 * **planned** (unless ``--no-plan``): the L2 length of the planner's path,
   and the straight line from the start to the goal configuration it chose,
   whether that line is collision-free, and the ratios planned / line
-  (the detour) and line / reference (the goal choice).
+  (the detour) and line / reference (the goal choice). With ``--seeds N``
+  it plans with seeds 0..N-1 and keeps the shortest verified path, which
+  says how much a multi-start search could still gain.
 
 It prints the medians and quartiles. A path that must go around an obstacle
 is longer than the line between its ends, and the reference is (nearly) the
@@ -30,13 +32,15 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import json
+from pathlib import Path
 
 import numpy as np
 
 SPREADS = (None, 0.5, 1.0)  # [rad] uniform starts, then Gaussian ones around the start
 
 
-def measure(spec: str, solutions: int, with_plan: bool) -> dict:
+def measure(spec: str, solutions: int, with_plan: bool, seeds: int = 1) -> dict:
     from varplan_pin.collision import CollisionWorld
     from varplan_pin.ik import RANDOM_START_ITERATIONS, STALL_ITERATIONS, closest_solution, solve_ik
     from varplan_pin.mbm import parse_spec, problem_scene
@@ -72,11 +76,15 @@ def measure(spec: str, solutions: int, with_plan: bool) -> dict:
                 nearest = min(nearest, float(np.linalg.norm(slid - q0)))
     row = {"spec": spec, "reference": nearest}
     if with_plan:
-        result = plan(scene)
-        goal = result.control_points[-1]
+        results = [plan(scene, seed=seed) for seed in range(seeds)]
+        first = results[0]
+        verified = [r for r in results if r.found] or [first]
+        shortest = min(verified, key=lambda r: r.metrics.get("l2_length", np.inf))
+        goal = first.control_points[-1]
         row.update(
-            found=result.found,
-            planned=result.metrics.get("l2_length", np.nan),
+            found=first.found,
+            planned=first.metrics.get("l2_length", np.nan),
+            best_planned=shortest.metrics.get("l2_length", np.nan),
             line=float(np.linalg.norm(goal - q0)),
             line_free=bool(edge_free(world, q0, goal, 0.02)),
         )
@@ -97,20 +105,36 @@ def main() -> None:
     parser.add_argument("--start", type=int, help="first index per family (default: all)")
     parser.add_argument("--count", type=int, default=10)
     parser.add_argument("--no-plan", action="store_true", help="only the reference")
+    parser.add_argument("--seeds", type=int, default=1, help="plans per problem, best kept")
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, help="write one JSON line per problem")
     args = parser.parse_args()
     problems = load_problems()
     chosen = args.families.split(",") if args.families else list(problems)
+    unknown = sorted(set(chosen) - set(problems))
+    if unknown:
+        parser.error(f"--families: unknown {unknown}; known: {sorted(problems)}")
     specs = []
     for family in chosen:
         indices = [p.index for p in problems[family] if p.valid]
         if args.start is not None:
             indices = [i for i in indices if args.start <= i < args.start + args.count]
         specs += [f"{family}:{i}" for i in indices]
+    if not specs:
+        parser.error(f"no valid problem in families {chosen} with that --start/--count")
     with cf.ProcessPoolExecutor(args.workers) as pool:
+        count = len(specs)
         rows = list(
-            pool.map(measure, specs, [args.solutions] * len(specs), [not args.no_plan] * len(specs))
+            pool.map(
+                measure,
+                specs,
+                [args.solutions] * count,
+                [not args.no_plan] * count,
+                [args.seeds] * count,
+            )
         )
+    if args.out:
+        args.out.write_text("".join(json.dumps(row) + "\n" for row in rows))
     reference = np.array([r["reference"] for r in rows])
     reference[~np.isfinite(reference)] = np.nan  # no collision-free solution found
     print(f"{len(rows)} problems, {len(SPREADS)} x {args.solutions} slid IK solutions each")
@@ -127,6 +151,10 @@ def main() -> None:
     print(f"detour, planned / line: {quartiles(planned / line)}")
     print(f"goal choice, line / reference: {quartiles(line / reference)}")
     print(f"planned / reference: {quartiles(planned / reference)}")
+    if args.seeds > 1:
+        best = np.array([r["best_planned"] for r in rows])
+        print(f"shortest verified of seeds 0-{args.seeds - 1} [rad]: {quartiles(best)}")
+        print(f"shortest / reference: {quartiles(best / reference)}")
 
 
 if __name__ == "__main__":

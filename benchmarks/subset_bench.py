@@ -49,7 +49,7 @@ def run(spec: str, mode: str, overrides: dict) -> dict:
 
 
 def main() -> None:
-    from varplan_pin.mbm import families
+    from varplan_pin.mbm import load_problems
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("mode", choices=["pose", "config"])
@@ -61,8 +61,14 @@ def main() -> None:
     parser.add_argument("--out", help="also write one JSON line per problem here")
     args = parser.parse_args()
     overrides = json.loads(args.options)
-    chosen = args.families.split(",") if args.families else families()
-    specs = [f"{f}:{i}" for f in chosen for i in range(args.start, args.start + args.count)]
+    problems = load_problems()
+    chosen = args.families.split(",") if args.families else list(problems)
+    unknown = sorted(set(chosen) - set(problems))
+    if unknown:
+        parser.error(f"--families: unknown {unknown}; known: {sorted(problems)}")
+    wanted = range(args.start, args.start + args.count)
+    # Only the valid problems, as in `varplan bench mbm` (table_pick:41 is not).
+    specs = [f"{f}:{p.index}" for f in chosen for p in problems[f] if p.valid and p.index in wanted]
     with cf.ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run, specs, [args.mode] * len(specs), [overrides] * len(specs)))
     if args.out:
