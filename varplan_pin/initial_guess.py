@@ -111,7 +111,8 @@ def end_candidates(
             # Most quick starts are drawn around the other end: they converge
             # more often (about 45 % against 31 %) and onto the branches of
             # the self-motion manifold nearest to it, which the least-action
-            # path wants; every fourth round draws uniformly, for variety.
+            # path wants; the other rounds draw uniformly, for variety
+            # (NEAR_ROUNDS_EVERY).
             near_round = seeds and not patient and round_index % NEAR_ROUNDS_EVERY != 0
             batch = ik_solutions(
                 robot,

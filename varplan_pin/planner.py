@@ -441,7 +441,7 @@ def _initial_guess(
     options: PlannerOptions,
     rng: np.random.Generator,
     deadline: float,
-    seed_samples: int = 2000,
+    seed_samples: int = SEED_SAMPLES,
 ) -> tuple[np.ndarray, bool, bool]:
     """The guess of one attempt, whether it is a feasible (seeded) one, and
     whether it is the straight line standing in for a seed RRT-Connect did
