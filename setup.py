@@ -19,7 +19,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
-from setuptools import Extension, setup
+from setuptools import Extension, find_packages, setup
 
 
 def _cmeel_prefix() -> Path | None:
@@ -61,14 +61,14 @@ def _extensions() -> list[Extension]:
     ]
     extensions = [
         Extension(
-            "varplan_pin._coal_batch",
-            ["varplan_pin/_coal_batch.cpp"],
+            "varplan_pin.geometry._coal_batch",
+            ["varplan_pin/geometry/_coal_batch.cpp"],
             include_dirs=include_dirs,
             library_dirs=[str(prefix / "lib")],
             libraries=["coal"],
             # Installed next to the cmeel prefix, or found already loaded:
             # varplan_pin imports coal (which loads libcoal.so) first.
-            runtime_library_dirs=["$ORIGIN/../cmeel.prefix/lib"],
+            runtime_library_dirs=["$ORIGIN/../../cmeel.prefix/lib"],
             extra_compile_args=["-std=c++17", "-O2"],
             language="c++",
             optional=True,
@@ -77,14 +77,14 @@ def _extensions() -> list[Extension]:
     if (prefix / "include" / "pinocchio").is_dir():
         extensions.append(
             Extension(
-                "varplan_pin._pin_kernels",
-                ["varplan_pin/_pin_kernels.cpp"],
+                "varplan_pin.kinematics._pin_kernels",
+                ["varplan_pin/kinematics/_pin_kernels.cpp"],
                 include_dirs=include_dirs,
                 define_macros=PINOCCHIO_DEFINITIONS,
                 library_dirs=[str(prefix / "lib")],
                 libraries=["pinocchio_default", "boost_serialization"],
                 # varplan_pin imports pinocchio (which loads both) first.
-                runtime_library_dirs=["$ORIGIN/../cmeel.prefix/lib"],
+                runtime_library_dirs=["$ORIGIN/../../cmeel.prefix/lib"],
                 extra_compile_args=["-std=c++17", "-O2"],
                 language="c++",
                 optional=True,
@@ -93,4 +93,13 @@ def _extensions() -> list[Extension]:
     return extensions
 
 
-setup(ext_modules=_extensions())
+# The top-level robots/ and scenes/ folders ship inside the package as data
+# (read with importlib.resources, see varplan_pin/data/__init__.py).
+DATA_PACKAGES = {"varplan_pin.data.robots": "robots", "varplan_pin.data.scenes": "scenes"}
+
+setup(
+    packages=find_packages(include=["varplan_pin*"]) + list(DATA_PACKAGES),
+    package_dir={"": ".", **DATA_PACKAGES},
+    package_data={"varplan_pin": ["py.typed"], **{name: ["**/*"] for name in DATA_PACKAGES}},
+    ext_modules=_extensions(),
+)

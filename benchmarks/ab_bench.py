@@ -54,7 +54,7 @@ def run_pair(specs: list[str], mode: str, a: dict, b: dict) -> list[tuple[str, d
 
 
 def main() -> None:
-    from varplan_pin.mbm import families
+    from varplan_pin.bench.mbm import families
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("mode", choices=["pose", "config"])

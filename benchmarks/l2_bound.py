@@ -41,11 +41,16 @@ SPREADS = (None, 0.5, 1.0)  # [rad] uniform starts, then Gaussian ones around th
 
 
 def measure(spec: str, solutions: int, with_plan: bool, seeds: int = 1) -> dict:
-    from varplan_pin.collision import CollisionWorld
-    from varplan_pin.ik import RANDOM_START_ITERATIONS, STALL_ITERATIONS, closest_solution, solve_ik
-    from varplan_pin.mbm import parse_spec, problem_scene
-    from varplan_pin.planner import plan
-    from varplan_pin.sampling import edge_free
+    from varplan_pin.bench.mbm import parse_spec, problem_scene
+    from varplan_pin.geometry.world import CollisionWorld
+    from varplan_pin.kinematics.ik import (
+        RANDOM_START_ITERATIONS,
+        STALL_ITERATIONS,
+        closest_solution,
+        solve_ik,
+    )
+    from varplan_pin.planning.planner import plan
+    from varplan_pin.planning.sampling import edge_free
 
     scene = problem_scene(parse_spec(spec), goal="pose")
     robot, end, q0 = scene.robot, scene.goal, scene.start.q
@@ -97,7 +102,7 @@ def quartiles(values: np.ndarray) -> str:
 
 
 def main() -> None:
-    from varplan_pin.mbm import load_problems
+    from varplan_pin.bench.mbm import load_problems
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--solutions", type=int, default=64, help="IK solutions per start kind")

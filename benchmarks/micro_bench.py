@@ -42,15 +42,15 @@ def _median_us(function, repeats: int, count: int) -> float:
 
 
 def bench(spec: str, repeats: int) -> None:
-    from varplan_pin import collision as collision_module
-    from varplan_pin import kinematics_kernel
-    from varplan_pin import planner as planner_module
-    from varplan_pin.bspline import BSplinePath
-    from varplan_pin.collision import CollisionWorld
+    from varplan_pin.bench.mbm import parse_spec, problem_scene
+    from varplan_pin.core.bspline import BSplinePath
     from varplan_pin.ends import Pose
-    from varplan_pin.ik import RANDOM_START_ITERATIONS, STALL_ITERATIONS, solve_ik
-    from varplan_pin.mbm import parse_spec, problem_scene
-    from varplan_pin.metrics import tighten_minimum, verify_path
+    from varplan_pin.geometry import world as collision_module
+    from varplan_pin.geometry.verification import tighten_minimum, verify_path
+    from varplan_pin.geometry.world import CollisionWorld
+    from varplan_pin.kinematics import kernel as kinematics_kernel
+    from varplan_pin.kinematics.ik import RANDOM_START_ITERATIONS, STALL_ITERATIONS, solve_ik
+    from varplan_pin.planning import planner as planner_module
 
     scene = problem_scene(parse_spec(spec), goal="pose")
     robot = scene.robot
@@ -170,7 +170,8 @@ def main() -> None:
     parser.add_argument("--spec", nargs="+", default=["cage:4", "bookshelf_small:5", "box:3"])
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    from varplan_pin import batch_distance, kinematics_kernel
+    from varplan_pin.geometry import batch_distance
+    from varplan_pin.kinematics import kernel as kinematics_kernel
 
     if not (batch_distance.available() and kinematics_kernel.available()):
         raise SystemExit("both C++ extensions are needed (reinstall varplan_pin with a compiler)")

@@ -29,8 +29,8 @@ import numpy as np
 
 
 def run(spec: str, mode: str, overrides: dict) -> dict:
-    from varplan_pin.mbm import AL_OPTIONS, parse_spec, problem_scene
-    from varplan_pin.planner import plan
+    from varplan_pin.bench.mbm import AL_OPTIONS, parse_spec, problem_scene
+    from varplan_pin.planning.planner import plan
 
     overrides = dict(overrides)
     if "solver_options" in overrides:
@@ -49,7 +49,7 @@ def run(spec: str, mode: str, overrides: dict) -> dict:
 
 
 def main() -> None:
-    from varplan_pin.mbm import load_problems
+    from varplan_pin.bench.mbm import load_problems
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("mode", choices=["pose", "config"])

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from conftest import dh_robot, planar_chain_dict, sphere
 
-from varplan_pin.bspline import BSplinePath, open_uniform_knots
-from varplan_pin.collision import CollisionWorld
+from varplan_pin.core.bspline import BSplinePath, open_uniform_knots
+from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, Position
-from varplan_pin.metrics import monotonic_optimum, path_length
-from varplan_pin.options import PlannerOptions
-from varplan_pin.problem import Problem
+from varplan_pin.geometry.verification import monotonic_optimum, path_length
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning.problem import Problem
 from varplan_pin.solvers import get_solver
 from varplan_pin.solvers.augmented_lagrangian import solve
 from varplan_pin.solvers.solution import SolverOutput

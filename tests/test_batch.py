@@ -9,10 +9,10 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-from varplan_pin.batch import dask_executor, plan_many
-from varplan_pin.bench import RECORD_KEYS, run_problem
-from varplan_pin.errors import InputError, SolverNotFound
-from varplan_pin.mbm import iter_problems
+from varplan_pin.bench.batch import dask_executor, plan_many
+from varplan_pin.bench.mbm import iter_problems
+from varplan_pin.bench.records import RECORD_KEYS, run_problem
+from varplan_pin.core.errors import InputError, SolverNotFound
 
 PROBLEMS = list(iter_problems(per_family=2))  # 14 problems, two per family
 

@@ -16,10 +16,10 @@ from conftest import (
     sphere,
 )
 
-from varplan_pin import batch_distance
-from varplan_pin.collision import EPA_TOLERANCE, GJK_TOLERANCE, CollisionWorld
-from varplan_pin.mbm import parse_spec, problem_scene
-from varplan_pin.scene import Obstacle
+from varplan_pin.bench.mbm import parse_spec, problem_scene
+from varplan_pin.geometry import batch_distance
+from varplan_pin.geometry.world import EPA_TOLERANCE, GJK_TOLERANCE, CollisionWorld
+from varplan_pin.scene.yaml_format import Obstacle
 
 needs_extension = pytest.mark.skipif(
     not batch_distance.available(),
@@ -251,7 +251,7 @@ def test_evaluate_rejects_mismatched_arrays(panda):
 
 def test_results_say_which_distance_path_served(monkeypatch):
     """A plan's solver_stats (and the benchmark's records) name the distance path."""
-    from varplan_pin.planner import plan
+    from varplan_pin.planning.planner import plan
 
     scene = problem_scene(parse_spec("table_pick:10"), goal="config")
     expected = "c++ batch" if batch_distance.available() else "python loop"
@@ -280,7 +280,7 @@ def test_sphere_culling_alone_queries_what_the_loop_queries(panda):
 @pytest.mark.parametrize("spec", ["cage:4", "bookshelf_small:5"])
 def test_first_hull_collision_equals_the_broad_phase(spec):
     """The compiled first-hit test agrees with Pinocchio's broad phase on the hulls."""
-    from varplan_pin import kinematics_kernel
+    from varplan_pin.kinematics import kernel as kinematics_kernel
 
     if not kinematics_kernel.available():
         pytest.skip("varplan_pin._pin_kernels is not built")

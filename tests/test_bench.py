@@ -8,8 +8,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from varplan_pin import bench
-from varplan_pin.bench import (
+from varplan_pin.bench import records as bench
+from varplan_pin.bench.mbm import get_problem
+from varplan_pin.bench.records import (
     RECORD_KEYS,
     format_summary,
     read_records,
@@ -17,8 +18,7 @@ from varplan_pin.bench import (
     summarize,
     write_records,
 )
-from varplan_pin.errors import InputError
-from varplan_pin.mbm import get_problem
+from varplan_pin.core.errors import InputError
 
 # table_pick:1: the straight joint-space line from start to goal is collision-free;
 # box:1: it is not (checked on the exact geometry).
@@ -134,7 +134,7 @@ def test_peer_failure_keeps_its_reason_and_has_no_path_values(monkeypatch):
 
 
 def test_run_problem_with_the_ompl_peer():
-    peers = pytest.importorskip("varplan_pin.peers")
+    peers = pytest.importorskip("varplan_pin.bench.peers")
     try:
         peers.get_peer("ompl")
     except Exception as exc:  # not installed

@@ -10,7 +10,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.integrate import quad
 from scipy.optimize import linprog
 
-from varplan_pin.bspline import (
+from varplan_pin.core.bspline import (
     BSplinePath,
     basis_matrix,
     gauss_legendre_nodes,

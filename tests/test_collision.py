@@ -17,8 +17,8 @@ from conftest import (
     sphere,
 )
 
-from varplan_pin.collision import CollisionWorld
-from varplan_pin.robot import _pair_key
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.robots.robot import _pair_key
 
 
 # ------------------------------------------------------------------ fixtures
@@ -141,7 +141,7 @@ def test_planar_scene_clear_distances_match_hand_calculation(planar_scene):
 
 def test_planar_scene_penetration_depths_match_hand_calculation(planar_scene):
     """A straight joint line through the obstacles: each link's depth in each cylinder."""
-    from varplan_pin.ik import solve_ik
+    from varplan_pin.kinematics.ik import solve_ik
 
     robot = planar_scene.robot
     world = CollisionWorld(robot, planar_scene.obstacles)
@@ -336,7 +336,7 @@ def test_self_collision_pairs_exclude_adjacent_links():
 def test_panda_self_collision_pairs_skip_adjacent_and_srdf_pairs(panda_world, panda):
     import xml.etree.ElementTree as ET
 
-    from varplan_pin.example_robots import EXAMPLE_ROBOTS, robots_folder
+    from varplan_pin.robots.example_robots import EXAMPLE_ROBOTS, robots_folder
 
     srdf = ET.parse(robots_folder() / EXAMPLE_ROBOTS["panda"].srdf).getroot()
     never = {

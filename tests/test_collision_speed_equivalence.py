@@ -15,8 +15,8 @@ import pinocchio as pin
 import pytest
 from conftest import SPATIAL_TABLE, dh_robot, random_configurations, spatial_obstacles
 
-from varplan_pin import mbm
-from varplan_pin.collision import CollisionWorld
+from varplan_pin.bench import mbm
+from varplan_pin.geometry.world import CollisionWorld
 
 ACTIVATION = 0.1
 TIGHT = 1e-9

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from varplan_pin.baselines import plan_method_ii
-from varplan_pin.compare import PAPER, Row, decrease_split, markdown, write
-from varplan_pin.scene import load_scene
+from varplan_pin.bench.compare import PAPER, Row, decrease_split, markdown, write
+from varplan_pin.planning.method_ii import plan_method_ii
+from varplan_pin.scene.yaml_format import load_scene
 
 SCENE = Path(__file__).resolve().parent.parent / "scenes" / "planar_three_obstacles.yaml"
 

@@ -11,8 +11,8 @@ from conftest import PLANAR8, dh_frames, dh_robot, planar_chain_dict
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from varplan_pin.dh import TOOL_FRAME, chain_from_dict, load_dh_file
-from varplan_pin.errors import InputError
+from varplan_pin.core.errors import InputError
+from varplan_pin.robots.dh import TOOL_FRAME, chain_from_dict, load_dh_file
 
 ANGLES = st.floats(min_value=-np.pi, max_value=np.pi, allow_nan=False)
 

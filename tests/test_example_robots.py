@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from varplan_pin.collision import CollisionWorld
-from varplan_pin.errors import InputError
-from varplan_pin.example_robots import EXAMPLE_ROBOTS, load_example_robot, robots_folder
-from varplan_pin.robot import TOOL_FRAME_NAME
+from varplan_pin.core.errors import InputError
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.robots.example_robots import EXAMPLE_ROBOTS, load_example_robot, robots_folder
+from varplan_pin.robots.robot import TOOL_FRAME_NAME
 
 # Planned degrees of freedom: the arm joints only (grippers are locked).
 EXPECTED_DOF = {

@@ -9,23 +9,25 @@ import numpy as np
 import pytest
 from conftest import SCENES
 
-from varplan_pin.collision import CollisionWorld
-from varplan_pin.errors import InputError
-from varplan_pin.export import (
+from varplan_pin.core.errors import InputError
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning.planner import plan
+from varplan_pin.planning.result import Result
+from varplan_pin.scene.saved_results import (
+    load_result_for_scene,
+    parse_limits_option,
+    retime_saved_result,
+    reverify,
+)
+from varplan_pin.scene.yaml_format import load_scene
+from varplan_pin.trajectory.export import (
     csv_header,
     duration_message,
     export,
-    load_result_for_scene,
-    parse_limits_option,
     read_csv,
-    retime_saved_result,
-    reverify,
     to_ros_joint_trajectory,
 )
-from varplan_pin.planner import plan
-from varplan_pin.result import Result
-from varplan_pin.scene import load_scene
-from varplan_pin.timing import time_parameterize
+from varplan_pin.trajectory.timing import time_parameterize
 
 PLANAR = SCENES / "planar_three_obstacles.yaml"
 RATE = 100.0

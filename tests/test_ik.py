@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from varplan_pin.ends import Configuration, Pose, Position
-from varplan_pin.ik import ik_solutions, solve_ik
+from varplan_pin.kinematics.ik import ik_solutions, solve_ik
 
 TOL = 1e-6  # [m] and [rad]
 

@@ -22,13 +22,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from varplan_pin import mbm
-from varplan_pin.bspline import BSplinePath
-from varplan_pin.collision import CollisionWorld
+from varplan_pin.bench import mbm
+from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.ends import Configuration, EndCondition, Pose, Position
-from varplan_pin.ik import STALL_ITERATIONS, closest_solution, solve_ik
-from varplan_pin.metrics import Verification, verify_path
-from varplan_pin.robot import Robot
+from varplan_pin.geometry.verification import Verification, verify_path
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.kinematics.ik import STALL_ITERATIONS, closest_solution, solve_ik
+from varplan_pin.robots.robot import Robot
 
 END_TOL = 1e-8  # [m and rad] residual of a returned solution
 BOUND_TOL = 1e-9  # [m] agreement of bounds, and slack of a lower bound over the exact distance

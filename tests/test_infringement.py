@@ -8,9 +8,7 @@ import pinocchio as pin
 import pytest
 import trimesh
 
-from varplan_pin.collision import CollisionWorld
-from varplan_pin.dh import chain_from_dict, chain_to_robot
-from varplan_pin.infringement import (
+from varplan_pin.geometry.infringement import (
     PaperMeasure,
     box_sdf,
     capsule_sdf,
@@ -20,7 +18,9 @@ from varplan_pin.infringement import (
     points_in_mesh,
     sphere_sdf,
 )
-from varplan_pin.scene import Obstacle
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.robots.dh import chain_from_dict, chain_to_robot
+from varplan_pin.scene.yaml_format import Obstacle
 
 
 def _placement(xyz, rpy=(0.0, 0.0, 0.0)) -> pin.SE3:

@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 from conftest import PLANAR_SCENE
 
-from varplan_pin.bspline import BSplinePath, open_uniform_knots
-from varplan_pin.collision import CollisionWorld
-from varplan_pin.dh import chain_from_dict, chain_to_robot
+from varplan_pin.core.bspline import BSplinePath, open_uniform_knots
+from varplan_pin.core.errors import SolverNotFound
+from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, Position
-from varplan_pin.errors import SolverNotFound
-from varplan_pin.metrics import monotonic_optimum, path_length
-from varplan_pin.options import PlannerOptions
-from varplan_pin.planner import make_problem, plan
-from varplan_pin.problem import Problem
-from varplan_pin.scene import load_scene
+from varplan_pin.geometry.verification import monotonic_optimum, path_length
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning.planner import make_problem, plan
+from varplan_pin.planning.problem import Problem
+from varplan_pin.robots.dh import chain_from_dict, chain_to_robot
+from varplan_pin.scene.yaml_format import load_scene
 from varplan_pin.solvers import available_solvers, get_solver
 from varplan_pin.solvers.ipopt_ import build, solve
 from varplan_pin.solvers.solution import SolverOutput

@@ -9,9 +9,14 @@ import pinocchio as pin
 import pytest
 from conftest import dh_robot, random_configurations
 
-from varplan_pin import kinematics_kernel
 from varplan_pin.ends import Pose, Position
-from varplan_pin.ik import RANDOM_START_ITERATIONS, STALL_ITERATIONS, closest_solution, solve_ik
+from varplan_pin.kinematics import kernel as kinematics_kernel
+from varplan_pin.kinematics.ik import (
+    RANDOM_START_ITERATIONS,
+    STALL_ITERATIONS,
+    closest_solution,
+    solve_ik,
+)
 
 needs_extension = pytest.mark.skipif(
     not kinematics_kernel.available(),

@@ -8,8 +8,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from varplan_pin import CollisionWorld, InputError, mbm, plan
-from varplan_pin.__main__ import main
+from varplan_pin import CollisionWorld, InputError, plan
+from varplan_pin.bench import mbm
+from varplan_pin.cli import main
 from varplan_pin.ends import Configuration, Pose
 
 
@@ -100,7 +101,7 @@ def test_a_benchmark_problem_plans_to_a_verified_path(goal):
     else:
         assert np.linalg.norm(scene.goal.residual(scene.robot, p[-1])) < 1e-3
     # Re-verify independently: the certified check on the exact meshes.
-    from varplan_pin.metrics import verify_path
+    from varplan_pin.geometry.verification import verify_path
 
     world = CollisionWorld(scene.robot, scene.obstacles)
     ver = verify_path(world, result.path, 0.01, scene.robot.lower, scene.robot.upper)
@@ -158,7 +159,7 @@ def test_cli_bench_runs_on_a_local_dask_cluster(tmp_path):
 def test_a_goal_pose_reached_by_few_ik_starts_gets_a_collision_free_solution():
     """bookshelf_small 89, pose goal: 300 quick random IK starts find only colliding
     solutions; the patient second round finds free ones, and the plan succeeds."""
-    from varplan_pin.initial_guess import end_candidates
+    from varplan_pin.planning.initial_guess import end_candidates
 
     problem = mbm.get_problem("bookshelf_small", 89)
     scene = mbm.problem_scene(problem, "pose")
@@ -177,7 +178,7 @@ def test_goal_candidates_include_the_branch_nearest_to_the_start():
     3.07 rad from the start (the best of 192 slid IK solutions), which four
     uniform IK starts missed (nearest 3.60 rad). Starts drawn around the start
     configuration find it, and the candidates are distinct solutions."""
-    from varplan_pin.initial_guess import SAME_SOLUTION, end_candidates
+    from varplan_pin.planning.initial_guess import SAME_SOLUTION, end_candidates
 
     scene = mbm.problem_scene(mbm.get_problem("bookshelf_tall", 35), "pose")
     world = CollisionWorld(scene.robot, scene.obstacles)

@@ -9,9 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from varplan_pin.bspline import BSplinePath, basis_matrix, open_uniform_knots
-from varplan_pin.collision import CollisionWorld
-from varplan_pin.metrics import (
+from varplan_pin.core.bspline import BSplinePath, basis_matrix, open_uniform_knots
+from varplan_pin.geometry.verification import (
     check_parameters,
     curvature,
     l2_length,
@@ -19,6 +18,7 @@ from varplan_pin.metrics import (
     path_length,
     verify_path,
 )
+from varplan_pin.geometry.world import CollisionWorld
 
 
 def greville_line(q0, q1, m=8, k=4) -> BSplinePath:
@@ -222,7 +222,7 @@ def test_thin_wall_between_joint_steps_is_caught():
 
 def test_reported_minimum_is_the_exact_clearance_at_its_configuration():
     """After tightening, the smallest bound is a full one: the distance there, not a cheap gap."""
-    from varplan_pin.metrics import tighten_minimum
+    from varplan_pin.geometry.verification import tighten_minimum
 
     robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
     world = CollisionWorld(robot, [sphere("ball", 0.2, [1.2, 1.2, 0.0])])

@@ -7,15 +7,16 @@ import pytest
 
 pytest.importorskip("ompl")
 
-from varplan_pin import BSplinePath, CollisionWorld, SolverNotFound, mbm  # noqa: E402
-from varplan_pin.metrics import verify_path  # noqa: E402
-from varplan_pin.peers import available_peers, get_peer, plan_ompl  # noqa: E402
-from varplan_pin.peers.ompl_ import HullChecker, PeerPath  # noqa: E402
+from varplan_pin import BSplinePath, CollisionWorld, SolverNotFound
+from varplan_pin.bench import mbm  # noqa: E402
+from varplan_pin.bench.peers import available_peers, get_peer, plan_ompl  # noqa: E402
+from varplan_pin.bench.peers.ompl_ import HullChecker, PeerPath  # noqa: E402
+from varplan_pin.geometry.verification import verify_path  # noqa: E402
 
 # box:1 with seed 0: RRT-Connect finds a path in well under a second and the
 # simplified polyline passes the exact-geometry verification (not every
 # problem and seed does: the discrete motion check at 0.01 rad can miss thin
-# penetrations, see the module docstring of varplan_pin.peers.ompl_).
+# penetrations, see the module docstring of varplan_pin.bench.peers.ompl_).
 PROBLEM = ("box", 1)
 SEED = 0
 

@@ -9,13 +9,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from varplan_pin.collision import CollisionWorld
 from varplan_pin.ends import Position
-from varplan_pin.initial_guess import end_candidates, interpolate, ranked_pairs
-from varplan_pin.metrics import monotonic_optimum
-from varplan_pin.planner import plan
-from varplan_pin.result import Result
-from varplan_pin.scene import load_scene
+from varplan_pin.geometry.verification import monotonic_optimum
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning.initial_guess import end_candidates, interpolate, ranked_pairs
+from varplan_pin.planning.planner import plan
+from varplan_pin.planning.result import Result
+from varplan_pin.scene.yaml_format import load_scene
 
 SCENES = sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.yaml"))
 PAPER_SCENES = ["planar_three_obstacles", "staggered_cubes", "shelves", "bars"]
@@ -33,7 +33,7 @@ def best_pair_line(scene, count: int):
 
 def spy_on_solves(monkeypatch, hook):
     """Route every solve of ``plan`` through ``hook(solve, problem, x0, *args, **kwargs)``."""
-    from varplan_pin import planner
+    from varplan_pin.planning import planner
 
     real = planner.get_solver
 
@@ -143,7 +143,7 @@ def test_unreachable_goal_is_a_result_not_a_crash():
 def test_goal_inside_an_obstacle_is_reported_as_such():
     import pinocchio as pin
 
-    from varplan_pin.scene import Obstacle
+    from varplan_pin.scene.yaml_format import Obstacle
 
     scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
     goal = np.array([30.0, 10.0, 0.0])
@@ -171,8 +171,8 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
     import pinocchio as pin
 
     from varplan_pin.ends import Configuration
-    from varplan_pin.planner import _free_end_blocked, _with_fixed_ends, make_problem
-    from varplan_pin.scene import Obstacle
+    from varplan_pin.planning.planner import _free_end_blocked, _with_fixed_ends, make_problem
+    from varplan_pin.scene.yaml_format import Obstacle
     from varplan_pin.solvers.solution import SolverOutput
 
     scene, line = _planar_line()
@@ -204,7 +204,12 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
 def test_a_free_end_that_misses_its_target_is_detected():
     """A free end away from its end condition (e.g. held at a joint limit) calls for
     the fixed-end retry too; ends on their targets and fixed ends do not."""
-    from varplan_pin.planner import Attempt, _free_end_missed, _with_fixed_ends, make_problem
+    from varplan_pin.planning.planner import (
+        Attempt,
+        _free_end_missed,
+        _with_fixed_ends,
+        make_problem,
+    )
 
     scene, line = _planar_line()
     problem = make_problem(scene, scene.options)
@@ -224,8 +229,8 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
 ):
     import dataclasses
 
-    from varplan_pin import planner
     from varplan_pin.ends import Configuration
+    from varplan_pin.planning import planner
 
     scene, line = _planar_line()
     problems = []
@@ -258,7 +263,7 @@ def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypa
     """The first seeding RRT gets FIRST_SEED_SAMPLES; when it finds nothing, the
     straight line stands in with FALLBACK_EVALUATIONS, and later seeds get
     SEED_SAMPLES, doubled for every seed that found nothing before."""
-    from varplan_pin import planner
+    from varplan_pin.planning import planner
 
     scene = load_scene(SCENES[0].parent / "shelves.yaml")
     samples, budgets = [], []
@@ -288,7 +293,7 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
     others by at least SAME_GUESS, and the plan still reports its failure."""
     import dataclasses
 
-    from varplan_pin import planner
+    from varplan_pin.planning import planner
 
     scene, _ = _planar_line()
     free_guesses, line_guesses = [], []
@@ -321,7 +326,7 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
 def test_pairs_rank_collision_free_ends_first_then_the_shortest_line():
     """The straight line's Euclidean length decides (the action of a line is half its
     square), not the total joint movement: here they disagree."""
-    from varplan_pin.initial_guess import EndCandidates
+    from varplan_pin.planning.initial_guess import EndCandidates
 
     start = EndCandidates([np.zeros(2)], [True])
     goals = EndCandidates(
@@ -336,7 +341,7 @@ def test_a_settled_line_is_solved_again_only_with_a_larger_budget(monkeypatch):
     guess later, with the full budget, is a different solve and runs."""
     import dataclasses
 
-    from varplan_pin import planner
+    from varplan_pin.planning import planner
 
     scene, _ = _planar_line()
     solved = []  # (guess, budget) of the line solves with obstacles
@@ -373,7 +378,7 @@ def test_spread_out_puts_distinct_pairs_first_and_keeps_every_pair(seed, n_start
     """spread_out is a permutation of the ranked pairs whose first pairs (up to
     ``count``) are mutually distinct, in their ranked order, and the first
     pair stays first."""
-    from varplan_pin.initial_guess import EndCandidates, ranked_pairs, spread_out
+    from varplan_pin.planning.initial_guess import EndCandidates, ranked_pairs, spread_out
 
     rng = np.random.default_rng(seed)
 

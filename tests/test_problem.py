@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from varplan_pin.bspline import BSplinePath, open_uniform_knots
-from varplan_pin.collision import CollisionWorld
+from varplan_pin.core.bspline import BSplinePath, open_uniform_knots
 from varplan_pin.ends import Configuration
-from varplan_pin.ik import solve_ik
-from varplan_pin.planner import make_problem
-from varplan_pin.problem import SLOPE_EPS, Problem, penalty
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.kinematics.ik import solve_ik
+from varplan_pin.planning.planner import make_problem
+from varplan_pin.planning.problem import SLOPE_EPS, Problem, penalty
 
 DEEP = -0.1  # [m] rows deeper than this are skipped (EPA is not smooth there)
 
@@ -162,7 +162,7 @@ def test_action_is_a_quadratic_form_bounded_below_by_the_straight_line(planar3, 
 
 
 def _options(**changes):
-    from varplan_pin.options import PlannerOptions
+    from varplan_pin.core.options import PlannerOptions
 
     return PlannerOptions(**changes)
 
@@ -430,7 +430,7 @@ def test_repeated_queries_are_answered_from_the_memo(problem, x_bent):
 # ------------------------------------------------------- end curvature (Newton model)
 @pytest.fixture(scope="module")
 def pose_goal_problem():
-    from varplan_pin import mbm
+    from varplan_pin.bench import mbm
 
     scene = mbm.problem_scene(mbm.get_problem("box", 3), "pose")
     return make_problem(scene, scene.options)
@@ -461,7 +461,7 @@ def test_equality_curvature_is_the_weighted_residual_hessian(pose_goal_problem):
 
 
 def test_equality_curvature_is_reused_only_near_where_it_was_computed(pose_goal_problem):
-    from varplan_pin.problem import CURVATURE_REUSE
+    from varplan_pin.planning.problem import CURVATURE_REUSE
 
     problem = pose_goal_problem.replaced()
     rng = np.random.default_rng(6)
@@ -481,7 +481,7 @@ def test_at_a_pose_end_the_links_rigid_with_the_tool_have_no_constraint(pose_goa
     """The hand's placement at a pose end is the pose: its constraints there are
     constants (a grasp closer to the object than the clearance), dropped like those
     of a fixed configuration; the other links keep the tapered clearance."""
-    from varplan_pin import mbm
+    from varplan_pin.bench import mbm
     from varplan_pin.ends import Position
 
     problem = pose_goal_problem
@@ -521,7 +521,7 @@ def test_at_a_pose_end_the_links_rigid_with_the_tool_have_no_constraint(pose_goa
 )
 def test_sparse_constraint_jacobian_equals_the_dense_one(seed, num_samples, num_cols, num_points):
     """The sparse form answers as the dense form with zeros at the missing gradients."""
-    from varplan_pin.problem import ConstraintJacobian, SparseConstraintJacobian
+    from varplan_pin.planning.problem import ConstraintJacobian, SparseConstraintJacobian
 
     rng = np.random.default_rng(seed)
     n = 3

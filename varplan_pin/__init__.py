@@ -10,19 +10,19 @@ The method of Shukla, Singla, Wahi and Dasgupta (RAS 61, 2013) on Pinocchio
     print(result.found, result.metrics["path_length"])
 """
 
-from .bspline import BSplinePath, basis_matrix
-from .collision import CollisionWorld
-from .dh import DHChain, chain_to_robot, load_dh_file
-from .ends import Configuration, EndCondition, Pose, Position
-from .errors import InputError, SolverNotFound, VarplanError
-from .example_robots import EXAMPLE_ROBOTS, load_example_robot
-from .options import PlannerOptions
-from .planner import make_problem, plan
-from .problem import Problem
-from .result import Result
-from .robot import Robot
-from .scene import Obstacle, Scene, load_scene, scene_from_dict
-from .solvers import available_solvers
+from varplan_pin.core.bspline import BSplinePath, basis_matrix
+from varplan_pin.core.errors import InputError, SolverNotFound, VarplanError
+from varplan_pin.core.options import PlannerOptions
+from varplan_pin.ends import Configuration, EndCondition, Pose, Position
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning.planner import make_problem, plan
+from varplan_pin.planning.problem import Problem
+from varplan_pin.planning.result import Result
+from varplan_pin.robots.dh import DHChain, chain_to_robot, load_dh_file
+from varplan_pin.robots.example_robots import EXAMPLE_ROBOTS, load_example_robot
+from varplan_pin.robots.robot import Robot
+from varplan_pin.scene.yaml_format import Obstacle, Scene, load_scene, scene_from_dict
+from varplan_pin.solvers import available_solvers
 
 __version__ = "0.1.0"
 

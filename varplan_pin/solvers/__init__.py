@@ -9,20 +9,20 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..errors import SolverNotFound
-from .solution import SolverOutput
+from varplan_pin.core.errors import SolverNotFound
+from varplan_pin.solvers.solution import SolverOutput
 
 SolveFunction = Callable[..., SolverOutput]
 
 solvers: dict[str, SolveFunction] = {}
 install_hints: dict[str, str] = {}
 
-from .augmented_lagrangian import solve as _al_solve  # noqa: E402
+from varplan_pin.solvers.augmented_lagrangian import solve as _al_solve  # noqa: E402
 
 solvers["al"] = _al_solve
 
 try:
-    from .ipopt_ import solve as _ipopt_solve
+    from varplan_pin.solvers.ipopt_ import solve as _ipopt_solve
 except ImportError:
     install_hints["ipopt"] = "pip install casadi"
 else:

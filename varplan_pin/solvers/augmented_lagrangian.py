@@ -39,8 +39,8 @@ import numpy as np
 from scipy.linalg import lapack
 from scipy.optimize import minimize
 
-from ..problem import Problem
-from .solution import SolverOutput
+from varplan_pin.planning.problem import Problem
+from varplan_pin.solvers.solution import SolverOutput
 
 MULTIPLIER_CAP = 1e8
 INNER_WINDOW = 4  # inner iterations over which ``inner_rtol`` measures the decrease

@@ -85,8 +85,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from ..problem import Problem
-from .solution import SolverOutput
+from varplan_pin.planning.problem import Problem
+from varplan_pin.solvers.solution import SolverOutput
 
 # Ipopt return_status -> the short statuses shared by the backends.
 STATUS = {

@@ -3,7 +3,7 @@
 meshcat and matplotlib are imported only when a view is made.
 """
 
-from .figures import Figures, comparison_figures, paper_figures
-from .meshcat_view import draw, serve, static_html
+from varplan_pin.viz.figures import Figures, comparison_figures, paper_figures
+from varplan_pin.viz.meshcat_view import draw, serve, static_html
 
 __all__ = ["Figures", "comparison_figures", "draw", "paper_figures", "serve", "static_html"]

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import check_result, default_view, is_planar, skeleton, surface_points
+from varplan_pin.viz.common import check_result, default_view, is_planar, skeleton, surface_points
 
 OBSTACLE_EDGE = "#c81e1e"
 OBSTACLE_FACE = "#f2a0a0"

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .common import check_result, default_view, is_planar, skeleton, surface_points
+from varplan_pin.viz.common import check_result, default_view, is_planar, skeleton, surface_points
 
 OBSTACLE_COLOR = (0.85, 0.12, 0.12, 1.0)
 ROBOT_COLOR = (0.15, 0.35, 0.85, 1.0)  # links of robots made of primitives (DH robots)

@@ -1,0 +1,287 @@
+"""MotionBenchMaker's Panda problems (Chamzas et al., RA-L 2022) as scenes.
+
+The problem set is the one VAMP publishes (``resources/panda/problems.tar.bz2``
+in KavrakiLab/vamp), converted to one JSON file and shipped gzipped in
+``scenes/mbm_panda_problems.json.gz`` (package data); the benchmark's own Panda (URDF,
+SRDF, collision meshes; fingers fixed, 7 DoF) is in ``robots/mbm_panda/``.
+
+* 7 families x 100 problems; ``index`` runs from 1 to 100 in each family, as
+  in the source. ``table_pick:41`` is marked invalid by the source (its start
+  or goal collides) and is skipped by :func:`iter_problems`.
+* Every problem has a fixed start configuration and one goal configuration.
+  With ``goal="pose"`` the goal is the ``panda_hand`` pose at the goal
+  configuration (the planner picks the goal configuration itself); with
+  ``goal="config"`` it is the goal configuration.
+* Obstacles are boxes (full side lengths) and cylinders (axis along local z,
+  centred) in the ``panda_link0`` frame, which is the world frame here.
+
+The visual meshes of the benchmark's Panda are not shipped (9 MB): viewers
+draw the collision meshes instead.
+"""
+
+from __future__ import annotations
+
+import functools
+import gzip
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from varplan_pin import data
+from varplan_pin.core.errors import InputError
+from varplan_pin.core.options import PlannerOptions
+from varplan_pin.ends import Configuration, Pose
+from varplan_pin.robots.robot import Robot
+from varplan_pin.scene.yaml_format import Obstacle, Scene
+
+PROBLEMS_FILE = data.scene_file("mbm_panda_problems.json.gz")
+ROBOT_FOLDER = data.robot_file("mbm_panda")
+GOAL_FRAME = "panda_hand"
+GOAL_MODES = ("pose", "config")
+# Options for the benchmark, the same for every problem (documented in the
+# README): a feasible RRT seed when the straight line collides, a clearance
+# tapered at the ends (grasp poses lie close to objects), a 10 s budget, and
+# the certified check with joint steps of at most 0.05 rad.
+# Pairs farther than 3 cm (three clearances) are not queried: the obstacle
+# constraints are almost linear in the distance and inactive beyond a few
+# millimetres unless their multiplier grew, and a pair that comes within
+# 3 cm at a trial point is queried there. Against the default 0.1 m
+# (`python benchmarks/ab_bench.py pose '{"activation_distance": 0.1}' '{}'`):
+# evaluations over problems 2-11 (pose) 5462 and 5462, the same median L2,
+# plan time per problem 0.92 times; config mode 4570 and 4571. 0.02 m began
+# to change the course (5494).
+MBM_OPTIONS = PlannerOptions(
+    initial_guess="auto",
+    clearance_taper=0.15,
+    time_limit=10.0,
+    check_step=0.05,
+    activation_distance=0.03,
+)
+# The augmented Lagrangian's primal tolerances for the benchmark (scaled
+# units: 1e-4 is 0.1 mm of end error or 0.1 mm into the 1 cm margin).
+# The ends are polished by Newton steps afterwards; tighter tolerances (the
+# defaults are 1e-7 and 1e-6) only grind at the noise floor of the distances:
+# eq_tol 1e-5 -> 1e-4 took the evaluations of problems 2-11 of every family
+# (pose) from 10013 to 9221 in total (median 61 -> 56.5), same paths.
+# Initial penalty 3e3: against 1e4, median evaluations 87 -> 61 (pose) and
+# 75 -> 68 (config) on problems 2-11 of every family, and 72 -> 59 on
+# problems 40-47 (pose), with slightly shorter paths; 1e3 has a longer tail.
+# Penalty at most 1e5 and "objective stationary" at 0.1 % per outer
+# iteration: with distances the Lagrangian is only piecewise smooth, and
+# larger penalties and tighter stationarity only ran the inner solver to its
+# iteration limit (table_under_pick: up to 20 outer iterations of 50 inner
+# ones). Evaluations in total: problems 2-11 of every family 10600 -> 9606
+# (pose) and 9044 -> 7793 (config), problems 40-47 (pose) 6961 -> 5960, with
+# the same paths (median L2 +0.3 % on the first set, equal on the others).
+# The first inner solve stops at a projected gradient of 1e-2 instead of 1e-3
+# (its multipliers are still zero, so precision there is wasted): evaluations
+# 9359 -> 9025 (pose, 2-11), 6028 -> 5847 (pose, 40-47), 7571 -> 7044
+# (config, 2-11), same paths.
+# Inner solves also end when 4 iterations gained under 0.03 % of the
+# augmented Lagrangian (``inner_rtol``): after a step into an obstacle the
+# trust radius collapses and regrows by doubling, and a first inner solve
+# spent 30 of its 39 iterations on its last 1.2 % (box:10). Evaluations:
+# problems 2-11 (pose) 8444 -> 6633, 40-47 (pose) 5875 -> 5503, 2-11 (config)
+# 6693 -> 5227, the same median L2 on each set (1e-4: 7104, 1e-3: 7264 and
+# 3e-3: 7423 on the first).
+# eq_tol 1e-3 saved another 3 % of the evaluations on the subsets but lost
+# bookshelf_small:95 (pose) in the full run: every attempt stopped 1.35 mm off
+# the goal pose where the end polish could not close the gap; 1e-4 solves it.
+AL_OPTIONS = {
+    "inner_rtol": 3e-4,
+    "eq_tol": 1e-4,
+    "ineq_tol": 1e-4,
+    "penalty_init": 3000,
+    "penalty_max": 1e5,
+    "objective_rtol": 1e-3,
+    "first_inner_gtol": 1e-2,
+}
+
+
+@dataclass(frozen=True)
+class MBMProblem:
+    """One benchmark problem.
+
+    Attributes:
+        family: Problem family, e.g. ``bookshelf_small``.
+        index: Index within the family (1-based, as in the source).
+        boxes: ``(name, size [m] (3), position [m] (3), quat_xyzw (4))`` each.
+        cylinders: ``(name, radius [m], length [m], position, quat_xyzw)`` each.
+        start: Start configuration (7) [rad].
+        goal: Goal configuration (7) [rad].
+        valid: False if the source marks the problem invalid.
+    """
+
+    family: str
+    index: int
+    boxes: tuple[tuple[str, tuple[float, ...], tuple[float, ...], tuple[float, ...]], ...]
+    cylinders: tuple[tuple[str, float, float, tuple[float, ...], tuple[float, ...]], ...]
+    start: tuple[float, ...]
+    goal: tuple[float, ...]
+    valid: bool
+
+    @property
+    def name(self) -> str:
+        return f"{self.family}:{self.index}"
+
+    def obstacles(self) -> list[Obstacle]:
+        """The problem's obstacles in the world (``panda_link0``) frame."""
+        out = []
+        for name, size, position, quat in self.boxes:
+            out.append(Obstacle(name, "box", {"size": list(size)}, _placement(position, quat)))
+        for name, radius, length, position, quat in self.cylinders:
+            params = {"radius": radius, "length": length}
+            out.append(Obstacle(name, "cylinder", params, _placement(position, quat)))
+        return out
+
+
+def _placement(position, quat_xyzw) -> pin.SE3:
+    x, y, z, w = quat_xyzw
+    rotation = pin.Quaternion(w, x, y, z).normalized().matrix()
+    return pin.SE3(rotation, np.asarray(position, dtype=float))
+
+
+@functools.cache
+def load_problems(path: str | None = None) -> dict[str, tuple[MBMProblem, ...]]:
+    """All problems by family, read from ``path`` (``.json`` or ``.json.gz``)."""
+    file = Path(path) if path else PROBLEMS_FILE
+    try:
+        opener = gzip.open if file.suffix == ".gz" else open
+        with opener(file, "rt") as stream:
+            data = json.load(stream)
+    except (OSError, json.JSONDecodeError) as exc:
+        raise InputError(f"cannot read the benchmark problems ({exc})", source=str(file)) from None
+    families: dict[str, tuple[MBMProblem, ...]] = {}
+    for family, problems in data["problems"].items():
+        families[family] = tuple(_problem(family, p) for p in problems)
+    return families
+
+
+def _problem(family: str, p: dict) -> MBMProblem:
+    boxes = tuple(
+        (b["name"], tuple(b["size"]), tuple(b["position"]), tuple(b["orientation_quat_xyzw"]))
+        for b in p["box"]
+    )
+    cylinders = tuple(
+        (
+            c["name"],
+            float(c["radius"]),
+            float(c["length"]),
+            tuple(c["position"]),
+            tuple(c["orientation_quat_xyzw"]),
+        )
+        for c in p["cylinder"]
+    )
+    return MBMProblem(
+        family=family,
+        index=int(p["index"]),
+        boxes=boxes,
+        cylinders=cylinders,
+        start=tuple(float(v) for v in p["start"][:7]),
+        goal=tuple(float(v) for v in p["goals"][0][:7]),
+        valid=bool(p["valid"]),
+    )
+
+
+def families() -> list[str]:
+    """Names of the problem families."""
+    return list(load_problems())
+
+
+def get_problem(family: str, index: int) -> MBMProblem:
+    """One problem; raises :class:`InputError` naming the bad family or index."""
+    problems = load_problems()
+    if family not in problems:
+        raise InputError(
+            f"unknown benchmark family {family!r}; available: {sorted(problems)}", field="mbm"
+        )
+    for problem in problems[family]:
+        if problem.index == index:
+            return problem
+    indices = [p.index for p in problems[family]]
+    raise InputError(
+        f"no problem {index} in {family!r}; indices run {min(indices)}..{max(indices)}",
+        field="mbm",
+    )
+
+
+def parse_spec(spec: str) -> MBMProblem:
+    """The problem named ``FAMILY:INDEX`` (e.g. ``bookshelf_small:3``)."""
+    family, sep, index = spec.partition(":")
+    if not sep or not index.strip().isdigit():
+        raise InputError(f"expected FAMILY:INDEX, got {spec!r}", field="mbm")
+    return get_problem(family.strip(), int(index))
+
+
+def iter_problems(
+    selected_families: list[str] | None = None, per_family: int | None = None
+) -> Iterator[MBMProblem]:
+    """Valid problems of the selected families (all by default), the first ``per_family``."""
+    problems = load_problems()
+    for family in selected_families or list(problems):
+        if family not in problems:
+            raise InputError(
+                f"unknown benchmark family {family!r}; available: {sorted(problems)}",
+                field="families",
+            )
+        valid = [p for p in problems[family] if p.valid]
+        yield from valid[:per_family] if per_family is not None else valid
+
+
+@functools.cache
+def mbm_robot() -> Robot:
+    """The benchmark's Panda: 7 arm joints, fingers fixed, tool frame ``panda_hand``."""
+    urdf = ROBOT_FOLDER / "panda.urdf"
+    return Robot.from_urdf_string(
+        urdf.read_text(),
+        name="mbm_panda",
+        tool_frame=GOAL_FRAME,
+        package_dirs=[str(ROBOT_FOLDER)],
+        srdf_path=ROBOT_FOLDER / "panda.srdf",
+        source=str(urdf),
+    )
+
+
+def _default_options(solver: str) -> PlannerOptions:
+    extra = dict(AL_OPTIONS) if solver == "al" else {}
+    return MBM_OPTIONS.replace(solver=solver, solver_options=extra)
+
+
+def problem_scene(
+    problem: MBMProblem,
+    goal: str = "pose",
+    options: PlannerOptions | None = None,
+    solver: str = "al",
+) -> Scene:
+    """``problem`` as a scene: fixed start configuration, goal by ``goal`` mode.
+
+    Args:
+        problem: The benchmark problem.
+        goal: ``"pose"`` (the ``panda_hand`` pose at the goal configuration)
+            or ``"config"`` (the goal configuration itself).
+        options: Planner options (by default :data:`MBM_OPTIONS` with
+            ``solver``, and :data:`AL_OPTIONS` for the ``al`` backend).
+        solver: Backend of the default options.
+    """
+    if goal not in GOAL_MODES:
+        raise InputError(f"goal mode must be one of {list(GOAL_MODES)}, got {goal!r}", field="goal")
+    robot = mbm_robot()
+    q_goal = np.array(problem.goal)
+    if goal == "pose":
+        goal_end = Pose(robot.tool_placement(q_goal))
+    else:
+        goal_end = Configuration(q_goal)
+    return Scene(
+        name=f"mbm_{problem.family}_{problem.index}_{goal}",
+        robot=robot,
+        obstacles=problem.obstacles(),
+        start=Configuration(np.array(problem.start)),
+        goal=goal_end,
+        options=options or _default_options(solver),
+        description=f"MotionBenchMaker Panda {problem.name}, {goal} goal",
+        source=None,
+    )

@@ -1,0 +1,451 @@
+"""MotionBenchMaker benchmark: one record per (problem, goal mode, method), and summaries.
+
+A *record* is a flat JSON-able dict (see :data:`RECORD_KEYS`); records are
+stored as JSON lines (:func:`write_records`, :func:`read_records`), summarised
+per method, goal mode and family (:func:`summarize`) and printed as Markdown
+tables (:func:`format_summary`). Many problems are run in parallel by
+:func:`varplan_pin.batch.plan_many`.
+
+Methods:
+
+* ``"al"``, ``"ipopt"``: our planner, ``plan(scene, solver=method, ...)``.
+* any other name (``"ompl"``): a peer planner from :mod:`varplan_pin.bench.peers`,
+  called as ``peer(world, q_start, q_goal, time_limit=..., seed=...)``; a peer
+  plans to the problem's goal *configuration* in both goal modes. Its polyline
+  is then verified here exactly like our paths (dense exact-geometry check,
+  joint limits, end errors).
+
+Missing values (no path, not applicable) are ``None`` (JSON ``null``), never NaN.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from varplan_pin.bench.mbm import MBMProblem, problem_scene
+from varplan_pin.core.bspline import BSplinePath
+from varplan_pin.core.errors import InputError
+from varplan_pin.ends import Pose
+from varplan_pin.geometry.verification import FINE_SAMPLES, l2_length, path_length, verify_path
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning.planner import plan
+from varplan_pin.planning.result import _jsonable
+from varplan_pin.robots.robot import Robot
+
+OUR_METHODS = ("al", "ipopt")
+DEFAULT_TIME_LIMIT = 10.0  # [s]
+ALL_FAMILIES = "all"
+
+# Every record has exactly these keys (error records too).
+RECORD_KEYS = (
+    "family",  # str
+    "index",  # int
+    "goal",  # "pose" | "config"
+    "method",  # "al" | "ipopt" | peer name
+    "planner",  # str: solver backend, or the peer's planner name
+    "seed",  # int
+    "time_limit",  # float [s]
+    "found",  # bool: the planner says so
+    "verified",  # bool: checked collision-free, within limits, ends within tolerance
+    "position_error",  # float [m] | None
+    "orientation_error",  # float [rad] | None
+    "joint_error",  # float [rad] | None (config mode only)
+    "start_error",  # float [rad] | None
+    "time_s",  # float [s] | None
+    "path_length",  # float [rad] | None
+    "l2_length",  # float [rad] | None
+    "iterations",  # int | None: outer iterations over all solves (None for peers)
+    "evaluations",  # int | None: objective/constraint evaluations (None for peers)
+    "distance_queries",  # str | None: "c++ batch" or "python loop" (None for peers)
+    "reason",  # str
+)
+
+
+def _get_peer(name: str):
+    """The peer planner ``name`` (imported lazily: peers are optional)."""
+    from varplan_pin.bench.peers import get_peer
+
+    peer = get_peer(name)
+    return getattr(peer, "plan", peer)
+
+
+def end_errors(
+    robot: Robot, problem: MBMProblem, goal: str, q_start: np.ndarray, q_end: np.ndarray
+) -> dict[str, float | None]:
+    """Errors of a path's ends against ``problem``.
+
+    * ``start_error``: ``max_j |q_start_j - q(0)_j|`` [rad] (MBM starts are configurations).
+    * ``position_error``: distance of the tool point from the goal pose's [m].
+    * ``orientation_error``: angle of the tool's rotation from the goal pose's
+      [rad], the rotation part of :meth:`Pose.residual` (``log6``).
+    * ``joint_error``: ``max_j |q_goal_j - q(1)_j|`` [rad] in ``config`` mode, else None.
+
+    The goal pose is the tool pose at the problem's goal configuration in both
+    modes. The position error is the plain distance rather than the linear part
+    of ``log6`` (they agree to first order; the distance stays a distance for
+    far-off ends).
+    """
+    q_goal = np.asarray(problem.goal, dtype=float)
+    target = Pose(robot.tool_placement(q_goal))
+    rotation = target.residual(robot, q_end)[3:]
+    return {
+        "position_error": target.position_error(robot, q_end),
+        "orientation_error": float(np.linalg.norm(rotation)),
+        "joint_error": float(np.max(np.abs(q_end - q_goal))) if goal == "config" else None,
+        "start_error": float(np.max(np.abs(q_start - np.asarray(problem.start, dtype=float)))),
+    }
+
+
+def _ends_within(errors: dict[str, float | None], goal: str, tolerance: float) -> bool:
+    """The acceptance test of the planner on recomputed errors.
+
+    Pose mode: position and orientation errors; config mode: joint and
+    position errors; both: the start error.
+    """
+    keys = ["start_error", "position_error"]
+    keys.append("orientation_error" if goal == "pose" else "joint_error")
+    return all(errors[k] is not None and errors[k] <= tolerance for k in keys)
+
+
+def failure_record(
+    problem: Any,
+    reason: str,
+    *,
+    goal: str = "pose",
+    method: str = "al",
+    seed: int = 0,
+    time_limit: float = DEFAULT_TIME_LIMIT,
+    time_s: float | None = None,
+    **_ignored: Any,
+) -> dict:
+    """A record of a run that produced no path (e.g. it raised): not found, not verified."""
+    record = dict.fromkeys(RECORD_KEYS)
+    record.update(
+        family=getattr(problem, "family", None),
+        index=getattr(problem, "index", None),
+        goal=goal,
+        method=method,
+        planner=method,
+        seed=seed,
+        time_limit=time_limit,
+        found=False,
+        verified=False,
+        time_s=time_s,
+        reason=reason,
+    )
+    return record
+
+
+def run_problem(
+    problem: MBMProblem,
+    goal: str = "pose",
+    method: str = "al",
+    seed: int = 0,
+    time_limit: float = DEFAULT_TIME_LIMIT,
+) -> dict:
+    """Plan ``problem`` with ``method`` and measure it: one record (:data:`RECORD_KEYS`).
+
+    Args:
+        problem: The benchmark problem.
+        goal: ``"pose"`` or ``"config"`` (see :func:`varplan_pin.mbm.problem_scene`).
+        method: ``"al"`` / ``"ipopt"`` (our planner) or a peer name (``"ompl"``).
+        seed: Seed of the planner.
+        time_limit: Planning budget [s].
+
+    Returns:
+        A JSON-able record. ``found`` is what the planner says; ``verified``
+        means collision-free on the exact geometry (:func:`verify_path`),
+        within joint limits and ends within ``options.end_tolerance``
+        (:func:`end_errors`, recomputed here from the path's end configurations).
+        For our planner ``found`` already implies all of it (its verification
+        is part of ``plan``), so only the end errors are recomputed, from the
+        first and last control points (the B-spline is clamped). Peer
+        polylines are verified here. ``time_s`` is the wall time of planning:
+        for our planner the whole ``plan`` call (setup, IK, solves, its
+        verification); for a peer the collision world's construction and the
+        peer's call, *excluding* our verification of its path. Lengths [rad]:
+        ``path_length = sum_j int |q_j'|``, ``l2_length = int |q'|``, on 4001
+        samples of a spline, exact on a polyline. They are given for every
+        path returned, verified or not.
+    """
+    scene = problem_scene(problem, goal, solver=method if method in OUR_METHODS else "al")
+    if method in OUR_METHODS:
+        return _run_ours(problem, scene, goal, method, seed, time_limit)
+    return _run_peer(problem, scene, goal, method, seed, time_limit)
+
+
+def _base(problem: MBMProblem, goal: str, method: str, seed: int, time_limit: float) -> dict:
+    return failure_record(
+        problem, "", goal=goal, method=method, seed=seed, time_limit=float(time_limit)
+    )
+
+
+def _run_ours(problem, scene, goal, method, seed, time_limit) -> dict:
+    record = _base(problem, goal, method, seed, time_limit)
+    t0 = time.perf_counter()
+    result = plan(scene, solver=method, seed=seed, time_limit=time_limit)
+    record["time_s"] = time.perf_counter() - t0
+    record.update(
+        planner=result.solver,
+        found=bool(result.found),
+        iterations=int(result.solver_stats.get("iterations", 0)),
+        evaluations=int(result.solver_stats.get("function_evaluations", 0)),
+        distance_queries=result.solver_stats.get("distance_queries", ""),
+        reason=result.reason,
+    )
+    p = np.asarray(result.control_points, dtype=float)
+    if len(p) == 0:  # failed before any solve: no path
+        return record
+    errors = end_errors(scene.robot, problem, goal, p[0], p[-1])
+    record.update(errors)
+    metrics = result.metrics
+    if "path_length" in metrics and "l2_length" in metrics:
+        record["path_length"] = float(metrics["path_length"])
+        record["l2_length"] = float(metrics["l2_length"])
+    else:
+        fine = result.path(np.linspace(0.0, 1.0, FINE_SAMPLES))
+        record["path_length"], record["l2_length"] = path_length(fine), l2_length(fine)
+    ends_ok = _ends_within(errors, goal, scene.options.end_tolerance)
+    record["verified"] = bool(result.found and ends_ok)
+    if result.found and not ends_ok:
+        record["reason"] = "end errors above the tolerance on recomputation"
+    return record
+
+
+def _run_peer(problem, scene, goal, method, seed, time_limit) -> dict:
+    peer = _get_peer(method)
+    record = _base(problem, goal, method, seed, time_limit)
+    robot, options = scene.robot, scene.options
+    q_start = np.asarray(problem.start, dtype=float)
+    q_goal = np.asarray(problem.goal, dtype=float)
+    t0 = time.perf_counter()
+    world = CollisionWorld(robot, scene.obstacles)
+    out = peer(world, q_start, q_goal, time_limit=time_limit, seed=seed)
+    record["time_s"] = time.perf_counter() - t0
+    record.update(
+        planner=str(getattr(out, "planner", method) or method),
+        found=bool(out.found),
+        reason=str(out.reason or ""),
+    )
+    waypoints = np.asarray(out.waypoints, dtype=float)
+    if not out.found or waypoints.size == 0:
+        return record
+    waypoints = waypoints.reshape(-1, robot.num_joints)
+    if len(waypoints) == 1:
+        waypoints = np.vstack([waypoints, waypoints])
+    errors = end_errors(robot, problem, goal, waypoints[0], waypoints[-1])
+    record.update(errors)
+    record["path_length"], record["l2_length"] = path_length(waypoints), l2_length(waypoints)
+    # An order-2 open-uniform B-spline through the waypoints is the polyline.
+    polyline = BSplinePath(waypoints, order=2)
+    ver = verify_path(world, polyline, options.check_step, robot.lower, robot.upper)
+    reasons = []
+    if not _ends_within(errors, goal, options.end_tolerance):
+        reasons.append(f"end errors above {options.end_tolerance}")
+    if not ver.collision_free:
+        s, a, b = ver.first_collision
+        reasons.append(f"collision at s={s:.3f} between {a} and {b}")
+    if not ver.within_limits:
+        reasons.append("joint limits violated")
+    record["verified"] = not reasons
+    if reasons:
+        record["reason"] = "; ".join(reasons)
+    return record
+
+
+# ------------------------------------------------------------------ summaries
+def _stats(records: list[dict]) -> dict:
+    """Counts, rates, time and length statistics of one group of records.
+
+    Times: over every record with a time (failures count with their time;
+    only records of runs that never reported one, e.g. a lost worker, are
+    left out). Lengths: over verified records only. Empty statistics are None.
+    """
+    n = len(records)
+    times = np.array([r["time_s"] for r in records if r.get("time_s") is not None], dtype=float)
+    verified = [r for r in records if r.get("verified")]
+
+    def lengths(key: str) -> np.ndarray:
+        return np.array([r[key] for r in verified if r.get(key) is not None], dtype=float)
+
+    def central(values: np.ndarray, fn) -> float | None:
+        return float(fn(values)) if values.size else None
+
+    out = {
+        "n": n,
+        "found": sum(bool(r.get("found")) for r in records),
+        "verified": len(verified),
+        "found_rate": sum(bool(r.get("found")) for r in records) / n if n else None,
+        "verified_rate": len(verified) / n if n else None,
+        "time_median": central(times, np.median),
+        "time_mean": central(times, np.mean),
+        "time_p95": central(times, lambda v: np.percentile(v, 95)),
+    }
+    for key in ("path_length", "l2_length"):
+        values = lengths(key)
+        out[f"{key}_median"] = central(values, np.median)
+        out[f"{key}_mean"] = central(values, np.mean)
+    return out
+
+
+def summarize(records: list[dict]) -> dict:
+    """Statistics per method, goal mode and family.
+
+    Returns:
+        ``summary[method][goal][family]`` and ``summary[method][goal]["all"]``,
+        each a dict with ``n``, ``found``, ``verified`` (counts),
+        ``found_rate``, ``verified_rate``, ``time_median``, ``time_mean``,
+        ``time_p95`` [s] (all records, failures included; ``p95`` is numpy's
+        linearly interpolated 95th percentile), ``path_length_median``,
+        ``path_length_mean``, ``l2_length_median``, ``l2_length_mean`` [rad]
+        (verified records only; None when there are none). Methods, goal
+        modes and families keep the order of their first record.
+    """
+    groups: dict[str, dict[str, dict[str, list[dict]]]] = {}
+    for r in records:
+        by_family = groups.setdefault(r["method"], {}).setdefault(r["goal"], {})
+        by_family.setdefault(r["family"], []).append(r)
+    summary: dict = {}
+    for method, by_goal in groups.items():
+        for goal, by_family in by_goal.items():
+            table = {family: _stats(rs) for family, rs in by_family.items()}
+            table[ALL_FAMILIES] = _stats([r for rs in by_family.values() for r in rs])
+            summary.setdefault(method, {})[goal] = table
+    return summary
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
+def format_summary(summary: dict) -> str:
+    """Markdown tables of :func:`summarize`'s output, one per goal mode.
+
+    One row per family and method (``all`` last): verified successes (rate
+    and count), median / mean / 95th-percentile time [s] (failures included),
+    median / mean total joint movement and L2 length [rad] of the verified
+    paths. When one of our methods and a peer are both present, a line per
+    pair compares them over all families: ``peer median time / ours`` (how
+    many times faster we are), the verified success rates and median L2
+    lengths.
+    """
+    goals: list[str] = []
+    for by_goal in summary.values():
+        goals += [g for g in by_goal if g not in goals]
+    header = [
+        "family",
+        "method",
+        "verified",
+        "time med [s]",
+        "time mean [s]",
+        "time p95 [s]",
+        "length med [rad]",
+        "length mean [rad]",
+        "L2 med [rad]",
+        "L2 mean [rad]",
+    ]
+    parts = []
+    for goal in goals:
+        methods = [m for m in summary if goal in summary[m]]
+        families: list[str] = []
+        for m in methods:
+            families += [f for f in summary[m][goal] if f not in families and f != ALL_FAMILIES]
+        families.append(ALL_FAMILIES)
+        rows = [header, ["---", "---"] + ["---:"] * (len(header) - 2)]
+        for family in families:
+            for m in methods:
+                st = summary[m][goal].get(family)
+                if st is None:
+                    continue
+                name = f"**{family}**" if family == ALL_FAMILIES else family
+                rows.append(
+                    [
+                        name,
+                        m,
+                        f"{_fmt(st['verified_rate'], '.1%')} ({st['verified']}/{st['n']})",
+                        _fmt(st["time_median"], ".3f"),
+                        _fmt(st["time_mean"], ".3f"),
+                        _fmt(st["time_p95"], ".3f"),
+                        _fmt(st["path_length_median"], ".2f"),
+                        _fmt(st["path_length_mean"], ".2f"),
+                        _fmt(st["l2_length_median"], ".2f"),
+                        _fmt(st["l2_length_mean"], ".2f"),
+                    ]
+                )
+        table = "\n".join("| " + " | ".join(row) + " |" for row in rows)
+        lines = [f"### goal: {goal}", "", table, ""]
+        ours = [m for m in methods if m in OUR_METHODS]
+        peers = [m for m in methods if m not in OUR_METHODS]
+        for o in ours:
+            for peer in peers:
+                a, b = summary[o][goal][ALL_FAMILIES], summary[peer][goal][ALL_FAMILIES]
+                ta, tb = a["time_median"], b["time_median"]
+                speed = f"{tb / ta:.2f}x" if ta and tb is not None else "-"
+                la, lb = a["l2_length_median"], b["l2_length_median"]
+                length = f"{la / lb:.2f}" if la is not None and lb else "-"
+                lines.append(
+                    f"{o} vs {peer}: median time {peer}/{o} = {speed}; verified "
+                    f"{_fmt(a['verified_rate'], '.1%')} vs {_fmt(b['verified_rate'], '.1%')}; "
+                    f"median L2 {o}/{peer} = {length}"
+                )
+        parts.append("\n".join(lines).rstrip() + "\n")
+    return "\n".join(parts)
+
+
+# ------------------------------------------------------------------ JSON lines
+def write_records(path: str | Path, records: Iterable[dict]) -> list[dict]:
+    """Append each record to ``path`` as one JSON line, as it comes; returns them.
+
+    ``records`` may be a generator (e.g. :func:`varplan_pin.batch.plan_many`):
+    each line is flushed when written, so an interrupted batch keeps the
+    finished records. Non-finite floats are written as ``null``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    written = []
+    with path.open("a") as stream:
+        for record in records:
+            line = json.dumps(_jsonable(record, nonfinite_as_none=True), allow_nan=False)
+            stream.write(line + "\n")
+            stream.flush()
+            written.append(record)
+    return written
+
+
+def read_records(path: str | Path) -> list[dict]:
+    """The records of a JSON lines file (blank lines skipped)."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise InputError(f"cannot read records ({exc.strerror})", source=str(path)) from None
+    records = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise InputError(f"not a JSON record ({exc.msg})", source=f"{path}:{number}") from None
+        if not isinstance(record, dict):
+            raise InputError("a record must be a JSON object", source=f"{path}:{number}")
+        records.append(record)
+    return records
+
+
+__all__ = [
+    "RECORD_KEYS",
+    "end_errors",
+    "failure_record",
+    "format_summary",
+    "read_records",
+    "run_problem",
+    "summarize",
+    "write_records",
+]

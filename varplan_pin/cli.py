@@ -1,0 +1,389 @@
+"""Command line: ``varplan plan SCENE.yaml [--out result.json] [--seed 0]``.
+
+Exit codes: 0 a verified path was found, 1 no path was found, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from varplan_pin.core.errors import VarplanError
+
+
+def _summary(result) -> str:
+    m = result.metrics
+    lines = [
+        f"scene      {result.scene}",
+        f"found      {result.found}" + (f"  ({result.reason})" if result.reason else ""),
+        f"solver     {result.solver}  seed {result.seed}",
+    ]
+    if m:
+        lines += [
+            f"length     {m['path_length']:.4f} rad total joint movement "
+            f"(monotonic optimum {m['optimal_length']:.4f} rad, L2 {m['l2_length']:.4f} rad)",
+            f"clearance  {m['min_distance']:.4f} m certified minimum distance (exact geometry)",
+            f"ends       start error {m['start_error']:.2e} m, goal error {m['goal_error']:.2e} m",
+            f"curvature  max {m['curvature_max']:.3f}, mean {m['curvature_mean']:.3f}",
+        ]
+    stats = result.solver_stats
+    if stats:
+        lines.append(
+            f"solver     {stats['attempts']} attempt(s), {stats['iterations']} iterations, "
+            f"{stats['function_evaluations']} evaluations, status {stats['status']}"
+        )
+    lines.append(f"time       {result.timing.get('total_s', float('nan')):.2f} s")
+    return "\n".join(lines)
+
+
+def _add_view_flags(p: argparse.ArgumentParser, live_help: str) -> None:
+    p.add_argument("--html", metavar="FILE", help="write a self-contained HTML page (meshcat)")
+    p.add_argument("--figures", metavar="DIR", help="write the paper's figures a-d (png, svg)")
+    p.add_argument("--viz", action="store_true", help=live_help)
+
+
+def _views(scene, result, args: argparse.Namespace) -> None:
+    if not (args.html or args.figures or args.viz):
+        return
+    if result.control_points.size == 0:
+        print("views      skipped: no path to show", file=sys.stderr)
+        return
+    from varplan_pin.core.errors import InputError
+    from varplan_pin.viz import paper_figures, serve, static_html
+
+    try:
+        if args.html:
+            print(f"wrote      {static_html(scene, result, args.html)}")
+        if args.figures:
+            for path in paper_figures(scene, result, args.figures).paths:
+                print(f"wrote      {path}")
+        if args.viz:
+            serve(scene, result, wait=True)
+    except ValueError as exc:  # a result planned for another robot
+        raise InputError(str(exc)) from None
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from varplan_pin.core.errors import InputError
+    from varplan_pin.planning.result import Result
+    from varplan_pin.scene.yaml_format import load_scene
+
+    scene = load_scene(args.scene)
+    result = Result.from_json(args.result)
+    if result.control_points.size == 0:
+        raise InputError(f"no path to show ({result.reason})", source=args.result)
+    args.viz = args.viz or not (args.html or args.figures)  # default: live viewer
+    _views(scene, result, args)
+    return 0
+
+
+def _cmd_plan(args: argparse.Namespace) -> int:
+    from varplan_pin.core.errors import InputError
+    from varplan_pin.planning.planner import plan
+    from varplan_pin.scene.yaml_format import load_scene
+
+    if (args.scene is None) == (args.mbm is None):
+        raise InputError("give either a scene file or --mbm FAMILY:INDEX", field="plan")
+    if args.mbm is not None:
+        from varplan_pin.bench import mbm
+
+        scene = mbm.problem_scene(mbm.parse_spec(args.mbm), args.goal, solver=args.solver or "al")
+    else:
+        scene = load_scene(args.scene)
+    overrides = {"seed": args.seed, "time_limit": args.time_limit, "solver": args.solver}
+    result = plan(scene, **overrides)
+    print(_summary(result))
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        result.to_json(out)
+        print(f"wrote      {out}")
+    if args.timing and result.found:
+        from varplan_pin.trajectory.export import export
+
+        traj = result.trajectory(scene.robot, method=args.timing)
+        print(f"timing     {args.timing}: duration {traj.duration:.3f} s")
+        if args.out:
+            timed = Path(args.out).with_suffix(".trajectory.json")
+            export(traj, timed, "json", rate_hz=args.rate)
+            print(f"wrote      {timed} ({args.rate:g} Hz)")
+    _views(scene, result, args)
+    return 0 if result.found else 1
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from varplan_pin.bench import mbm
+    from varplan_pin.bench import records as bench
+    from varplan_pin.bench.batch import dask_executor, plan_many
+
+    families = args.families.split(",") if args.families else None
+    problems = list(mbm.iter_problems(families, args.per_family))
+    peers = [peer for peer in (args.peers or "").split(",") if peer]
+    goals = ["pose", "config"] if args.goal == "both" else [args.goal]
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text("")
+    session = dask_executor(args.dask, workers=args.workers) if args.dask else None
+    records: list[dict] = []
+
+    def run(goal: str, method: str, limit: float) -> list[dict]:
+        batch = plan_many(
+            problems,
+            session.executor if session else None,
+            workers=args.workers,
+            goal=goal,
+            method=method,
+            seed=args.seed,
+            time_limit=limit,
+        )
+        return bench.write_records(out, _progress(batch, len(problems), f"{method} {goal}"))
+
+    try:
+        for goal in goals:
+            records += run(goal, args.solver, args.time_limit)
+        for peer in peers:
+            # Peers plan to the goal configuration whatever the goal mode:
+            # one run, listed under every mode for the comparison.
+            runs = run(goals[0], peer, args.peer_time_limit)
+            records += runs
+            for goal in goals[1:]:
+                records += [{**r, "goal": goal} for r in runs]
+    finally:
+        if session:
+            session.close()
+    table = bench.format_summary(bench.summarize(records))
+    print(table)
+    print(f"wrote      {out}")
+    if args.summary:
+        Path(args.summary).write_text(table + "\n")
+        print(f"wrote      {args.summary}")
+    return 0
+
+
+def _progress(records, total: int, label: str):
+    """A tqdm bar on a terminal, the plain iterator otherwise."""
+    if not sys.stderr.isatty():
+        return records
+    from tqdm import tqdm
+
+    return tqdm(records, total=total, desc=label, unit="problem", file=sys.stderr)
+
+
+def _cmd_table(args: argparse.Namespace) -> int:
+    from varplan_pin.planning.result import Result
+
+    results = [Result.from_json(name) for name in args.results]
+    print(
+        "| scene | found | path length [rad] | monotonic optimum [rad] | L2 length [rad] "
+        "| min distance [m] | max end error [m] | attempts | time [s] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in results:
+        m = r.metrics
+        if not m:
+            print(f"| {r.scene} | no | | | | | | | {r.timing['total_s']:.1f} |")
+            continue
+        print(
+            f"| {r.scene} | {'yes' if r.found else 'no'} | {m['path_length']:.3f} "
+            f"| {m['optimal_length']:.3f} | {m['l2_length']:.3f} | {m['min_distance']:.4f} "
+            f"| {max(m['start_error'], m['goal_error']):.1e} | {r.solver_stats['attempts']} "
+            f"| {r.timing['total_s']:.1f} |"
+        )
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from varplan_pin.bench import compare
+
+    methods = args.methods.split(",") if args.methods else None
+    unknown = set(methods or []) - set(compare.METHODS)
+    if unknown:
+        from varplan_pin.core.errors import InputError
+
+        raise InputError(f"unknown method(s) {sorted(unknown)}; available: {list(compare.METHODS)}")
+    from tqdm import tqdm
+
+    total = len(args.scenes) * args.seeds * len(methods or compare.METHODS)
+    # A bar on a terminal, silence otherwise (logs, CI).
+    bar = tqdm(total=total, unit="plan", disable=not sys.stderr.isatty(), file=sys.stderr)
+
+    def progress(row) -> None:
+        bar.set_postfix_str(f"{row.scene} {row.method} seed {row.seed}")
+        bar.update()
+
+    kept: dict = {}
+    rows = compare.run(args.scenes, seeds=args.seeds, methods=methods, progress=progress, keep=kept)
+    bar.close()
+    if not args.no_figures:
+        from varplan_pin.viz import comparison_figures
+
+        for (name, method, seed), (scene, r_i) in kept.items():
+            pair = kept.get((name, "II", seed))
+            if method == "I-al" and seed == 0 and pair and r_i.found and pair[1].found:
+                figures = comparison_figures(scene, r_i, pair[1], Path(args.out) / "figures")
+                print(f"wrote {len(figures.paths)} comparison figures for {name}")
+    js, md = compare.write(rows, args.out)
+    print(compare.markdown(rows))
+    print(f"\nwrote {js} and {md}")
+    return 0
+
+
+def _scene_of(result_path: str) -> str:
+    """The scene file a saved result was planned for."""
+    from varplan_pin.core.errors import InputError
+    from varplan_pin.planning.result import Result
+
+    source = Result.from_json(result_path).scene_file
+    if not source:
+        raise InputError("the result names no scene file; pass --scene", source=result_path)
+    return source
+
+
+def _cmd_time(args: argparse.Namespace) -> int:
+    from varplan_pin.scene.saved_results import parse_limits_option, retime_saved_result
+
+    scene = args.scene or _scene_of(args.result)
+    code, summary = retime_saved_result(
+        args.result,
+        scene,
+        args.out,
+        args.format,
+        method=args.method,
+        rate_hz=args.rate,
+        max_velocity=parse_limits_option(args.max_velocity, "--max-velocity"),
+        max_acceleration=parse_limits_option(args.max_acceleration, "--max-acceleration"),
+        verify=not args.no_verify,
+        plot=args.plot,
+    )
+    print(summary)
+    return code
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from varplan_pin.scene.saved_results import load_result_for_scene, reverify
+
+    result, scene = load_result_for_scene(args.result, args.scene or _scene_of(args.result))
+    ok, reason = reverify(result, scene)
+    print(f"{'ok' if ok else 'FAILED'}: {reason}")
+    return 0 if ok else 1
+
+
+def _cmd_robots(args: argparse.Namespace) -> int:
+    from varplan_pin.robots.example_robots import EXAMPLE_ROBOTS
+
+    for name, entry in sorted(EXAMPLE_ROBOTS.items()):
+        print(f"{name:8s} {entry.urdf}  tool={entry.tool_frame}")
+    return 0
+
+
+def _cmd_solvers(args: argparse.Namespace) -> int:
+    from varplan_pin.solvers import available_solvers
+
+    print(json.dumps(available_solvers))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="varplan", description="Direct variational path planner (Shukla et al. 2013)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("plan", help="plan a path for a scene file and print a summary")
+    p.add_argument("scene", nargs="?", default=None, help="scene YAML file")
+    p.add_argument("--mbm", metavar="FAMILY:INDEX", help="a MotionBenchMaker problem instead")
+    p.add_argument("--goal", choices=["pose", "config"], default="pose", help="MBM goal mode")
+    p.add_argument("--out", help="write the result as JSON to this file")
+    p.add_argument("--seed", type=int, default=None, help="seed (default: the scene's, else 0)")
+    p.add_argument("--time-limit", type=float, default=None, help="wall-clock budget [s]")
+    p.add_argument("--solver", default=None, help="backend name (see `varplan solvers`)")
+    p.add_argument("--timing", choices=["scale", "toppra"], default=None, help="time the path")
+    p.add_argument("--rate", type=float, default=100.0, help="trajectory sample rate [Hz]")
+    _add_view_flags(p, "show the path in a live meshcat viewer on localhost (Ctrl-C to quit)")
+    p.set_defaults(func=_cmd_plan)
+    v = sub.add_parser("show", help="view a result JSON: HTML page, figures or live meshcat")
+    v.add_argument("result", help="result JSON written by `plan --out`")
+    v.add_argument("--scene", required=True, help="the scene YAML the result was planned for")
+    _add_view_flags(v, "live meshcat viewer (the default without --html/--figures)")
+    v.set_defaults(func=_cmd_show)
+    b = sub.add_parser("bench", help="run a benchmark suite: JSON lines and a summary table")
+    b.add_argument("suite", choices=["mbm"], help="mbm: MotionBenchMaker Panda (699 problems)")
+    b.add_argument("--families", default=None, help="comma-separated families (default all)")
+    b.add_argument("--per-family", type=int, default=None, help="first N problems per family")
+    b.add_argument("--solver", default="al", help="our backend: al (default) or ipopt")
+    b.add_argument("--goal", choices=["pose", "config", "both"], default="pose")
+    b.add_argument("--peers", default=None, help="comma-separated peers to run too, e.g. ompl")
+    b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    b.add_argument("--dask", default=None, metavar="ADDRESS", help="local or tcp://HOST:PORT")
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--time-limit", type=float, default=10.0, help="our budget per problem [s]")
+    b.add_argument("--peer-time-limit", type=float, default=5.0, help="peer budget [s]")
+    b.add_argument("--out", default="out/bench_mbm.jsonl", help="JSON lines output")
+    b.add_argument("--summary", default=None, help="also write the summary table here")
+    b.set_defaults(func=_cmd_bench)
+
+    t = sub.add_parser("table", help="print result JSON files as a Markdown table")
+    t.add_argument("results", nargs="+", help="result JSON files written by `plan --out`")
+    t.set_defaults(func=_cmd_table)
+    c = sub.add_parser("compare", help="Method I (al, ipopt) against Method II over seeds")
+    c.add_argument("scenes", nargs="+", help="scene YAML files")
+    c.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per scene (default 5)")
+    c.add_argument("--methods", default=None, help="comma-separated subset of I-al,I-ipopt,II")
+    c.add_argument("--out", default="out/compare", help="folder for compare.json / compare.md")
+    c.add_argument("--no-figures", action="store_true", help="skip the Method I vs II figures")
+    c.set_defaults(func=_cmd_compare)
+    tm = sub.add_parser(
+        "export", help="re-verify a saved result, time it within joint limits and export it"
+    )
+    tm.add_argument("result", help="result JSON written by `plan --out`")
+    tm.add_argument("--scene", default=None, help="scene YAML (default: the one it was planned in)")
+    tm.add_argument("--out", required=True, help="output file (.csv, .json, or any with --format)")
+    tm.add_argument(
+        "--format",
+        choices=["csv", "json", "ros"],
+        default=None,
+        help="csv | json | ros (ROS 2 JointTrajectory as JSON); default: from --out",
+    )
+    tm.add_argument(
+        "--method",
+        choices=["scale", "toppra"],
+        default="scale",
+        help="scale (quintic, no dependency; default) or toppra (time-optimal, "
+        "pip install 'varplan_pin[timing]')",
+    )
+    tm.add_argument("--rate", type=float, default=100.0, help="sample rate [Hz] (default 100)")
+    tm.add_argument(
+        "--max-velocity",
+        default=None,
+        help="rad/s, one number or one per joint 'v1,v2,...' (default: the URDF's)",
+    )
+    tm.add_argument(
+        "--max-acceleration",
+        default=None,
+        help="rad/s^2, same form (default: 2 x the velocity limits)",
+    )
+    tm.add_argument("--no-verify", action="store_true", help="skip the re-verification")
+    tm.add_argument("--plot", default=None, help="also write a PNG of positions and velocities")
+    tm.set_defaults(func=_cmd_time)
+    vf = sub.add_parser("verify", help="re-verify a saved result in a scene (exit 0 ok, 1 not)")
+    vf.add_argument("result", help="result JSON written by `plan --out`")
+    vf.add_argument("--scene", default=None, help="scene YAML (default: the one it was planned in)")
+    vf.set_defaults(func=_cmd_verify)
+    r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
+    r.set_defaults(func=_cmd_robots)
+    s = sub.add_parser("solvers", help="list the available solver backends")
+    s.set_defaults(func=_cmd_solvers)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except VarplanError as exc:
+        # Bad input: one clear line, no traceback.
+        print(f"varplan: error: {exc}", file=sys.stderr)
+        return 2
+

@@ -1,0 +1,188 @@
+"""Planner options, validated once, shared by every backend."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from varplan_pin.core.errors import InputError
+
+MEASURES = ("signed_distance", "paper")
+INITIAL_GUESSES = ("straight", "auto")
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Everything that tunes a plan; defaults follow the paper where it gives them.
+
+    Attributes:
+        num_control_points: ``n + 1`` control configurations of the B-spline.
+        order: B-spline order ``k`` (degree ``k - 1``); 4 is cubic.
+        collision_samples: Parameters ``s`` at which the obstacle constraint
+            is imposed (uniform on [0, 1], ends included).
+        slope_weight: ``lambda``, weight of the slope-deviation penalty
+            ``Phi_s`` [1/rad] ("mild" in the paper).
+        joint_weights: Diagonal of ``W`` in the action; ones by default.
+        measure: ``"signed_distance"`` (per-pair signed distance from Coal, the
+            default) or ``"paper"`` (the paper's normalised proximity /
+            infringement-volume measure, Sec. 3).
+        clearance: Distance kept from obstacles inside the optimiser [m]
+            (signed-distance measure); the verified path only needs > 0.
+        activation_distance: Pairs farther than this [m] are not evaluated
+            exactly (their constraint is inactive); must exceed ``clearance``.
+        penalty_c1: ``c1`` of the penalty ``P(d) = -c1 (1 - exp(-d / c2))``.
+        penalty_c2: ``c2`` of the penalty [m for signed distance].
+        solver: Backend name (see :func:`varplan_pin.solvers.available_solvers`).
+        solver_options: Passed to the backend untouched.
+        time_limit: Wall-clock budget of the whole plan, restarts included [s].
+        max_restarts: Further attempts from other initial guesses on failure.
+        seed: Seed of every random choice (initial guesses, IK restarts).
+        end_tolerance: End-effector error accepted at both ends [m].
+        check_step: Largest joint step between verified configurations [rad].
+        initial_guess: First guess: ``"straight"`` (the paper: the joint-space
+            line between the best IK pair, optimised through obstacles) or
+            ``"auto"`` (that line only if it is collision-free, otherwise a
+            feasible RRT-Connect path first; for cluttered 3-D scenes).
+        clearance_taper: If > 0, the clearance falls linearly to a fifth over
+            this much of ``s`` at each end (end configurations may be closer to
+            obstacles than ``clearance``: grasp poses, given start states).
+        ik_candidates: Collision-free IK solutions searched per free end
+            (restarts draw their end pairs from them).
+        refinement_evaluations: Evaluation budget of each warm-started
+            re-solve after a collision between samples (``al`` backend).
+    """
+
+    num_control_points: int = 12
+    order: int = 4
+    collision_samples: int = 32
+    slope_weight: float = 0.05
+    joint_weights: tuple[float, ...] | None = None
+    measure: str = "signed_distance"
+    clearance: float = 0.01
+    activation_distance: float = 0.1
+    penalty_c1: float = 100.0
+    penalty_c2: float = 5.0
+    solver: str = "al"
+    solver_options: dict[str, Any] = field(default_factory=dict)
+    time_limit: float = 60.0
+    max_restarts: int = 8
+    seed: int = 0
+    end_tolerance: float = 1e-3
+    check_step: float = 0.01
+    initial_guess: str = "straight"
+    clearance_taper: float = 0.0
+    ik_candidates: int = 4
+    refinement_evaluations: int = 400
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self, source: str | None = None, prefix: str = "") -> None:
+        """Raise :class:`InputError` naming ``prefix + field`` for a bad value."""
+
+        def bad(name: str, value: Any, expected: str) -> InputError:
+            return InputError(f"{value!r} is invalid; expected {expected}", source, prefix + name)
+
+        ints = {
+            "num_control_points": 2,
+            "order": 2,
+            "collision_samples": 2,
+            "max_restarts": 0,
+            "seed": 0,
+        }
+        for name, low in ints.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+                raise bad(name, value, f"an integer >= {low}")
+        if self.num_control_points < self.order:
+            raise bad("num_control_points", self.num_control_points, f">= order ({self.order})")
+        positive = (
+            "clearance",
+            "activation_distance",
+            "penalty_c1",
+            "penalty_c2",
+            "time_limit",
+            "end_tolerance",
+            "check_step",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (np.isfinite(value) and value > 0)
+            ):
+                raise bad(name, value, "a finite number > 0")
+        value = self.slope_weight
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, int | float)
+            or not (np.isfinite(value) and value >= 0)
+        ):
+            raise bad("slope_weight", value, "a finite number >= 0")
+        if self.activation_distance <= self.clearance:
+            raise bad(
+                "activation_distance", self.activation_distance, f"> clearance ({self.clearance})"
+            )
+        taper = self.clearance_taper
+        if isinstance(taper, bool) or not isinstance(taper, int | float) or not 0 <= taper <= 0.5:
+            raise bad("clearance_taper", taper, "a number in [0, 0.5]")
+        if self.initial_guess not in INITIAL_GUESSES:
+            raise bad("initial_guess", self.initial_guess, f"one of {list(INITIAL_GUESSES)}")
+        if self.measure not in MEASURES:
+            raise bad("measure", self.measure, f"one of {list(MEASURES)}")
+        if not isinstance(self.solver, str):
+            raise bad("solver", self.solver, "a backend name")
+        if not isinstance(self.solver_options, dict):
+            raise bad("solver_options", self.solver_options, "a mapping")
+        if self.joint_weights is not None:
+            items = list(self.joint_weights) if isinstance(self.joint_weights, list | tuple) else []
+            if not items or not all(
+                isinstance(v, int | float) and not isinstance(v, bool) for v in items
+            ):
+                raise bad("joint_weights", self.joint_weights, "a list of finite numbers > 0")
+            w = np.asarray(items, dtype=float)
+            if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w <= 0):
+                raise bad("joint_weights", self.joint_weights, "a list of finite numbers > 0")
+
+    def replace(self, **changes: Any) -> PlannerOptions:
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data: dict, source: str | None = None) -> PlannerOptions:
+        """Options from a mapping; unknown keys are errors (typos are caught)."""
+        if not isinstance(data, dict):
+            raise InputError(f"expected a mapping, got {data!r}", source, "planner")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise InputError(
+                f"unknown option(s) {sorted(unknown)}; allowed: {sorted(names)}", source, "planner"
+            )
+        values = dict(data)
+        if values.get("joint_weights") is not None:
+            if not isinstance(values["joint_weights"], list):
+                raise InputError(
+                    f"expected a list, got {values['joint_weights']!r}",
+                    source,
+                    "planner.joint_weights",
+                )
+            values["joint_weights"] = tuple(values["joint_weights"])
+        # Bypass __post_init__ so that the error names the scene file.
+        options = cls.__new__(cls)
+        for f in dataclasses.fields(cls):
+            default = (
+                f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+            )
+            object.__setattr__(options, f.name, values.get(f.name, default))
+        options.validate(source, prefix="planner.")
+        return options
+
+    def to_dict(self) -> dict:
+        data = dataclasses.asdict(self)
+        if data["joint_weights"] is not None:
+            data["joint_weights"] = list(data["joint_weights"])
+        return data

@@ -1,0 +1,54 @@
+"""The tool point at a given position; the configuration is free (the paper's ends)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from varplan_pin.ends.base import EndCondition
+
+if TYPE_CHECKING:
+    from varplan_pin.core.fields import FieldReader
+    from varplan_pin.robots.robot import Robot
+
+
+@dataclass(frozen=True)
+class Position(EndCondition):
+    """The tool point at ``target`` [m]; the configuration is free."""
+
+    target: np.ndarray
+    key = "position"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "target", np.asarray(self.target, dtype=float).reshape(3))
+
+    @property
+    def size(self) -> int:
+        return 3
+
+    def residual(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return robot.tool_position(q) - self.target
+
+    def jacobian(self, robot: Robot, q: np.ndarray) -> np.ndarray:
+        return robot.tool_jacobian(q)[:3]
+
+    @property
+    def kernel_target(self) -> tuple[int, np.ndarray]:
+        return 0, self.target
+
+    def target_position(self, robot: Robot) -> np.ndarray:
+        return self.target
+
+    def residual_scale(self, length_scale: float) -> np.ndarray:
+        return np.full(3, 1.0 / length_scale)
+
+    def to_value(self) -> list[float]:
+        return self.target.tolist()
+
+    @classmethod
+    def from_value(
+        cls, reader: FieldReader, value: Any, where: str, robot: Robot | None
+    ) -> Position:
+        return cls(reader.vector(value, where, 3))

@@ -1,0 +1,133 @@
+"""Obstacles: fixed Coal shapes placed in the world frame, built in Python.
+
+Each obstacle is a shape (box, sphere, cylinder, capsule or triangle mesh) and a
+``pin.SE3`` placement; no file format is involved (scene files build these
+objects, see :mod:`varplan_pin.scene`)::
+
+    import pinocchio as pin
+    from varplan_pin.geometry import Obstacle
+
+    table = Obstacle.box("table", size=[1.0, 0.8, 0.05],
+                         placement=pin.SE3(np.eye(3), np.array([0.5, 0.0, 0.4])))
+
+Lengths are in metres. Cylinders and capsules lie along their local z axis;
+a capsule's ``length`` excludes its caps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+SHAPES = {
+    "box": ("size",),
+    "sphere": ("radius",),
+    "cylinder": ("radius", "length"),
+    "capsule": ("radius", "length"),
+    "mesh": ("file",),
+}
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A fixed obstacle in the world frame.
+
+    Attributes:
+        name: Unique name.
+        type: One of ``box``, ``sphere``, ``cylinder``, ``capsule``, ``mesh``.
+        params: Shape parameters: ``size`` [m] (3), ``radius`` [m], ``length``
+            [m], ``file`` (absolute path) and ``scale`` (3).
+        placement: Pose of the shape's frame in the world.
+    """
+
+    name: str
+    type: str
+    params: dict[str, Any]
+    placement: pin.SE3
+
+    def geometry(self) -> coal.CollisionGeometry:
+        """A new Coal geometry of the exact shape (meshes as BVH of triangles)."""
+        p = self.params
+        if self.type == "box":
+            return coal.Box(*map(float, p["size"]))
+        if self.type == "sphere":
+            return coal.Sphere(float(p["radius"]))
+        if self.type == "cylinder":
+            return coal.Cylinder(float(p["radius"]), float(p["length"]))
+        if self.type == "capsule":
+            return coal.Capsule(float(p["radius"]), float(p["length"]))
+        loader = coal.MeshLoader()
+        return loader.load(str(p["file"]), np.asarray(p.get("scale", [1, 1, 1]), dtype=float))
+
+    def to_dict(self) -> dict:
+        data = {"name": self.name, "type": self.type}
+        for key, value in self.params.items():
+            data[key] = value.tolist() if isinstance(value, np.ndarray) else value
+        data["xyz"] = self.placement.translation.tolist()
+        data["rpy"] = pin.rpy.matrixToRpy(self.placement.rotation).tolist()
+        return data
+
+    # ------------------------------------------------------------ constructors
+    @classmethod
+    def box(cls, name: str, size, placement: pin.SE3 | None = None) -> Obstacle:
+        """A box of edge lengths ``size`` [m] (3,), centred on its frame."""
+        return cls(name, "box", {"size": _positive(size, 3, "size")}, _placement(placement))
+
+    @classmethod
+    def sphere(cls, name: str, radius: float, placement: pin.SE3 | None = None) -> Obstacle:
+        """A sphere of ``radius`` [m] centred on its frame."""
+        return cls(
+            name, "sphere", {"radius": _positive(radius, None, "radius")}, _placement(placement)
+        )
+
+    @classmethod
+    def cylinder(
+        cls, name: str, radius: float, length: float, placement: pin.SE3 | None = None
+    ) -> Obstacle:
+        """A cylinder of ``radius`` and ``length`` [m] along its local z axis."""
+        params = {
+            "radius": _positive(radius, None, "radius"),
+            "length": _positive(length, None, "length"),
+        }
+        return cls(name, "cylinder", params, _placement(placement))
+
+    @classmethod
+    def capsule(
+        cls, name: str, radius: float, length: float, placement: pin.SE3 | None = None
+    ) -> Obstacle:
+        """A capsule: a cylinder of ``length`` [m] (caps excluded) with half-sphere caps."""
+        params = {
+            "radius": _positive(radius, None, "radius"),
+            "length": _positive(length, None, "length"),
+        }
+        return cls(name, "capsule", params, _placement(placement))
+
+    @classmethod
+    def mesh(
+        cls, name: str, file: str | Path, scale=(1.0, 1.0, 1.0), placement: pin.SE3 | None = None
+    ) -> Obstacle:
+        """A triangle mesh read by Coal from ``file`` (STL, OBJ, DAE, ...), scaled per axis."""
+        params = {"file": str(Path(file).resolve()), "scale": _positive(scale, 3, "scale").tolist()}
+        return cls(name, "mesh", params, _placement(placement))
+
+
+def _placement(placement: pin.SE3 | None) -> pin.SE3:
+    if placement is None:
+        return pin.SE3.Identity()
+    if not isinstance(placement, pin.SE3):
+        raise TypeError(f"placement must be a pinocchio.SE3, got {type(placement).__name__}")
+    return pin.SE3(placement)
+
+
+def _positive(value: Any, size: int | None, name: str):
+    array = np.asarray(value, dtype=float)
+    if size is not None and array.shape != (size,) or size is None and array.ndim != 0:
+        raise ValueError(f"{name} must be {'a number' if size is None else f'{size} numbers'}")
+    if not np.all(np.isfinite(array)) or np.any(array <= 0):
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return float(array) if size is None else array

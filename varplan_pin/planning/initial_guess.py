@@ -1,0 +1,233 @@
+"""Initial guesses (Sec. 1): IK end configurations, interpolation, perturbation.
+
+The paper's guess is "partly random, infeasible allowed", sweeping roughly the
+Cartesian region between the start and goal points. Here: several IK
+solutions per end are computed once; a guess picks a pair (the first guess
+the pair with the shortest straight line among collision-free ones, as a
+free-end planner should), interpolates it linearly in joint space and perturbs the
+inner control points with a seeded random offset that grows with the attempt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from varplan_pin.ends import EndCondition
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.kinematics.ik import STALL_ITERATIONS
+from varplan_pin.robots.robot import Robot
+
+# One quick IK round in this many draws its starts uniformly within the joint
+# limits, the others around the other end of the path (when it is known).
+# Measured on 98 MotionBenchMaker pose problems (every 7th, IK from random
+# starts, each solution slid toward the start): the nearest collision-free
+# goal among the first 8 solutions has a median distance of 3.40 rad from the
+# start with starts around it (spread 0.5 rad), against 3.47 rad with uniform
+# starts (3.61 with 4 of them, the planner's search before), and 3.40 rad for
+# the best of 192 solutions per problem. Uniform rounds keep the variety the
+# restarts need: with one round in four, two bookshelf_tall problems found a
+# single collision-free candidate and failed; one in two solves all 699.
+NEAR_ROUNDS_EVERY = 2
+SAME_SOLUTION = 1e-2  # [rad] slid solutions closer than this are one candidate
+# The search ends once this many collision-free solutions per wanted
+# candidate were slid (duplicates included): the nearest branches are found by
+# then. Stopping at the first ``wanted_free`` distinct ones instead left
+# the median L2 length of the full pose benchmark at 3.58 rad; 4 and 6 both
+# give 3.57 (the straight line to the best of 192 slid solutions: 3.47).
+SLIDES_PER_CANDIDATE = 4
+DISTINCT_PAIR_GAP = 0.25  # [rad] see spread_out
+
+
+@dataclass
+class EndCandidates:
+    """IK solutions of one end, collision-free first.
+
+    Attributes:
+        configurations: Solutions, collision-free ones first.
+        collision_free: Whether each solution is collision-free.
+        best_error: Smallest residual reached when no solution was found [m].
+    """
+
+    configurations: list[np.ndarray]
+    collision_free: list[bool]
+    best_error: float = 0.0
+
+
+def end_candidates(
+    robot: Robot,
+    world: CollisionWorld,
+    end: EndCondition,
+    rng: np.random.Generator,
+    count: int = 12,
+    attempts: int = 300,
+    wanted_free: int = 4,
+    near: list[np.ndarray] | None = None,
+) -> EndCandidates:
+    """IK solutions of ``end``, collision-free ones first.
+
+    Starts IK from each configuration in ``near`` (e.g. the other end: the
+    solution closest to it usually gives the shortest path), then from random
+    starts, in rounds of four: with ``near``, every other round draws its
+    starts around ``near[0]`` (:meth:`Robot.random_configuration_near`), the
+    others uniformly. Each collision-free solution slides along its
+    self-motion manifold toward ``near[0]`` while it stays collision-free
+    (:func:`closest_solution`): the free end the least-action objective
+    wants, and a shorter straight guess. Solutions that slide to the same
+    place are kept once.
+
+    The search ends when ``wanted_free`` collision-free solutions are found
+    (without ``near``), or when ``SLIDES_PER_CANDIDATE * wanted_free``
+    collision-free solutions were slid (with ``near``: so that the nearest
+    branches are among them), or after ``attempts`` starts; then as many
+    patient starts (see :func:`ik_solutions`) if none was collision-free: in
+    cluttered scenes most IK solutions collide. At most ``count`` colliding
+    solutions are kept.
+    """
+    fixed = end.fixed_configuration
+    if fixed is not None:
+        return EndCandidates([fixed.copy()], [not world.in_collision(fixed)])
+    found: list[np.ndarray] = []
+    free: list[bool] = []
+    seeds = [np.asarray(q, dtype=float) for q in (near or [])]
+
+    def free_at(q: np.ndarray) -> bool:
+        return not world.in_collision(q)
+
+    rounds = max(1, attempts // 4)
+    slid = 0  # collision-free solutions slid, duplicates included
+    for round_index in range(2 * rounds + len(seeds)):
+        # Quick random starts first; patient ones (a second budget of
+        # attempts) only if those found no collision-free solution: measured
+        # on bookshelf_small:89 (pose), where 300 quick starts found 12
+        # colliding solutions and no free one.
+        patient = round_index >= rounds + len(seeds)
+        if patient and any(free):
+            break
+        if round_index < len(seeds):
+            q, ok = end.solve_ik(robot, seeds[round_index], stall_iterations=STALL_ITERATIONS)
+            batch = [q] if ok else []
+        else:
+            # Most quick starts are drawn around the other end: they converge
+            # more often (about 45 % against 31 %) and onto the branches of
+            # the self-motion manifold nearest to it, which the least-action
+            # path wants; the other rounds draw uniformly, for variety
+            # (NEAR_ROUNDS_EVERY).
+            near_round = seeds and not patient and round_index % NEAR_ROUNDS_EVERY != 0
+            batch = end.ik_solutions(
+                robot,
+                rng,
+                count=4,
+                attempts=4,
+                patient=patient,
+                around=seeds[0] if near_round else None,
+            )
+        for q in batch:
+            if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
+                continue
+            is_free = not world.in_collision(q)
+            if is_free and seeds:
+                q = end.closest_solution(
+                    robot, q, seeds[0], is_free=free_at, first_blocked=world.first_in_collision
+                )
+                # Starts on one branch slide to the same nearest solution:
+                # keep one of them, so that the candidates differ.
+                slid += 1
+                if any(np.max(np.abs(q - f)) < SAME_SOLUTION for f in found):
+                    continue
+            if is_free or len(found) - sum(free) < count:
+                found.append(q)
+                free.append(is_free)
+        if seeds:
+            done = any(free) and slid >= SLIDES_PER_CANDIDATE * wanted_free
+        else:
+            done = sum(free) >= wanted_free
+        if done:
+            break
+    if not found:
+        best = np.inf
+        for _ in range(8):
+            q, _ = end.solve_ik(
+                robot,
+                robot.random_configuration(rng),
+                max_iterations=500,
+                stall_iterations=None,
+            )
+            best = min(best, float(np.linalg.norm(end.residual(robot, q))))
+        return EndCandidates([], [], best)
+    order = sorted(range(len(found)), key=lambda i: not free[i])
+    return EndCandidates([found[i] for i in order], [free[i] for i in order])
+
+
+def ranked_pairs(start: EndCandidates, goal: EndCandidates) -> list[tuple[int, int]]:
+    """Index pairs ordered by (both collision-free first, shortest straight line).
+
+    The line's length is the Euclidean joint-space distance: the action (the
+    objective) of a straight path is half its square. Against the total joint
+    movement (the L1 distance) used before: on MotionBenchMaker problems 2-11
+    (pose) 3 of 70 plans chose another pair, all three shorter, and the
+    evaluations went 6313 -> 6117.
+    """
+    pairs = []
+    for i, qs in enumerate(start.configurations):
+        for j, qg in enumerate(goal.configurations):
+            clash = (not start.collision_free[i]) + (not goal.collision_free[j])
+            pairs.append((clash, float(np.linalg.norm(qg - qs)), i, j))
+    pairs.sort()
+    return [(i, j) for _, _, i, j in pairs]
+
+
+def spread_out(
+    pairs: list[tuple[int, int]],
+    start: EndCandidates,
+    goal: EndCandidates,
+    count: int = 4,
+    min_gap: float = DISTINCT_PAIR_GAP,
+) -> list[tuple[int, int]]:
+    """``pairs`` (ranked) with the first ``count`` ones mutually distinct.
+
+    A pair is distinct from another when its start or its goal configuration
+    differs from the other's by more than ``min_gap`` [rad] in some joint.
+    The planner's restarts cycle through the first pairs: a slide that a
+    collision stopped leaves several candidates a few hundredths of a radian
+    apart, and restarting from those repeats the failure of the first
+    (bookshelf_tall:31, pose: three failed attempts on one branch).
+    The order among the distinct pairs, and among the others after them, is
+    kept.
+    """
+    chosen: list[tuple[int, int]] = []
+    rest: list[tuple[int, int]] = []
+    for i, j in pairs:
+        qs, qg = start.configurations[i], goal.configurations[j]
+        similar = any(
+            np.max(np.abs(qs - start.configurations[a])) <= min_gap
+            and np.max(np.abs(qg - goal.configurations[b])) <= min_gap
+            for a, b in chosen
+        )
+        (rest if similar or len(chosen) >= count else chosen).append((i, j))
+    return chosen + rest
+
+
+def interpolate(q_start: np.ndarray, q_goal: np.ndarray, num_control_points: int) -> np.ndarray:
+    """Control points evenly spaced on the joint-space segment (a straight path)."""
+    t = np.linspace(0.0, 1.0, num_control_points)[:, None]
+    return (1.0 - t) * q_start + t * q_goal
+
+
+def perturbed(
+    control_points: np.ndarray,
+    rng: np.random.Generator,
+    scale: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> np.ndarray:
+    """Inner control points offset by seeded Gaussian noise of ``scale`` [rad]."""
+    out = control_points.copy()
+    if scale > 0 and len(out) > 2:
+        # One smooth bump per joint, so the path stays a sweep, not a zigzag.
+        t = np.linspace(0.0, 1.0, len(out))[1:-1, None]
+        bump = np.sin(np.pi * t)
+        out[1:-1] += bump * rng.normal(0.0, scale, size=(1, out.shape[1]))
+        out[1:-1] += rng.normal(0.0, 0.25 * scale, size=out[1:-1].shape)
+    return np.clip(out, lower, upper)

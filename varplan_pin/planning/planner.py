@@ -1,0 +1,620 @@
+"""Plan a path: problem -> solver -> verification -> result.
+
+:func:`plan` builds the transcription once, tries initial guesses (restarts
+with other IK pairs and perturbations on failure, deterministic under the
+seed), solves with the chosen backend, polishes the end configurations onto
+the end conditions, and accepts a path only after the dense check on the exact
+geometry.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import ThreadpoolController
+
+from varplan_pin.core.bspline import BSplinePath
+from varplan_pin.core.errors import InputError
+from varplan_pin.core.options import PlannerOptions
+from varplan_pin.ends import Configuration, EndCondition
+from varplan_pin.geometry.verification import (
+    FINE_SAMPLES,
+    Verification,
+    curvature,
+    l2_length,
+    monotonic_optimum,
+    path_length,
+    tighten_minimum,
+    verify_path,
+)
+from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning.initial_guess import (
+    EndCandidates,
+    end_candidates,
+    interpolate,
+    perturbed,
+    ranked_pairs,
+    spread_out,
+)
+from varplan_pin.planning.problem import Problem
+from varplan_pin.planning.result import Result
+from varplan_pin.planning.sampling import edge_free, fit_control_points, rrt_connect, shortcut
+from varplan_pin.scene.yaml_format import Scene
+from varplan_pin.solvers import get_solver
+from varplan_pin.solvers.solution import SolverOutput
+
+
+@dataclass
+class Attempt:
+    """One solve from one initial guess, verified."""
+
+    output: SolverOutput
+    control_points: np.ndarray
+    reason: str
+    ok: bool
+    verification: Verification
+
+
+def _options(scene: Scene, options: PlannerOptions | None, overrides: dict) -> PlannerOptions:
+    base = options or scene.options
+    unknown = set(overrides) - set(base.to_dict())
+    if unknown:
+        raise InputError(f"unknown option(s) {sorted(unknown)}", field="options")
+    values = {k: v for k, v in overrides.items() if v is not None}
+    merged = base.replace(**values) if values else base
+    return merged
+
+
+def make_problem(
+    scene: Scene,
+    options: PlannerOptions,
+    world: CollisionWorld | None = None,
+    start: EndCondition | None = None,
+    goal: EndCondition | None = None,
+) -> Problem:
+    """The transcription of ``scene`` (ends may be replaced, e.g. by Method II)."""
+    world = world or CollisionWorld(scene.robot, scene.obstacles)
+    measure = None
+    if options.measure == "paper":
+        from varplan_pin.geometry.infringement import PaperMeasure
+
+        measure = PaperMeasure(world)
+    return Problem(
+        scene.robot,
+        world,
+        start or scene.start,
+        goal or scene.goal,
+        options,
+        measure=measure,
+    )
+
+
+def polish_ends(problem: Problem, control_points: np.ndarray) -> np.ndarray:
+    """Project the end control points onto their end conditions by Newton steps.
+
+    The optimiser stops at a small constraint violation; a few IK iterations
+    from its answer move the ends by far less than the check step.
+    """
+    p = control_points.copy()
+    for index, end in ((0, problem.start), (-1, problem.goal)):
+        q, ok = end.solve_ik(problem.robot, p[index], tolerance=1e-10, max_iterations=50)
+        if ok and np.max(np.abs(q - p[index])) < 0.05:
+            p[index] = q
+    return p
+
+
+def plan(
+    scene: Scene,
+    *,
+    options: PlannerOptions | None = None,
+    start: EndCondition | None = None,
+    goal: EndCondition | None = None,
+    initial_control_points: np.ndarray | None = None,
+    **overrides,
+) -> Result:
+    """Plan a verified path for ``scene``.
+
+    Args:
+        scene: Robot, obstacles, task and default options.
+        options: Options replacing the scene's.
+        start, goal: End conditions replacing the scene's task.
+        initial_control_points: First initial guess (n+1, N), e.g. from a
+            sampling-based planner; later restarts use the IK heuristic.
+        **overrides: Single options (``seed=1``, ``solver="ipopt"``, ...).
+
+    Returns:
+        A :class:`Result`; ``found`` is False (with the reason) when no
+        verified path was found within ``time_limit`` and ``max_restarts``.
+    """
+    with _one_blas_thread():
+        return _plan(scene, options, start, goal, initial_control_points, overrides)
+
+
+_BLAS_CONTROLLER: ThreadpoolController | None = None
+
+
+def _one_blas_thread():
+    """A context limiting BLAS to one thread while planning.
+
+    The planner's matrices are small (up to a few hundred rows), where
+    OpenBLAS's threads only add synchronisation, and several planners in a
+    process pool oversubscribe the cores: measured on the shelves scene, a
+    dense solve of 108 unknowns took ten times longer with two threads while
+    another process was busy.
+    """
+    global _BLAS_CONTROLLER
+    if _BLAS_CONTROLLER is None:
+        _BLAS_CONTROLLER = ThreadpoolController()
+    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
+
+
+def _plan(scene, options, start, goal, initial_control_points, overrides) -> Result:
+    t0 = time.perf_counter()
+    options = _options(scene, options, overrides)
+    solve = get_solver(options.solver)
+    deadline = t0 + options.time_limit
+    rng = np.random.default_rng(options.seed)
+    robot = scene.robot
+    world = CollisionWorld(robot, scene.obstacles)
+    problem = make_problem(scene, options, world, start, goal)
+    free_problem = Problem(robot, world, problem.start, problem.goal, options, with_obstacles=False)
+    t_setup = time.perf_counter()
+
+    # IK seeded from the other end first: the nearest solution on the end's
+    # manifold usually gives the least joint movement.
+    fixed = problem.goal.fixed_configuration
+    fixed_goal = None if fixed is None else [fixed]
+    wanted = options.ik_candidates
+    starts = end_candidates(robot, world, problem.start, rng, near=fixed_goal, wanted_free=wanted)
+    pairs_free = zip(starts.configurations, starts.collision_free, strict=True)
+    near_start = [q for q, ok in pairs_free if ok][:2]
+    goals = end_candidates(robot, world, problem.goal, rng, near=near_start, wanted_free=wanted)
+    t_ik = time.perf_counter()
+    timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
+    failure = _unreachable(robot, problem.start, starts, "start") or _unreachable(
+        robot, problem.goal, goals, "goal"
+    )
+    if failure:
+        return _failed(scene, options, robot, failure, timing, t0)
+
+    pairs = spread_out(ranked_pairs(starts, goals), starts, goals)
+    attempts: list[Attempt] = []
+    solver_time = guess_time = verify_time = 0.0
+    solves: list[SolverOutput] = []  # every solve: warm-up, refinements, restarts
+    tried_lines: list[tuple[np.ndarray, float]] = []  # failed line guesses, their budgets
+    # A line guess skipped as a repeat (below) is not an attempt: it costs
+    # nothing, and counting it ended bars (seed 0) after 5 of its 9 attempts,
+    # 2 s into a 180 s budget. The index still advances (the next guess
+    # differs); SKIPPED_INDICES bounds the loop.
+    attempt_index = -1
+    failed_seeds = 0  # seeding RRTs that found nothing (each doubles the next one's samples)
+    while len(attempts) <= options.max_restarts:
+        attempt_index += 1
+        if time.perf_counter() > deadline or attempt_index > SKIPPED_INDICES * (
+            options.max_restarts + 1
+        ):
+            break
+        # Attempts are bounded by iteration counts (deterministic); the time
+        # limit is only the overall safety net.
+        attempt_deadline = deadline
+        t_guess = time.perf_counter()
+        guess, seeded, after_failed_seed = _initial_guess(
+            attempt_index,
+            initial_control_points,
+            starts,
+            goals,
+            pairs,
+            world,
+            options,
+            rng,
+            attempt_deadline,
+            SEED_SAMPLES * 2 ** min(failed_seeds, MAX_SEED_DOUBLINGS),
+        )
+        failed_seeds += after_failed_seed
+        guess_time += time.perf_counter() - t_guess
+        line_budget = _line_budget(options, after_failed_seed and attempt_index == 0)
+        if not seeded:
+            # Continuation: settle the free ends without obstacles first.
+            # Only a warm start: a few outer iterations are enough.
+            free_options = dict(options.solver_options)
+            if options.solver == "al":
+                free_options.setdefault("max_outer", 8)
+            free = solve(free_problem, guess.ravel(), attempt_deadline, **free_options)
+            solver_time += free.wall_time
+            solves.append(free)
+            guess = free_problem.control_points(free.x)
+            if any(
+                np.max(np.abs(guess - line)) < SAME_GUESS and line_budget <= tried
+                for line, tried in tried_lines
+            ):
+                # The free solve settled a perturbed line where an earlier one
+                # went: the same solve, with no larger budget, would fail the
+                # same way.
+                continue
+            tried_lines.append((guess, line_budget))
+        attempt_problem = problem
+        seed_guess = guess
+        warm: dict = {}
+        for refinement in range(MAX_REFINEMENTS + 1):
+            solver_options = dict(options.solver_options)
+            if options.solver == "al" and (refinement or not seeded):
+                # Warm-started re-solves polish locally, and a straight-line
+                # guess that does not converge quickly is usually stuck on the
+                # wrong side of an obstacle: smaller budgets, so that the
+                # feasible (RRT-seeded) restarts come sooner; smallest for the
+                # line standing in for the first seed, when it was not found.
+                budget = options.refinement_evaluations if refinement else line_budget
+                solver_options.setdefault("max_evaluations", budget)
+            for key, value in warm.items():
+                solver_options.setdefault(key, value)
+            output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
+            solver_time += output.wall_time
+            solves.append(output)
+            t_verify = time.perf_counter()
+            attempt = _verify(attempt_problem, world, output, options, deadline)
+            verify_time += time.perf_counter() - t_verify
+            colliding = attempt.verification.colliding_s
+            if attempt.ok or time.perf_counter() > attempt_deadline:
+                break
+            blocked = _free_end_blocked(attempt_problem, output) or _free_end_missed(
+                attempt_problem, attempt
+            )
+            if seeded and not output.converged and blocked:
+                # A free end slid along its end manifold into an obstacle (and
+                # the end condition holds it there) or into a joint limit (and
+                # misses its target). The seed's ends are collision-free IK
+                # solutions: solve again from the seed with the free ends
+                # fixed there (feasible from a feasible seed).
+                attempt_problem = _with_fixed_ends(attempt_problem, seed_guess)
+                guess, warm = seed_guess, {}
+                continue
+            if not colliding.size:
+                break
+            if not seeded and not output.converged:
+                # A straight-line guess that did not converge is stuck on the
+                # wrong side of an obstacle, not clipping one between samples:
+                # the next (RRT-seeded) attempt does better than refining it.
+                break
+            # Collisions between collision samples: add samples there, warm start.
+            refined = _refined(attempt_problem, colliding)
+            if options.solver == "al":
+                warm = _warm_start(attempt_problem, refined, output)
+            attempt_problem = refined
+            guess = attempt.control_points
+        attempts.append(attempt)
+        if attempt.ok:
+            break
+    timing.update(solver_s=solver_time, guess_s=guess_time, verify_s=verify_time)
+    if not attempts:
+        return _failed(scene, options, robot, "time limit reached before any attempt", timing, t0)
+    best = next((a for a in attempts if a.ok), attempts[-1])
+    return _result(scene, options, problem, world, best, attempts, solves, timing, t0)
+
+
+MAX_REFINEMENTS = 3
+SKIPPED_INDICES = 3  # attempt indices at most per allowed attempt (see _plan)
+# [rad] A line guess (after its obstacle-free warm-up) this close to an
+# earlier one in every control point is not solved again. Measured on
+# bookshelf_small:32 (pose): three line attempts in a row settled on the same
+# guess and failed identically, 180 evaluations each. A larger budget than
+# the earlier solve's makes it another solve: in config mode every line
+# settles on the same straight line, and cage:1 needs the 800-evaluation one
+# after the 200-evaluation fallback failed (lost in a full run without it).
+SAME_GUESS = 1e-3
+# [rad] Edge resolution of the seeds' validity checks. Twice the sampling
+# module's default: a seed only has to be on the right side of the obstacles
+# (the optimiser removes shallow contacts and the certified check has the last
+# word), and the coarser checks halve the seeding time in cages and shelves.
+SEED_EDGE_STEP = 0.04
+# The first attempt's seeding RRT gets 600 random samples instead of 2000, and
+# the straight line that replaces it when it fails 200 evaluations instead of
+# 800 (later attempts keep the full budgets: cage:64 needs an 800-evaluation
+# line after every RRT failed).
+# In cages the RRT often needs over 2000 samples (0.5-0.7 s) or fails, while
+# the line then solves in a few dozen evaluations with a shorter path; where
+# the line does not, the next attempt seeds again with the full budget.
+# Measured (pose, time limit 60 s): cage 1-30 median 0.75 -> 0.41 s, p95
+# 1.76 -> 0.83 s, L2 4.67 -> 4.50 rad; every family 2-11 mean 0.44 -> 0.37 s,
+# evaluations 9025 -> 7875; 40-47 p95 1.20 -> 0.80 s; config 2-11 mean
+# 0.35 -> 0.29 s. (400 samples and 150 evaluations lost a cage problem.)
+FIRST_SEED_SAMPLES = 600
+FALLBACK_EVALUATIONS = 200
+LINE_EVALUATIONS = 800  # the other straight-line attempts
+SEED_SAMPLES = 2000  # later attempts
+# Each seeding RRT-Connect that found no path doubles the samples of the next
+# (up to 2000 * 2^5): narrow passages need more, and the time limit is the
+# budget. Before, bars (seed 2) gave up after 1.7 s of its 180 s, every RRT
+# at 2000 samples having failed and every line guess settling on a tried one.
+MAX_SEED_DOUBLINGS = 5
+VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
+
+
+def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
+    """``problem`` with extra collision samples over each colliding stretch of ``s``.
+
+    The ends and middle of each stretch become samples (configurations
+    found in collision get a constraint), and each stretch between the
+    existing samples around it gets samples four times denser than there.
+    Local spacings, so that a second refinement of the same stretch adds new
+    samples instead of repeating the first one's.
+    """
+    params = problem.sample_params
+    extra = []
+    s_sorted = np.sort(colliding_s)
+    spacing = float(np.max(np.diff(params)))
+    breaks = np.flatnonzero(np.diff(s_sorted) > spacing) + 1
+    for stretch in np.split(s_sorted, breaks):
+        extra.append(stretch[[0, len(stretch) // 2, -1]])
+        left = params[max(int(np.searchsorted(params, stretch[0], side="right")) - 1, 0)]
+        right = params[min(int(np.searchsorted(params, stretch[-1], side="left")), len(params) - 1)]
+        local = float(np.max(np.diff(params[(params >= left) & (params <= right)]), initial=0.0))
+        local = local if local > 0 else spacing
+        lo, hi = max(0.0, left - local), min(1.0, right + local)
+        extra.append(np.linspace(lo, hi, int(np.ceil(4 * (hi - lo) / local)) + 1))
+    return problem.replaced(sample_params=np.concatenate([params, *extra]))
+
+
+def _line_budget(options: PlannerOptions, replaces_first_seed: bool) -> float | int:
+    """Evaluation budget of a first solve from a straight-line guess (``al`` backend).
+
+    :data:`FALLBACK_EVALUATIONS` for the line standing in for a first seed
+    that was not found, :data:`LINE_EVALUATIONS` otherwise; a
+    ``max_evaluations`` in the solver options overrides both (infinite for
+    other backends, which take no such budget).
+    """
+    if options.solver != "al":
+        return np.inf
+    default = FALLBACK_EVALUATIONS if replaces_first_seed else LINE_EVALUATIONS
+    return options.solver_options.get("max_evaluations", default)
+
+
+def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
+    """Whether ``output`` violates an obstacle constraint at a free end (s = 0 or 1)."""
+    if not problem.with_obstacles or problem.options.measure != "signed_distance":
+        return False
+    g, _ = problem.inequalities(output.x, gradient=False)
+    g = g.reshape(len(problem.sample_params), -1)
+    tolerance = problem.options.solver_options.get("ineq_tol", 1e-6)
+    return any(
+        end.fixed_configuration is None and float(np.max(g[row])) > tolerance
+        for end, row in ((problem.start, 0), (problem.goal, -1))
+    )
+
+
+def _free_end_missed(problem: Problem, attempt: Attempt) -> bool:
+    """Whether a free end of ``attempt``'s (polished) path misses its end condition.
+
+    Measured on table_under_pick:96 (pose): the goal end slid along its
+    self-motion manifold until a joint reached its limit, 8 mm from the goal
+    pose, and four attempts ended there.
+    """
+    p = attempt.control_points
+    tolerance = problem.options.end_tolerance
+    return any(
+        end.fixed_configuration is None
+        and float(np.linalg.norm(end.residual(problem.robot, q))) > tolerance
+        for end, q in ((problem.start, p[0]), (problem.goal, p[-1]))
+    )
+
+
+def _with_fixed_ends(problem: Problem, control_points: np.ndarray) -> Problem:
+    """``problem`` with its free end conditions replaced by ``control_points``' ends."""
+    p = np.asarray(control_points, dtype=float)
+    start = problem.start if problem.start.fixed_configuration is not None else Configuration(p[0])
+    goal = problem.goal if problem.goal.fixed_configuration is not None else Configuration(p[-1])
+    return problem.replaced(start=start, goal=goal)
+
+
+def _warm_start(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+    """Augmented Lagrangian options resuming ``output`` on ``refined`` (more samples).
+
+    The old samples keep their multipliers (they are the same constraints),
+    the new ones start at zero: a refined re-solve then only has to settle
+    the new samples instead of rebuilding every multiplier over the first
+    outer iterations. The penalty resumes where it ended unless the options
+    set ``penalty_init`` (the caller applies these as defaults; the
+    MotionBenchMaker options do set it).
+    """
+    extra = output.extra
+    columns = previous.num_inequality_columns
+    old = np.asarray(extra["inequality_multipliers"]).reshape(-1, columns)
+    mu = np.zeros((len(refined.sample_params), columns))
+    rows = np.searchsorted(refined.sample_params, previous.sample_params)
+    mu[rows] = old
+    return {
+        "equality_multipliers": extra["equality_multipliers"],
+        "inequality_multipliers": mu.ravel(),
+        "penalty_init": extra["final_penalty"],
+    }
+
+
+def _initial_guess(
+    attempt_index: int,
+    initial_control_points: np.ndarray | None,
+    starts: EndCandidates,
+    goals: EndCandidates,
+    pairs: list[tuple[int, int]],
+    world: CollisionWorld,
+    options: PlannerOptions,
+    rng: np.random.Generator,
+    deadline: float,
+    seed_samples: int = SEED_SAMPLES,
+) -> tuple[np.ndarray, bool, bool]:
+    """The guess of one attempt, whether it is a feasible (seeded) one, and
+    whether it is the straight line standing in for a seed RRT-Connect did
+    not find.
+
+    Attempt 0 is the given guess or the straight joint-space line between the
+    best IK pair (least joint movement, collision-free ends). Odd attempts
+    seed from RRT-Connect between an IK pair (a feasible guess for cluttered
+    scenes); even ones perturb the straight line of another pair.
+    """
+    robot = world.robot
+    m = options.num_control_points
+    if attempt_index == 0 and initial_control_points is not None:
+        return np.asarray(initial_control_points, dtype=float), True, False
+    i, j = pairs[(attempt_index // 2) % min(len(pairs), 4)]
+    q_start, q_goal = starts.configurations[i], goals.configurations[j]
+    sample_first = attempt_index % 2 == 1
+    if options.initial_guess == "auto" and attempt_index % 2 == 0:
+        # Cluttered scenes: a line through obstacles is rarely pulled out by
+        # the optimiser; start from a feasible path unless the line is free.
+        sample_first = not edge_free(world, q_start, q_goal, SEED_EDGE_STEP)
+    if sample_first:
+        budget = max(0.0, deadline - time.perf_counter())
+        path = rrt_connect(
+            world,
+            q_start,
+            q_goal,
+            robot.lower,
+            robot.upper,
+            rng,
+            edge_step=SEED_EDGE_STEP,
+            max_samples=FIRST_SEED_SAMPLES if attempt_index == 0 else seed_samples,
+            time_limit=budget,
+        )
+        if path is not None:
+            path = shortcut(world, path, rng, edge_step=SEED_EDGE_STEP)
+            fitted = fit_control_points(path, m, options.order)
+            return np.clip(fitted, robot.lower, robot.upper), True, False
+    scale = 0.0 if attempt_index == 0 else 0.1 * attempt_index
+    line = interpolate(q_start, q_goal, m)
+    return perturbed(line, rng, scale, robot.lower, robot.upper), False, sample_first
+
+
+def _unreachable(robot, end: EndCondition, candidates: EndCandidates, label: str) -> str:
+    if candidates.configurations:
+        if not any(candidates.collision_free):
+            if end.fixed_configuration is not None:
+                return f"{label} configuration is in collision"
+            return (
+                f"{label} is reached only by colliding configurations: none of "
+                f"{len(candidates.configurations)} IK solutions is collision-free"
+            )
+        return ""
+    return (
+        f"{label} is out of reach: the closest tool position found is "
+        f"{candidates.best_error:.4g} m from the target {end.target_position(robot).tolist()}"
+    )
+
+
+def _verify(
+    problem: Problem,
+    world: CollisionWorld,
+    output: SolverOutput,
+    options: PlannerOptions,
+    deadline: float,
+) -> Attempt:
+    p = polish_ends(problem, problem.control_points(output.x))
+    path = BSplinePath(p, options.order)
+    start_err = problem.start.position_error(problem.robot, p[0])
+    goal_err = problem.goal.position_error(problem.robot, p[-1])
+    h0 = np.linalg.norm(problem.start.residual(problem.robot, p[0]))
+    h1 = np.linalg.norm(problem.goal.residual(problem.robot, p[-1]))
+    ver = verify_path(
+        world,
+        path,
+        options.check_step,
+        problem.robot.lower,
+        problem.robot.upper,
+        deadline=deadline + VERIFICATION_MARGIN,
+    )
+    reasons = []
+    if max(start_err, goal_err, h0, h1) > options.end_tolerance:
+        reasons.append(
+            f"end error {max(start_err, goal_err, h0, h1):.3g} above {options.end_tolerance}"
+        )
+    if not ver.complete:
+        reasons.append("verification stopped at the time limit")
+    elif not ver.collision_free:
+        s, a, b = ver.first_collision
+        reasons.append(f"collision at s={s:.3f} between {a} and {b}")
+    if not ver.within_limits:
+        reasons.append("joint limits violated")
+    if not reasons and not output.converged:
+        note = f"verified although the solver stopped with: {output.message}"
+    else:
+        note = "; ".join(reasons) + (f" (solver: {output.message})" if reasons else "")
+    return Attempt(output, p, note, not reasons, ver)
+
+
+def _failed(scene, options, robot, reason, timing, t0) -> Result:
+    timing["total_s"] = time.perf_counter() - t0
+    n = robot.num_joints
+    return Result(
+        found=False,
+        reason=reason,
+        scene=scene.name,
+        solver=options.solver,
+        joint_names=robot.joint_names,
+        order=options.order,
+        control_points=np.zeros((0, n)),
+        s=np.zeros(0),
+        samples=np.zeros((0, n)),
+        timing=timing,
+        seed=options.seed,
+        options=options.to_dict(),
+        scene_file=str(Path(scene.source).resolve()) if scene.source else "",
+    )
+
+
+def _result(scene, options, problem, world, best: Attempt, attempts, solves, timing, t0) -> Result:
+    robot = problem.robot
+    p = best.control_points
+    path = BSplinePath(p, options.order)
+    ver = best.verification
+    tighten_minimum(world, ver)  # the reported clearance, not a cheap bound
+    fine = path(np.linspace(0.0, 1.0, FINE_SAMPLES))
+    kappa_s = np.linspace(0.0, 1.0, 201)
+    kappa = curvature(path, kappa_s)
+    metrics = {
+        "path_length": path_length(fine),
+        "optimal_length": monotonic_optimum(p[0], p[-1]),
+        "l2_length": l2_length(fine),
+        "curvature_max": float(np.max(kappa)),
+        "curvature_mean": float(np.mean(kappa)),
+        "min_distance": float(np.min(ver.min_distance)),
+        "start_error": problem.start.position_error(robot, p[0]),
+        "goal_error": problem.goal.position_error(robot, p[-1]),
+        "action": problem.action(p.ravel()),
+        "min_distance_profile": {"s": ver.s.tolist(), "d": ver.min_distance.tolist()},
+        "curvature_profile": {"s": kappa_s.tolist(), "kappa": kappa.tolist()},
+    }
+    out = best.output
+    stats = {
+        "attempts": len(attempts),
+        "status": out.status,
+        "message": out.message,
+        # Totals over every solve (obstacle-free warm-ups and refinements too).
+        "solves": len(solves),
+        "iterations": int(sum(o.iterations for o in solves)),
+        "function_evaluations": int(sum(o.function_evaluations for o in solves)),
+        "primal_residual": out.primal_residual,
+        "dual_residual": out.dual_residual,
+        "checked_configurations": len(ver.s),
+        "collision_pairs": world.num_pairs,
+        # Which distance path served the optimiser (varplan_pin.batch_distance).
+        "distance_queries": world.distance_queries,
+        "attempt_reasons": [a.reason for a in attempts],
+    }
+    timing["total_s"] = time.perf_counter() - t0
+    return Result(
+        found=best.ok,
+        reason=best.reason,
+        scene=scene.name,
+        solver=options.solver,
+        joint_names=robot.joint_names,
+        order=options.order,
+        control_points=p,
+        s=ver.s,
+        samples=ver.configurations,
+        metrics=metrics,
+        solver_stats=stats,
+        timing=timing,
+        seed=options.seed,
+        options=options.to_dict(),
+        scene_file=str(Path(scene.source).resolve()) if scene.source else "",
+    )

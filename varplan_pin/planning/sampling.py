@@ -1,0 +1,200 @@
+"""A small RRT-Connect in joint space, shortcutting, and B-spline fitting.
+
+Used for feasible initial guesses (restarts of Method I) and by the paper's
+Method II baseline. Validity is the exact-geometry collision check; an edge
+is valid when its configurations, spaced at most ``edge_step`` [rad] apart in
+every joint, are all collision-free.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import numpy as np
+
+from varplan_pin.core.bspline import basis_matrix
+from varplan_pin.geometry.world import CollisionWorld
+
+EDGE_STEP = 0.02  # [rad] default resolution of edge checks
+
+
+def edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: float) -> bool:
+    """True if configurations ``edge_step`` [rad] apart along ``a -> b`` are collision-free.
+
+    The far end first, then by bisection (coarse to fine): a colliding edge
+    is usually rejected after a few checks instead of a walk from ``a``.
+    """
+    steps = int(np.ceil(np.max(np.abs(b - a)) / edge_step))
+    t = _bisection_order(steps)
+    return not world.any_in_collision(a + t[:, None] * (b - a))
+
+
+@functools.lru_cache(maxsize=256)
+def _bisection_order(steps: int) -> np.ndarray:
+    """``k / steps`` for k = steps, then the midpoints of ever finer halvings.
+
+    Cached (read-only result): edge checks ask for the same few lengths.
+    """
+    if steps <= 0:
+        out = np.ones(1)
+        out.flags.writeable = False
+        return out
+    order = [steps]
+    seen = {0, steps}
+    width = steps
+    while width > 1:
+        width = (width + 1) // 2
+        for k in range(width, steps, width):
+            if k not in seen:
+                seen.add(k)
+                order.append(k)
+    order += [k for k in range(1, steps) if k not in seen]
+    out = np.array(order, dtype=float) / steps
+    out.flags.writeable = False
+    return out
+
+
+def rrt_connect(
+    world: CollisionWorld,
+    q_start: np.ndarray,
+    q_goal: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    max_extension: float = 0.3,
+    edge_step: float = 0.02,
+    max_samples: int = 2000,
+    time_limit: float = 5.0,
+) -> list[np.ndarray] | None:
+    """A collision-free joint-space polyline from ``q_start`` to ``q_goal``, or None.
+
+    Args:
+        max_extension: Largest step of one extension (infinity norm) [rad].
+        edge_step: Resolution of edge checks [rad].
+        max_samples: Give up after this many random samples (deterministic).
+        time_limit: Give up after this many seconds (safety net).
+    """
+    if world.in_collision(q_start) or world.in_collision(q_goal):
+        return None
+    if edge_free(world, q_start, q_goal, edge_step):
+        return [q_start, q_goal]
+    deadline = time.perf_counter() + time_limit
+    trees = [_Tree(q_start), _Tree(q_goal)]
+
+    def steer(a, b):
+        d = b - a
+        n = np.max(np.abs(d))
+        return b if n <= max_extension else a + d * (max_extension / n)
+
+    def extend(tree, q):
+        i = tree.nearest(q)
+        near = tree.node(i)
+        new = steer(near, q)
+        if edge_free(world, near, new, edge_step):
+            tree.add(new, i)
+            # np.allclose(new, q), without its overhead.
+            close = new is q or bool(np.all(np.abs(new - q) <= 1e-8 + 1e-5 * np.abs(q)))
+            return "reached" if close else "advanced"
+        return "trapped"
+
+    def connect(tree, q):
+        status = "advanced"
+        while status == "advanced":
+            status = extend(tree, q)
+        return status
+
+    def branch(tree, i):
+        out = []
+        while i != -1:
+            out.append(tree.node(i))
+            i = tree.parents[i]
+        return out
+
+    # lower + span * U(0, 1) is what Generator.uniform computes, draw for draw
+    # (the same samples), at a seventh of its cost with array bounds.
+    lower = np.asarray(lower, dtype=float)
+    span = np.asarray(upper, dtype=float) - lower
+    for _ in range(max_samples):
+        if time.perf_counter() > deadline:
+            break
+        target = lower + span * rng.random(lower.size)
+        a, b = trees
+        if extend(a, target) != "trapped":
+            if connect(b, a.node(len(a) - 1)) == "reached":
+                path_a = branch(a, len(a) - 1)[::-1]
+                path_b = branch(b, len(b) - 1)
+                path = path_a + path_b[1:]
+                if not np.allclose(path[0], q_start):
+                    path = path[::-1]
+                return path
+        trees.reverse()
+    return None
+
+
+class _Tree:
+    """An RRT tree: its nodes in a growing array (for the nearest-node query,
+    which would otherwise rebuild an array at every extension) and their
+    parents (-1 at the root)."""
+
+    def __init__(self, root: np.ndarray):
+        self._nodes = np.empty((16, root.size))
+        self._nodes[0] = root
+        self.parents = [-1]
+
+    def __len__(self) -> int:
+        return len(self.parents)
+
+    def node(self, index: int) -> np.ndarray:
+        return self._nodes[index].copy()
+
+    def add(self, q: np.ndarray, parent: int) -> None:
+        if len(self) == len(self._nodes):
+            self._nodes = np.concatenate([self._nodes, np.empty_like(self._nodes)])
+        self._nodes[len(self)] = q
+        self.parents.append(parent)
+
+    def nearest(self, q: np.ndarray) -> int:
+        """Index of the node nearest to ``q`` (infinity norm)."""
+        return int(np.argmin(np.abs(self._nodes[: len(self)] - q).max(axis=1)))
+
+
+def shortcut(
+    world: CollisionWorld,
+    path: list[np.ndarray],
+    rng: np.random.Generator,
+    iterations: int = 100,
+    edge_step: float = 0.02,
+) -> list[np.ndarray]:
+    """Random shortcutting: replace sub-paths by straight collision-free edges."""
+    path = list(path)
+    for _ in range(iterations):
+        if len(path) < 3:
+            break
+        i, j = sorted(rng.choice(len(path), size=2, replace=False))
+        if j - i < 2:
+            continue
+        if edge_free(world, path[i], path[j], edge_step):
+            path = path[: i + 1] + path[j:]
+    return path
+
+
+def fit_control_points(path: list[np.ndarray], num_control_points: int, order: int) -> np.ndarray:
+    """Least-squares B-spline control points through a polyline, ends interpolated.
+
+    The polyline is parametrised by normalised joint-space arc length.
+    """
+    pts = np.asarray(path, dtype=float)
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    total = seg.sum()
+    if total < 1e-12:
+        return np.repeat(pts[:1], num_control_points, axis=0)
+    u = np.concatenate([[0.0], np.cumsum(seg)]) / total
+    s = np.linspace(0.0, 1.0, max(200, 10 * num_control_points))
+    targets = np.column_stack([np.interp(s, u, pts[:, j]) for j in range(pts.shape[1])])
+    basis = basis_matrix(s, num_control_points, order)
+    # Fix the end control points, fit the inner ones.
+    rhs = targets - np.outer(basis[:, 0], pts[0]) - np.outer(basis[:, -1], pts[-1])
+    inner, *_ = np.linalg.lstsq(basis[:, 1:-1], rhs, rcond=None)
+    return np.vstack([pts[0], inner, pts[-1]])

@@ -1,0 +1,330 @@
+"""Robot: a Pinocchio model, its Coal collision geometry and a tool point.
+
+All robots, whether from a URDF file, example-robot-data or a generated DH
+chain, come through :meth:`Robot.from_urdf_string`, so they behave the same.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from varplan_pin.core.errors import InputError
+
+TOOL_FRAME_NAME = "varplan_tool"
+
+
+def _make_continuous_revolute(urdf_xml: str, source: str) -> str:
+    """Turn ``continuous`` joints into revolute ones limited to [-2 pi, 2 pi].
+
+    The planner's decision vector is ``q in R^N`` (nq == nv); Pinocchio models
+    continuous joints as unit complex numbers (nq = 2). Two turns either way
+    covers every practical motion of such a joint.
+    """
+    try:
+        root = ET.fromstring(urdf_xml)
+    except ET.ParseError as exc:
+        raise InputError(f"malformed URDF XML ({exc})", source=source) from None
+    if root.tag != "robot":
+        raise InputError(f"root element is <{root.tag}>, expected <robot>", source=source)
+    changed = False
+    for joint in root.iter("joint"):
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit")
+            limit.set("lower", str(-2 * np.pi))
+            limit.set("upper", str(2 * np.pi))
+            limit.set("effort", limit.get("effort", "100"))
+            limit.set("velocity", limit.get("velocity", "3.14"))
+            changed = True
+    return ET.tostring(root, encoding="unicode") if changed else urdf_xml
+
+
+@dataclass
+class Robot:
+    """A manipulator ready for planning.
+
+    Attributes:
+        name: Human-readable name.
+        model: Pinocchio model with locked joints removed, ``nq == nv == N``.
+        collision_model: Collision geometry of the links (meshes as BVH).
+        visual_model: Visual geometry, for viewers (may equal the collision one).
+        tool_frame: Name of the frame the tool point is attached to.
+        tool_offset: Tool point in ``tool_frame`` [m].
+        disabled_pairs: Pairs of collision geometry names never checked
+            (adjacent links, SRDF ``disable_collisions``).
+        link_lengths: Length of each collision geometry [m], by name, used by
+            the paper's normalised proximity measure.
+    """
+
+    name: str
+    model: pin.Model
+    collision_model: pin.GeometryModel
+    visual_model: pin.GeometryModel
+    tool_frame: str
+    tool_offset: np.ndarray
+    disabled_pairs: set[tuple[str, str]] = field(default_factory=set)
+    link_lengths: dict[str, float] = field(default_factory=dict)
+    # Convex hulls of the collision meshes by geometry name, built on first
+    # use (Qhull, several milliseconds a plan otherwise) and shared read-only.
+    hull_cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
+    # The same shapes for the batched distance queries (varplan_pin.batch_distance).
+    batch_shape_cache: dict = field(default_factory=dict, repr=False, compare=False)
+    # The compiled kinematics of the model (varplan_pin.kinematics_kernel).
+    kernel_cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["hull_cache"] = {}  # a cache does not travel (rebuilt on first use)
+        state["batch_shape_cache"] = {}
+        state["kernel_cache"] = {}
+        return state
+
+    def __post_init__(self) -> None:
+        self.tool_offset = np.asarray(self.tool_offset, dtype=float).reshape(3)
+        if not self.model.existFrame(self.tool_frame):
+            frames = [f.name for f in self.model.frames][1:]
+            raise InputError(
+                f"tool frame {self.tool_frame!r} does not exist; frames are {frames}",
+                source=self.name,
+                field="tool.frame",
+            )
+        parent = self.model.frames[self.model.getFrameId(self.tool_frame)]
+        placement = parent.placement * pin.SE3(np.eye(3), self.tool_offset)
+        if self.model.existFrame(TOOL_FRAME_NAME):
+            raise InputError(f"frame name {TOOL_FRAME_NAME!r} is reserved", source=self.name)
+        self.tool_frame_id = self.model.addFrame(
+            pin.Frame(
+                TOOL_FRAME_NAME,
+                parent.parentJoint,
+                self.model.getFrameId(self.tool_frame),
+                placement,
+                pin.FrameType.OP_FRAME,
+            )
+        )
+        self.data = self.model.createData()
+
+    # ----------------------------------------------------------------- loading
+    @classmethod
+    def from_urdf_string(
+        cls,
+        urdf_xml: str,
+        *,
+        name: str,
+        tool_frame: str,
+        tool_offset: np.ndarray | None = None,
+        package_dirs: list[str] | None = None,
+        srdf_path: str | Path | None = None,
+        locked_joints: dict[str, float] | None = None,
+        link_lengths: dict[str, float] | None = None,
+        source: str | None = None,
+    ) -> Robot:
+        """Build a robot from URDF text.
+
+        Args:
+            urdf_xml: The URDF document.
+            name: Robot name.
+            tool_frame: Frame carrying the tool point (a link or joint name).
+            tool_offset: Tool point in ``tool_frame`` [m]; zero by default.
+            package_dirs: Folders against which ``package://`` URIs resolve.
+            srdf_path: Optional SRDF whose ``disable_collisions`` are honoured.
+            locked_joints: Joints removed from planning, by name, with the
+                value [rad or m] they are locked at.
+            link_lengths: Optional length per collision geometry [m].
+            source: File name for error messages.
+        """
+        source = source or name
+        urdf_xml = _make_continuous_revolute(urdf_xml, source)
+        try:
+            full = pin.buildModelFromXML(urdf_xml)
+        except (RuntimeError, ValueError) as exc:
+            raise InputError(f"Pinocchio cannot read this URDF ({exc})", source=source) from None
+        dirs = [str(d) for d in (package_dirs or [])]
+        try:
+            collision = pin.buildGeomFromUrdfString(full, urdf_xml, pin.COLLISION, None, dirs)
+            visual = pin.buildGeomFromUrdfString(full, urdf_xml, pin.VISUAL, None, dirs)
+        except (RuntimeError, ValueError, OSError) as exc:
+            raise InputError(f"cannot load the URDF geometry ({exc})", source=source) from None
+
+        locked = dict(locked_joints or {})
+        q_ref = pin.neutral(full)
+        lock_ids = []
+        for joint_name, value in locked.items():
+            if not full.existJointName(joint_name):
+                raise InputError(
+                    f"locked joint {joint_name!r} does not exist",
+                    source=source,
+                    field="locked_joints",
+                )
+            jid = full.getJointId(joint_name)
+            q_ref[full.joints[jid].idx_q] = float(value)
+            lock_ids.append(jid)
+        if lock_ids:
+            model, (collision, visual) = pin.buildReducedModel(
+                full, [collision, visual], lock_ids, q_ref
+            )
+        else:
+            model = full
+        if model.nq != model.nv:
+            raise InputError("every planned joint must have nq == nv", source=source)
+        if model.nq == 0:
+            raise InputError("the robot has no joint to plan", source=source)
+
+        disabled = _adjacent_pairs(model, collision)
+        if srdf_path is not None:
+            disabled |= _srdf_disabled_pairs(Path(srdf_path), collision)
+        lengths = dict(link_lengths or {})
+        for geom in collision.geometryObjects:
+            lengths.setdefault(geom.name, _geometry_extent(geom))
+        return cls(
+            name=name,
+            model=model,
+            collision_model=collision,
+            visual_model=visual,
+            tool_frame=tool_frame,
+            tool_offset=np.zeros(3) if tool_offset is None else tool_offset,
+            disabled_pairs=disabled,
+            link_lengths=lengths,
+        )
+
+    @classmethod
+    def from_urdf_file(cls, path: str | Path, **kwargs) -> Robot:
+        """Build a robot from a URDF file; see :meth:`from_urdf_string`."""
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise InputError(f"cannot read URDF ({exc.strerror})", source=str(path)) from None
+        kwargs.setdefault("name", path.stem)
+        kwargs.setdefault("package_dirs", [str(path.parent), str(path.parent.parent)])
+        return cls.from_urdf_string(text, source=str(path), **kwargs)
+
+    # -------------------------------------------------------------- kinematics
+    @property
+    def num_joints(self) -> int:
+        return self.model.nq
+
+    @property
+    def joint_names(self) -> list[str]:
+        return list(self.model.names)[1:]
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower joint limits [rad or m]."""
+        return np.asarray(self.model.lowerPositionLimit, dtype=float).copy()
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper joint limits [rad or m]."""
+        return np.asarray(self.model.upperPositionLimit, dtype=float).copy()
+
+    @property
+    def reach(self) -> float:
+        """Length of the chain from the base to the tool point [m], at least 0.1 m.
+
+        Sum of the distances between successive joint origins (and the tool
+        point) at the neutral configuration: a scale for tolerances.
+        """
+        q = pin.neutral(self.model)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        points = [self.data.oMi[j].translation for j in range(1, self.model.njoints)]
+        points.append(self.data.oMf[self.tool_frame_id].translation)
+        steps = [np.linalg.norm(b - a) for a, b in zip(points[:-1], points[1:], strict=True)]
+        return max(0.1, float(sum(steps)))
+
+    def tool_position(self, q: np.ndarray) -> np.ndarray:
+        """World position of the tool point [m]."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self.data.oMf[self.tool_frame_id].translation.copy()
+
+    def tool_placement(self, q: np.ndarray) -> pin.SE3:
+        """World placement of the tool frame."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return pin.SE3(self.data.oMf[self.tool_frame_id])
+
+    def tool_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """6 x N Jacobian of the tool frame, LOCAL_WORLD_ALIGNED (linear first)."""
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        jac = pin.getFrameJacobian(
+            self.model, self.data, self.tool_frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
+        # Pinocchio returns a 6 x 1 Jacobian as a vector of shape (6,).
+        return np.array(jac).reshape(6, self.model.nv)
+
+    def tool_positions(self, qs: np.ndarray) -> np.ndarray:
+        """Tool positions [m] for configurations of shape (S, N)."""
+        return np.array([self.tool_position(q) for q in np.atleast_2d(qs)])
+
+    def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
+        """A uniform sample within the joint limits: ``rng.uniform(lower, upper)``,
+        draw for draw, computed as Generator.uniform does at a fraction of its cost."""
+        lo = self.lower
+        return lo + (self.upper - lo) * rng.random(lo.size)
+
+    def random_configuration_near(
+        self, q: np.ndarray, rng: np.random.Generator, spread: float = 0.1
+    ) -> np.ndarray:
+        """A Gaussian sample around ``q``, clipped to the joint limits.
+
+        Args:
+            spread: Standard deviation per joint, as a fraction of that
+                joint's range (0.1: about 0.3-0.6 rad on a Panda).
+        """
+        lo, hi = self.lower, self.upper
+        offset = spread * (hi - lo) * rng.standard_normal(lo.size)
+        return np.minimum(np.maximum(np.asarray(q, dtype=float) + offset, lo), hi)
+
+    def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
+        q = np.asarray(q)
+        return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
+
+
+def _adjacent_pairs(model: pin.Model, collision: pin.GeometryModel) -> set[tuple[str, str]]:
+    """Pairs of geometries on the same or on parent/child joints."""
+    pairs = set()
+    geoms = list(collision.geometryObjects)
+    for a_idx, a in enumerate(geoms):
+        for b in geoms[a_idx + 1 :]:
+            ja, jb = a.parentJoint, b.parentJoint
+            if ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
+                pairs.add(_pair_key(a.name, b.name))
+    return pairs
+
+
+def _pair_key(a: str, b: str) -> tuple[str, str]:
+    return (a, b) if a <= b else (b, a)
+
+
+def _srdf_disabled_pairs(path: Path, collision: pin.GeometryModel) -> set[tuple[str, str]]:
+    """Geometry pairs whose links the SRDF declares never to collide."""
+    try:
+        root = ET.parse(path).getroot()
+    except (OSError, ET.ParseError) as exc:
+        raise InputError(f"cannot read SRDF ({exc})", source=str(path)) from None
+    by_link: dict[str, list[str]] = {}
+    for geom in collision.geometryObjects:
+        # Pinocchio names geometries "<link>_<index>".
+        link = geom.name.rsplit("_", 1)[0]
+        by_link.setdefault(link, []).append(geom.name)
+    pairs = set()
+    for item in root.iter("disable_collisions"):
+        for ga in by_link.get(item.get("link1", ""), []):
+            for gb in by_link.get(item.get("link2", ""), []):
+                pairs.add(_pair_key(ga, gb))
+    return pairs
+
+
+def _geometry_extent(geom: pin.GeometryObject) -> float:
+    """Largest side of the geometry's local bounding box [m]."""
+    shape = geom.geometry
+    shape.computeLocalAABB()
+    aabb = shape.aabb_local
+    return float(np.max(np.asarray(aabb.max_) - np.asarray(aabb.min_)))
