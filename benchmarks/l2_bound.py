@@ -49,8 +49,8 @@ def measure(spec: str, solutions: int, with_plan: bool, seeds: int = 1) -> dict:
         closest_solution,
         solve_ik,
     )
-    from varplan_pin.planning.planner import plan
     from varplan_pin.planning.sampling import edge_free
+    from varplan_pin.scene import plan
 
     scene = problem_scene(parse_spec(spec), goal="pose")
     robot, end, q0 = scene.robot, scene.goal, scene.start.q

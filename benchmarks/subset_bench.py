@@ -30,7 +30,7 @@ import numpy as np
 
 def run(spec: str, mode: str, overrides: dict) -> dict:
     from varplan_pin.bench.mbm import AL_OPTIONS, parse_spec, problem_scene
-    from varplan_pin.planning.planner import plan
+    from varplan_pin.scene import plan
 
     overrides = dict(overrides)
     if "solver_options" in overrides:

@@ -14,10 +14,11 @@ import pinocchio as pin
 import pytest
 from hypothesis import settings
 
+from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.robots.dh import chain_from_dict, chain_to_robot, load_dh_file
 from varplan_pin.robots.example_robots import load_example_robot
-from varplan_pin.scene.yaml_format import Obstacle, load_scene
+from varplan_pin.scene import load_scene
 
 # CI draws the same examples on every run (a landing must not depend on
 # which random examples a run drew); locally the examples vary, to find new

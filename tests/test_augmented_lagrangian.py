@@ -14,10 +14,10 @@ from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, Position
 from varplan_pin.geometry.verification import monotonic_optimum, path_length
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.planning.problem import Problem
-from varplan_pin.solvers import get_solver
+from varplan_pin.solvers import get_backend
 from varplan_pin.solvers.augmented_lagrangian import solve
 from varplan_pin.solvers.solution import SolverOutput
+from varplan_pin.transcription.problem import Problem
 
 # Defaults of the backend, and its alternative inner methods when it has them.
 INNER = [{}]
@@ -276,7 +276,9 @@ def test_iteration_limit_is_reported(planar8):
 
 
 def test_registered_as_al():
-    assert get_solver("al") is solve
+    backend = get_backend("al")
+    assert backend.load().solve is solve
+    assert backend.evaluation_budget == "max_evaluations"
 
 
 def test_a_fixed_end_closer_than_the_clearance_does_not_block_the_solve():

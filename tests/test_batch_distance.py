@@ -18,8 +18,8 @@ from conftest import (
 
 from varplan_pin.bench.mbm import parse_spec, problem_scene
 from varplan_pin.geometry import batch_distance
+from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.world import EPA_TOLERANCE, GJK_TOLERANCE, CollisionWorld
-from varplan_pin.scene.yaml_format import Obstacle
 
 needs_extension = pytest.mark.skipif(
     not batch_distance.available(),
@@ -251,7 +251,7 @@ def test_evaluate_rejects_mismatched_arrays(panda):
 
 def test_results_say_which_distance_path_served(monkeypatch):
     """A plan's solver_stats (and the benchmark's records) name the distance path."""
-    from varplan_pin.planning.planner import plan
+    from varplan_pin.scene import plan
 
     scene = problem_scene(parse_spec("table_pick:10"), goal="config")
     expected = "c++ batch" if batch_distance.available() else "python loop"

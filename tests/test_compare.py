@@ -9,7 +9,7 @@ import pytest
 
 from varplan_pin.bench.compare import PAPER, Row, decrease_split, markdown, write
 from varplan_pin.planning.method_ii import plan_method_ii
-from varplan_pin.scene.yaml_format import load_scene
+from varplan_pin.scene import load_scene
 
 SCENE = Path(__file__).resolve().parent.parent / "scenes" / "planar_three_obstacles.yaml"
 
@@ -57,12 +57,12 @@ def test_markdown_and_files(tmp_path):
 
 def test_method_ii_keeps_its_ik_ends_fixed_and_is_verified():
     scene = load_scene(SCENE)
-    result = plan_method_ii(scene, seed=0)
+    result = plan_method_ii(scene.planner(), scene.start, scene.goal, seed=0, name=scene.name)
     assert result.found, result.reason
     assert result.options["slope_weight"] == 0.0
     p = result.control_points
     # Fixed ends: the end configurations are IK solutions of the task points.
     assert scene.start.position_error(scene.robot, p[0]) < 1e-6
     assert scene.goal.position_error(scene.robot, p[-1]) < 1e-6
-    again = plan_method_ii(scene, seed=0)
+    again = plan_method_ii(scene.planner(), scene.start, scene.goal, seed=0, name=scene.name)
     np.testing.assert_array_equal(again.control_points, p)

@@ -11,15 +11,14 @@ from conftest import SCENES
 
 from varplan_pin.core.errors import InputError
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.planning.planner import plan
 from varplan_pin.planning.result import Result
+from varplan_pin.scene import load_scene, plan
 from varplan_pin.scene.saved_results import (
     load_result_for_scene,
     parse_limits_option,
     retime_saved_result,
     reverify,
 )
-from varplan_pin.scene.yaml_format import load_scene
 from varplan_pin.trajectory.export import (
     csv_header,
     duration_message,

@@ -18,9 +18,9 @@ from varplan_pin.geometry.infringement import (
     points_in_mesh,
     sphere_sdf,
 )
+from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.robots.dh import chain_from_dict, chain_to_robot
-from varplan_pin.scene.yaml_format import Obstacle
 
 
 def _placement(xyz, rpy=(0.0, 0.0, 0.0)) -> pin.SE3:

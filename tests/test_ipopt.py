@@ -16,13 +16,12 @@ from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, Position
 from varplan_pin.geometry.verification import monotonic_optimum, path_length
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.planning.planner import make_problem, plan
-from varplan_pin.planning.problem import Problem
 from varplan_pin.robots.dh import chain_from_dict, chain_to_robot
-from varplan_pin.scene.yaml_format import load_scene
-from varplan_pin.solvers import available_solvers, get_solver
+from varplan_pin.scene import load_scene, plan
+from varplan_pin.solvers import available_solvers, get_backend, get_solver
 from varplan_pin.solvers.ipopt_ import build, solve
 from varplan_pin.solvers.solution import SolverOutput
+from varplan_pin.transcription.problem import Problem
 
 BACKENDS = ("al", "ipopt")
 DEEP = -0.1  # [m] EPA penetration depth is not smooth deeper than this (see test_problem)
@@ -41,7 +40,7 @@ def dense(p: np.ndarray, order: int = 4, count: int = 4001) -> np.ndarray:
 @pytest.fixture(scope="module")
 def planar():
     scene = load_scene(PLANAR_SCENE)
-    return scene, make_problem(scene, scene.options)
+    return scene, scene.planner().problem(scene.start, scene.goal)
 
 
 @pytest.fixture(scope="module")
@@ -230,7 +229,7 @@ def test_unknown_solver_lists_the_available_ones():
         get_solver("nope")
     message = str(info.value)
     assert "'nope'" in message and "'al'" in message and "'ipopt'" in message
-    assert get_solver("ipopt") is solve
+    assert get_backend("ipopt").load().solve is solve
 
 
 def small_problem(planar3) -> Problem:

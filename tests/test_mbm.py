@@ -8,10 +8,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from varplan_pin import CollisionWorld, InputError, plan
+from varplan_pin import InputError, plan
 from varplan_pin.bench import mbm
 from varplan_pin.cli import main
 from varplan_pin.ends import Configuration, Pose
+from varplan_pin.geometry.world import CollisionWorld
 
 
 def test_the_problem_set_has_seven_families_of_one_hundred():

@@ -7,11 +7,13 @@ import pytest
 
 pytest.importorskip("ompl")
 
-from varplan_pin import BSplinePath, CollisionWorld, SolverNotFound
+from varplan_pin import SolverNotFound
 from varplan_pin.bench import mbm  # noqa: E402
 from varplan_pin.bench.peers import available_peers, get_peer, plan_ompl  # noqa: E402
 from varplan_pin.bench.peers.ompl_ import HullChecker, PeerPath  # noqa: E402
+from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.geometry.verification import verify_path  # noqa: E402
+from varplan_pin.geometry.world import CollisionWorld
 
 # box:1 with seed 0: RRT-Connect finds a path in well under a second and the
 # simplified polyline passes the exact-geometry verification (not every

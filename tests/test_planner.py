@@ -13,9 +13,8 @@ from varplan_pin.ends import Position
 from varplan_pin.geometry.verification import monotonic_optimum
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.planning.initial_guess import end_candidates, interpolate, ranked_pairs
-from varplan_pin.planning.planner import plan
 from varplan_pin.planning.result import Result
-from varplan_pin.scene.yaml_format import load_scene
+from varplan_pin.scene import load_scene, plan
 
 SCENES = sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.yaml"))
 PAPER_SCENES = ["planar_three_obstacles", "staggered_cubes", "shelves", "bars"]
@@ -35,13 +34,19 @@ def spy_on_solves(monkeypatch, hook):
     """Route every solve of ``plan`` through ``hook(solve, problem, x0, *args, **kwargs)``."""
     from varplan_pin.planning import planner
 
-    real = planner.get_solver
+    real = planner.get_backend
 
-    def spying_get_solver(name):
-        solve = real(name)
-        return lambda problem, x0, *args, **kwargs: hook(solve, problem, x0, *args, **kwargs)
+    class SpiedBackend:
+        def __init__(self, backend):
+            self.backend = backend
 
-    monkeypatch.setattr(planner, "get_solver", spying_get_solver)
+        def __getattr__(self, name):
+            return getattr(self.backend, name)
+
+        def solve(self, problem, x0, *args, **kwargs):
+            return hook(self.backend.solve, problem, x0, *args, **kwargs)
+
+    monkeypatch.setattr(planner, "get_backend", lambda name: SpiedBackend(real(name)))
 
 
 def test_the_four_paper_scenes_are_shipped():
@@ -143,7 +148,7 @@ def test_unreachable_goal_is_a_result_not_a_crash():
 def test_goal_inside_an_obstacle_is_reported_as_such():
     import pinocchio as pin
 
-    from varplan_pin.scene.yaml_format import Obstacle
+    from varplan_pin.geometry.obstacles import Obstacle
 
     scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
     goal = np.array([30.0, 10.0, 0.0])
@@ -171,8 +176,8 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
     import pinocchio as pin
 
     from varplan_pin.ends import Configuration
-    from varplan_pin.planning.planner import _free_end_blocked, _with_fixed_ends, make_problem
-    from varplan_pin.scene.yaml_format import Obstacle
+    from varplan_pin.geometry.obstacles import Obstacle
+    from varplan_pin.planning.planner import _free_end_blocked, _with_fixed_ends
     from varplan_pin.solvers.solution import SolverOutput
 
     scene, line = _planar_line()
@@ -180,7 +185,7 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
     def output(problem):
         return SolverOutput(line.ravel(), False, "max_iterations", "", 1, 1, 0.0, 0.0, 0.0)
 
-    problem = make_problem(scene, scene.options)
+    problem = scene.planner().problem(scene.start, scene.goal)
     assert not _free_end_blocked(problem, output(problem))  # collision-free IK ends
     # A ball on the last link at the goal configuration: the free goal end collides.
     robot = scene.robot
@@ -190,7 +195,7 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
     ball = Obstacle("ball", "sphere", {"radius": 1.0}, pin.SE3(np.eye(3), elbow))
     blocked_scene = load_scene(SCENES[0].parent / "planar_three_obstacles.yaml")
     blocked_scene.obstacles.append(ball)
-    blocked = make_problem(blocked_scene, blocked_scene.options)
+    blocked = blocked_scene.planner().problem(blocked_scene.start, blocked_scene.goal)
     assert _free_end_blocked(blocked, output(blocked))
     fixed = _with_fixed_ends(blocked, line)
     assert isinstance(fixed.start, Configuration) and isinstance(fixed.goal, Configuration)
@@ -208,11 +213,10 @@ def test_a_free_end_that_misses_its_target_is_detected():
         Attempt,
         _free_end_missed,
         _with_fixed_ends,
-        make_problem,
     )
 
     scene, line = _planar_line()
-    problem = make_problem(scene, scene.options)
+    problem = scene.planner().problem(scene.start, scene.goal)
 
     def attempt(points):
         return Attempt(None, points, "", False, None)

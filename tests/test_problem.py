@@ -11,15 +11,15 @@ from varplan_pin.core.bspline import BSplinePath, open_uniform_knots
 from varplan_pin.ends import Configuration
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.kinematics.ik import solve_ik
-from varplan_pin.planning.planner import make_problem
-from varplan_pin.planning.problem import SLOPE_EPS, Problem, penalty
+
+from varplan_pin.transcription.problem import SLOPE_EPS, Problem, penalty
 
 DEEP = -0.1  # [m] rows deeper than this are skipped (EPA is not smooth there)
 
 
 @pytest.fixture(scope="module")
 def problem(planar_scene):
-    return make_problem(planar_scene, planar_scene.options)
+    return planar_scene.planner().problem(planar_scene.start, planar_scene.goal)
 
 
 @pytest.fixture(scope="module")
@@ -433,7 +433,7 @@ def pose_goal_problem():
     from varplan_pin.bench import mbm
 
     scene = mbm.problem_scene(mbm.get_problem("box", 3), "pose")
-    return make_problem(scene, scene.options)
+    return scene.planner().problem(scene.start, scene.goal)
 
 
 def _goal_curvature_by_differences(problem, x, weights, h=1e-5):
@@ -461,7 +461,7 @@ def test_equality_curvature_is_the_weighted_residual_hessian(pose_goal_problem):
 
 
 def test_equality_curvature_is_reused_only_near_where_it_was_computed(pose_goal_problem):
-    from varplan_pin.planning.problem import CURVATURE_REUSE
+    from varplan_pin.transcription.problem import CURVATURE_REUSE
 
     problem = pose_goal_problem.replaced()
     rng = np.random.default_rng(6)
@@ -508,7 +508,7 @@ def test_at_a_pose_end_the_links_rigid_with_the_tool_have_no_constraint(pose_goa
     assert np.all(problem.pair_clearance[0] == -np.inf)
     # A position end leaves the hand's orientation free: nothing is dropped there.
     scene = mbm.problem_scene(mbm.get_problem("box", 3), "pose")
-    position = make_problem(scene, scene.options, goal=Position(robot.tool_position(scene.start.q)))
+    position = scene.planner().problem(scene.start, Position(robot.tool_position(scene.start.q)))
     np.testing.assert_array_equal(position.pair_clearance[-1], position.sample_clearance[-1])
 
 
@@ -521,7 +521,7 @@ def test_at_a_pose_end_the_links_rigid_with_the_tool_have_no_constraint(pose_goa
 )
 def test_sparse_constraint_jacobian_equals_the_dense_one(seed, num_samples, num_cols, num_points):
     """The sparse form answers as the dense form with zeros at the missing gradients."""
-    from varplan_pin.planning.problem import ConstraintJacobian, SparseConstraintJacobian
+    from varplan_pin.transcription.problem import ConstraintJacobian, SparseConstraintJacobian
 
     rng = np.random.default_rng(seed)
     n = 3
@@ -546,7 +546,7 @@ def test_sparse_constraint_jacobian_equals_the_dense_one(seed, num_samples, num_
 
 def test_distance_constraints_equal_the_penalty_of_every_pair(planar_scene, x_bent, monkeypatch):
     """g at the active pairs only (the others share one value) equals the dense penalty."""
-    problem = make_problem(planar_scene, planar_scene.options)  # a fresh memo
+    problem = planar_scene.planner().problem(planar_scene.start, planar_scene.goal)  # a fresh memo
     seen = {}
     original = problem.world.distance_hits
 

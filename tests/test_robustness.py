@@ -9,11 +9,11 @@ from hypothesis import strategies as st
 
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Position
+from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.verification import verify_path
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.planning.planner import plan
 from varplan_pin.robots.dh import chain_from_dict, chain_to_robot
-from varplan_pin.scene.yaml_format import Obstacle, Scene
+from varplan_pin.scene import Scene, plan
 
 
 @st.composite

@@ -12,8 +12,9 @@ from conftest import PLANAR8, PLANAR_SCENE, SCENES
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, EndCondition, Pose, Position, end_from_dict
+from varplan_pin.geometry.obstacles import SHAPES, Obstacle
 from varplan_pin.robots.robot import Robot
-from varplan_pin.scene.yaml_format import SHAPES, Obstacle, Scene, load_scene, scene_from_dict
+from varplan_pin.scene import Scene, load_scene, scene_from_dict
 
 SCENE_FILES = sorted(SCENES.glob("*.yaml"))
 

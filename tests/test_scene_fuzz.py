@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from varplan_pin.core.errors import InputError
-from varplan_pin.scene.yaml_format import scene_from_dict
+from varplan_pin.scene import scene_from_dict
 
 ROOT = Path(__file__).resolve().parent.parent
 BASE = yaml.safe_load((ROOT / "scenes" / "planar_three_obstacles.yaml").read_text())
@@ -75,7 +75,7 @@ def test_mutated_scene_fields_raise_only_input_errors(path, value):
 @settings(max_examples=100, deadline=None, derandomize=True)
 @given(text=st.text(max_size=200))
 def test_arbitrary_yaml_text_raises_only_input_errors(tmp_path_factory, text):
-    from varplan_pin.scene.yaml_format import load_scene
+    from varplan_pin.scene import load_scene
 
     path = tmp_path_factory.mktemp("fuzz") / "scene.yaml"
     path.write_text(text)

@@ -18,8 +18,7 @@ from hypothesis.extra.numpy import arrays
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
-from varplan_pin.planning.planner import plan
-from varplan_pin.scene.yaml_format import load_scene
+from varplan_pin.scene import load_scene, plan
 from varplan_pin.trajectory.timing import (
     DEFAULT_ACCELERATION_FACTOR,
     STATIC_TOLERANCE,

@@ -17,9 +17,9 @@ import pinocchio as pin
 import pytest
 from conftest import box, cylinder, sphere
 
-from varplan_pin.planning.planner import plan
+from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.planning.result import Result
-from varplan_pin.scene.yaml_format import Obstacle, load_scene
+from varplan_pin.scene import load_scene, plan
 from varplan_pin.viz import comparison_figures, paper_figures, serve, static_html
 from varplan_pin.viz.meshcat_view import GHOST_COLOR, OBSTACLE_COLOR, ROBOT_COLOR
 

@@ -68,7 +68,7 @@ def _views(scene, result, args: argparse.Namespace) -> None:
 def _cmd_show(args: argparse.Namespace) -> int:
     from varplan_pin.core.errors import InputError
     from varplan_pin.planning.result import Result
-    from varplan_pin.scene.yaml_format import load_scene
+    from varplan_pin.scene import load_scene
 
     scene = load_scene(args.scene)
     result = Result.from_json(args.result)
@@ -81,8 +81,7 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def _cmd_plan(args: argparse.Namespace) -> int:
     from varplan_pin.core.errors import InputError
-    from varplan_pin.planning.planner import plan
-    from varplan_pin.scene.yaml_format import load_scene
+    from varplan_pin.scene import load_scene, plan
 
     if (args.scene is None) == (args.mbm is None):
         raise InputError("give either a scene file or --mbm FAMILY:INDEX", field="plan")
@@ -386,4 +385,3 @@ def main(argv: list[str] | None = None) -> int:
         # Bad input: one clear line, no traceback.
         print(f"varplan: error: {exc}", file=sys.stderr)
         return 2
-

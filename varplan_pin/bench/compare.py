@@ -15,9 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from varplan_pin.planning.method_ii import plan_method_ii
-from varplan_pin.planning.planner import plan
 from varplan_pin.planning.result import Result
-from varplan_pin.scene.yaml_format import load_scene
+from varplan_pin.scene import load_scene, plan
 
 # Published figures (Tables 1-3 of the paper): lengths [rad] and decreases [%].
 PAPER = {
@@ -32,7 +31,9 @@ PAPER = {
 METHODS = {
     "I-al": lambda scene, seed: plan(scene, seed=seed, solver="al"),
     "I-ipopt": lambda scene, seed: plan(scene, seed=seed, solver="ipopt"),
-    "II": lambda scene, seed: plan_method_ii(scene, seed=seed),
+    "II": lambda scene, seed: plan_method_ii(
+        scene.planner(), scene.start, scene.goal, seed=seed, name=scene.name, source=scene.source
+    ),
 }
 
 

@@ -35,8 +35,9 @@ from varplan_pin import data
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, Pose
+from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.robots.robot import Robot
-from varplan_pin.scene.yaml_format import Obstacle, Scene
+from varplan_pin.scene import Scene
 
 PROBLEMS_FILE = data.scene_file("mbm_panda_problems.json.gz")
 ROBOT_FOLDER = data.robot_file("mbm_panda")

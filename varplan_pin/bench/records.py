@@ -34,9 +34,9 @@ from varplan_pin.core.errors import InputError
 from varplan_pin.ends import Pose
 from varplan_pin.geometry.verification import FINE_SAMPLES, l2_length, path_length, verify_path
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.planning.planner import plan
 from varplan_pin.planning.result import _jsonable
 from varplan_pin.robots.robot import Robot
+from varplan_pin.scene import plan
 
 OUR_METHODS = ("al", "ipopt")
 DEFAULT_TIME_LIMIT = 10.0  # [s]

@@ -13,33 +13,34 @@ variational planner, whose ends are fixed by a separate IK routine):
    geometry, edges checked every 0.02 rad), shortcut and fitted by the
    B-spline (``sampling.py``).
 3. The same variational optimisation and verification as Method I
-   (:func:`varplan_pin.planner.plan`), with both ends fixed
+   (:meth:`varplan_pin.planning.Planner.plan`), with both ends fixed
    (:class:`~varplan_pin.ends.Configuration`) and no slope-deviation penalty
    (``slope_weight = 0``).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 
 from varplan_pin.ends import Configuration, EndCondition
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.planning.planner import plan
+from varplan_pin.planning.planner import Planner
 from varplan_pin.planning.result import Result
 from varplan_pin.planning.sampling import fit_control_points, rrt_connect, shortcut
-from varplan_pin.scene.yaml_format import Scene
+from varplan_pin.robots.robot import Robot
 
 
 def fixed_end_configuration(
-    scene: Scene,
+    robot: Robot,
     world: CollisionWorld,
     end: EndCondition,
     q_from: np.ndarray,
     rng: np.random.Generator,
 ) -> np.ndarray | None:
     """IK from ``q_from``, else from seeded random starts; collision-free or None."""
-    robot = scene.robot
     q, ok = end.solve_ik(robot, q_from)
     if ok and not world.in_collision(q):
         return q
@@ -50,17 +51,33 @@ def fixed_end_configuration(
     return None
 
 
-def plan_method_ii(scene: Scene, seed: int = 0, **overrides) -> Result:
-    """Plan with fixed IK end configurations from an RRT-Connect seed (see module doc)."""
+def plan_method_ii(
+    planner: Planner,
+    start: EndCondition,
+    goal: EndCondition,
+    *,
+    seed: int = 0,
+    name: str = "",
+    source: str | None = None,
+    **overrides: Any,
+) -> Result:
+    """Plan with fixed IK end configurations from an RRT-Connect seed (see module doc).
+
+    Args:
+        planner: The robot among its obstacles, with the default options.
+        start: Condition at ``s = 0`` (its configuration is fixed by IK here).
+        goal: Condition at ``s = 1`` (likewise).
+        seed: Seed of the IK starts and of the RRT.
+        name: Name recorded in the result.
+        source: Scene file recorded in the result, if any.
+        **overrides: Single options, as for :meth:`Planner.plan`.
+    """
     rng = np.random.default_rng(seed)
-    robot = scene.robot
-    world = CollisionWorld(robot, scene.obstacles)
+    robot, world, options = planner.robot, planner.world, planner.options
     neutral = np.clip(pin.neutral(robot.model), robot.lower, robot.upper)
-    q_start = fixed_end_configuration(scene, world, scene.start, neutral, rng)
+    q_start = fixed_end_configuration(robot, world, start, neutral, rng)
     q_goal = (
-        fixed_end_configuration(scene, world, scene.goal, q_start, rng)
-        if q_start is not None
-        else None
+        fixed_end_configuration(robot, world, goal, q_start, rng) if q_start is not None else None
     )
     guess = None
     if q_start is not None and q_goal is not None:
@@ -68,19 +85,22 @@ def plan_method_ii(scene: Scene, seed: int = 0, **overrides) -> Result:
         if path is not None:
             path = shortcut(world, path, rng)
             guess = np.clip(
-                fit_control_points(path, scene.options.num_control_points, scene.options.order),
+                fit_control_points(path, options.num_control_points, options.order),
                 robot.lower,
                 robot.upper,
             )
+    label = {"name": name, "source": source}
     if q_start is None or q_goal is None:
         # Let the planner report the failure in its usual form.
-        return plan(scene, seed=seed, slope_weight=0.0, max_restarts=0, **overrides)
-    return plan(
-        scene,
-        start=Configuration(q_start),
-        goal=Configuration(q_goal),
+        return planner.plan(
+            start, goal, seed=seed, slope_weight=0.0, max_restarts=0, **label, **overrides
+        )
+    return planner.plan(
+        Configuration(q_start),
+        Configuration(q_goal),
         initial_control_points=guess,
         seed=seed,
         slope_weight=0.0,
+        **label,
         **overrides,
     )

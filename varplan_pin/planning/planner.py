@@ -10,8 +10,10 @@ geometry.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from threadpoolctl import ThreadpoolController
@@ -20,6 +22,8 @@ from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, EndCondition
+from varplan_pin.geometry.infringement import PaperMeasure
+from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.verification import (
     FINE_SAMPLES,
     Verification,
@@ -39,12 +43,12 @@ from varplan_pin.planning.initial_guess import (
     ranked_pairs,
     spread_out,
 )
-from varplan_pin.planning.problem import Problem
 from varplan_pin.planning.result import Result
 from varplan_pin.planning.sampling import edge_free, fit_control_points, rrt_connect, shortcut
-from varplan_pin.scene.yaml_format import Scene
-from varplan_pin.solvers import get_solver
+from varplan_pin.robots.robot import Robot
+from varplan_pin.solvers import Backend, get_backend
 from varplan_pin.solvers.solution import SolverOutput
+from varplan_pin.transcription.problem import Problem
 
 
 @dataclass
@@ -58,38 +62,107 @@ class Attempt:
     verification: Verification
 
 
-def _options(scene: Scene, options: PlannerOptions | None, overrides: dict) -> PlannerOptions:
-    base = options or scene.options
+def merged_options(
+    base: PlannerOptions, options: PlannerOptions | None, overrides: dict
+) -> PlannerOptions:
+    """``options`` (or ``base``) with single ``overrides`` applied (None values skipped)."""
+    base = options or base
     unknown = set(overrides) - set(base.to_dict())
     if unknown:
         raise InputError(f"unknown option(s) {sorted(unknown)}", field="options")
     values = {k: v for k, v in overrides.items() if v is not None}
-    merged = base.replace(**values) if values else base
-    return merged
+    return base.replace(**values) if values else base
 
 
-def make_problem(
-    scene: Scene,
-    options: PlannerOptions,
-    world: CollisionWorld | None = None,
-    start: EndCondition | None = None,
-    goal: EndCondition | None = None,
-) -> Problem:
-    """The transcription of ``scene`` (ends may be replaced, e.g. by Method II)."""
-    world = world or CollisionWorld(scene.robot, scene.obstacles)
-    measure = None
-    if options.measure == "paper":
-        from varplan_pin.geometry.infringement import PaperMeasure
+class Planner:
+    """A robot among fixed obstacles: built once, planned in many times.
 
-        measure = PaperMeasure(world)
-    return Problem(
-        scene.robot,
-        world,
-        start or scene.start,
-        goal or scene.goal,
-        options,
-        measure=measure,
-    )
+    The collision world (the robot's hulls and compiled kernels, the obstacle
+    geometries, the culled pair list) is built here once; each :meth:`plan`
+    builds its transcription and plans. Queries do not influence each other:
+    a query planned alone and as the n-th of a sequence gives the same path.
+
+    Args:
+        robot: The robot.
+        obstacles: Fixed obstacles (:class:`~varplan_pin.geometry.Obstacle`).
+        options: Default options of every query.
+
+    Example::
+
+        planner = Planner(robot, obstacles, PlannerOptions(time_limit=10))
+        result = planner.plan(Configuration(q0), Pose(goal), seed=0)
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        obstacles: Sequence[Obstacle] = (),
+        options: PlannerOptions | None = None,
+    ):
+        self.robot = robot
+        self.obstacles = list(obstacles)
+        self.options = options or PlannerOptions()
+        self.world = CollisionWorld(robot, self.obstacles)
+
+    def problem(
+        self,
+        start: EndCondition,
+        goal: EndCondition,
+        options: PlannerOptions | None = None,
+        with_obstacles: bool = True,
+    ) -> Problem:
+        """The transcription of one query (build without solving)."""
+        options = options or self.options
+        measure = None
+        if options.measure == "paper" and with_obstacles:
+            measure = PaperMeasure(self.world)
+        return Problem(
+            self.robot,
+            self.world,
+            start,
+            goal,
+            options,
+            with_obstacles=with_obstacles,
+            measure=measure,
+        )
+
+    def plan(
+        self,
+        start: EndCondition,
+        goal: EndCondition,
+        *,
+        options: PlannerOptions | None = None,
+        initial_control_points: np.ndarray | None = None,
+        name: str = "",
+        source: str | None = None,
+        **overrides: Any,
+    ) -> Result:
+        """Plan a verified path from ``start`` to ``goal``.
+
+        Args:
+            start: Condition at ``s = 0``.
+            goal: Condition at ``s = 1``.
+            options: Options replacing the planner's.
+            initial_control_points: First initial guess (n+1, N), e.g. from a
+                sampling-based planner; later restarts use the IK heuristic.
+            name: Name recorded in the result (``Result.scene``).
+            source: Scene file recorded in the result, if any.
+            **overrides: Single options (``seed=1``, ``solver="ipopt"``, ...).
+
+        Returns:
+            A :class:`Result`; ``found`` is False (with the reason) when no
+            verified path was found within ``time_limit`` and ``max_restarts``.
+        """
+        with _one_blas_thread():
+            return _plan(
+                self,
+                start,
+                goal,
+                merged_options(self.options, options, overrides),
+                initial_control_points,
+                name,
+                source,
+            )
 
 
 def polish_ends(problem: Problem, control_points: np.ndarray) -> np.ndarray:
@@ -104,33 +177,6 @@ def polish_ends(problem: Problem, control_points: np.ndarray) -> np.ndarray:
         if ok and np.max(np.abs(q - p[index])) < 0.05:
             p[index] = q
     return p
-
-
-def plan(
-    scene: Scene,
-    *,
-    options: PlannerOptions | None = None,
-    start: EndCondition | None = None,
-    goal: EndCondition | None = None,
-    initial_control_points: np.ndarray | None = None,
-    **overrides,
-) -> Result:
-    """Plan a verified path for ``scene``.
-
-    Args:
-        scene: Robot, obstacles, task and default options.
-        options: Options replacing the scene's.
-        start, goal: End conditions replacing the scene's task.
-        initial_control_points: First initial guess (n+1, N), e.g. from a
-            sampling-based planner; later restarts use the IK heuristic.
-        **overrides: Single options (``seed=1``, ``solver="ipopt"``, ...).
-
-    Returns:
-        A :class:`Result`; ``found`` is False (with the reason) when no
-        verified path was found within ``time_limit`` and ``max_restarts``.
-    """
-    with _one_blas_thread():
-        return _plan(scene, options, start, goal, initial_control_points, overrides)
 
 
 _BLAS_CONTROLLER: ThreadpoolController | None = None
@@ -151,16 +197,26 @@ def _one_blas_thread():
     return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
 
 
-def _plan(scene, options, start, goal, initial_control_points, overrides) -> Result:
+def _plan(
+    planner: Planner,
+    start: EndCondition,
+    goal: EndCondition,
+    options: PlannerOptions,
+    initial_control_points: np.ndarray | None,
+    name: str,
+    source: str | None,
+) -> Result:
     t0 = time.perf_counter()
-    options = _options(scene, options, overrides)
-    solve = get_solver(options.solver)
+    backend = get_backend(options.solver)
+    backend.check_options(options.solver_options)
+    solve = backend.solve
     deadline = t0 + options.time_limit
     rng = np.random.default_rng(options.seed)
-    robot = scene.robot
-    world = CollisionWorld(robot, scene.obstacles)
-    problem = make_problem(scene, options, world, start, goal)
-    free_problem = Problem(robot, world, problem.start, problem.goal, options, with_obstacles=False)
+    robot = planner.robot
+    world = planner.world
+    problem = planner.problem(start, goal, options)
+    free_problem = planner.problem(start, goal, options, with_obstacles=False)
+    label = (name, source)
     t_setup = time.perf_counter()
 
     # IK seeded from the other end first: the nearest solution on the end's
@@ -178,7 +234,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
         robot, problem.goal, goals, "goal"
     )
     if failure:
-        return _failed(scene, options, robot, failure, timing, t0)
+        return _failed(label, options, robot, failure, timing, t0)
 
     pairs = spread_out(ranked_pairs(starts, goals), starts, goals)
     attempts: list[Attempt] = []
@@ -215,13 +271,11 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
         )
         failed_seeds += after_failed_seed
         guess_time += time.perf_counter() - t_guess
-        line_budget = _line_budget(options, after_failed_seed and attempt_index == 0)
+        line_budget = _line_budget(options, backend, after_failed_seed and attempt_index == 0)
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
             # Only a warm start: a few outer iterations are enough.
-            free_options = dict(options.solver_options)
-            if options.solver == "al":
-                free_options.setdefault("max_outer", 8)
+            free_options = {**backend.warm_up_options, **options.solver_options}
             free = solve(free_problem, guess.ravel(), attempt_deadline, **free_options)
             solver_time += free.wall_time
             solves.append(free)
@@ -240,14 +294,14 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
         warm: dict = {}
         for refinement in range(MAX_REFINEMENTS + 1):
             solver_options = dict(options.solver_options)
-            if options.solver == "al" and (refinement or not seeded):
+            if backend.evaluation_budget and (refinement or not seeded):
                 # Warm-started re-solves polish locally, and a straight-line
                 # guess that does not converge quickly is usually stuck on the
                 # wrong side of an obstacle: smaller budgets, so that the
                 # feasible (RRT-seeded) restarts come sooner; smallest for the
                 # line standing in for the first seed, when it was not found.
                 budget = options.refinement_evaluations if refinement else line_budget
-                solver_options.setdefault("max_evaluations", budget)
+                solver_options.setdefault(backend.evaluation_budget, budget)
             for key, value in warm.items():
                 solver_options.setdefault(key, value)
             output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
@@ -280,8 +334,7 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
                 break
             # Collisions between collision samples: add samples there, warm start.
             refined = _refined(attempt_problem, colliding)
-            if options.solver == "al":
-                warm = _warm_start(attempt_problem, refined, output)
+            warm = backend.warm_start(attempt_problem, refined, output)
             attempt_problem = refined
             guess = attempt.control_points
         attempts.append(attempt)
@@ -289,9 +342,9 @@ def _plan(scene, options, start, goal, initial_control_points, overrides) -> Res
             break
     timing.update(solver_s=solver_time, guess_s=guess_time, verify_s=verify_time)
     if not attempts:
-        return _failed(scene, options, robot, "time limit reached before any attempt", timing, t0)
+        return _failed(label, options, robot, "time limit reached before any attempt", timing, t0)
     best = next((a for a in attempts if a.ok), attempts[-1])
-    return _result(scene, options, problem, world, best, attempts, solves, timing, t0)
+    return _result(label, options, problem, world, best, attempts, solves, timing, t0)
 
 
 MAX_REFINEMENTS = 3
@@ -357,18 +410,20 @@ def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
     return problem.replaced(sample_params=np.concatenate([params, *extra]))
 
 
-def _line_budget(options: PlannerOptions, replaces_first_seed: bool) -> float | int:
-    """Evaluation budget of a first solve from a straight-line guess (``al`` backend).
+def _line_budget(
+    options: PlannerOptions, backend: Backend, replaces_first_seed: bool
+) -> float | int:
+    """Evaluation budget of a first solve from a straight-line guess.
 
     :data:`FALLBACK_EVALUATIONS` for the line standing in for a first seed
-    that was not found, :data:`LINE_EVALUATIONS` otherwise; a
-    ``max_evaluations`` in the solver options overrides both (infinite for
-    other backends, which take no such budget).
+    that was not found, :data:`LINE_EVALUATIONS` otherwise; the backend's
+    evaluation-budget option in the solver options overrides both (infinite
+    for backends that declare no such budget).
     """
-    if options.solver != "al":
+    if backend.evaluation_budget is None:
         return np.inf
     default = FALLBACK_EVALUATIONS if replaces_first_seed else LINE_EVALUATIONS
-    return options.solver_options.get("max_evaluations", default)
+    return options.solver_options.get(backend.evaluation_budget, default)
 
 
 def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
@@ -406,29 +461,6 @@ def _with_fixed_ends(problem: Problem, control_points: np.ndarray) -> Problem:
     start = problem.start if problem.start.fixed_configuration is not None else Configuration(p[0])
     goal = problem.goal if problem.goal.fixed_configuration is not None else Configuration(p[-1])
     return problem.replaced(start=start, goal=goal)
-
-
-def _warm_start(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
-    """Augmented Lagrangian options resuming ``output`` on ``refined`` (more samples).
-
-    The old samples keep their multipliers (they are the same constraints),
-    the new ones start at zero: a refined re-solve then only has to settle
-    the new samples instead of rebuilding every multiplier over the first
-    outer iterations. The penalty resumes where it ended unless the options
-    set ``penalty_init`` (the caller applies these as defaults; the
-    MotionBenchMaker options do set it).
-    """
-    extra = output.extra
-    columns = previous.num_inequality_columns
-    old = np.asarray(extra["inequality_multipliers"]).reshape(-1, columns)
-    mu = np.zeros((len(refined.sample_params), columns))
-    rows = np.searchsorted(refined.sample_params, previous.sample_params)
-    mu[rows] = old
-    return {
-        "equality_multipliers": extra["equality_multipliers"],
-        "inequality_multipliers": mu.ravel(),
-        "penalty_init": extra["final_penalty"],
-    }
 
 
 def _initial_guess(
@@ -541,13 +573,14 @@ def _verify(
     return Attempt(output, p, note, not reasons, ver)
 
 
-def _failed(scene, options, robot, reason, timing, t0) -> Result:
+def _failed(label, options, robot, reason, timing, t0) -> Result:
+    name, source = label
     timing["total_s"] = time.perf_counter() - t0
     n = robot.num_joints
     return Result(
         found=False,
         reason=reason,
-        scene=scene.name,
+        scene=name,
         solver=options.solver,
         joint_names=robot.joint_names,
         order=options.order,
@@ -557,11 +590,12 @@ def _failed(scene, options, robot, reason, timing, t0) -> Result:
         timing=timing,
         seed=options.seed,
         options=options.to_dict(),
-        scene_file=str(Path(scene.source).resolve()) if scene.source else "",
+        scene_file=str(Path(source).resolve()) if source else "",
     )
 
 
-def _result(scene, options, problem, world, best: Attempt, attempts, solves, timing, t0) -> Result:
+def _result(label, options, problem, world, best: Attempt, attempts, solves, timing, t0) -> Result:
+    name, source = label
     robot = problem.robot
     p = best.control_points
     path = BSplinePath(p, options.order)
@@ -604,7 +638,7 @@ def _result(scene, options, problem, world, best: Attempt, attempts, solves, tim
     return Result(
         found=best.ok,
         reason=best.reason,
-        scene=scene.name,
+        scene=name,
         solver=options.solver,
         joint_names=robot.joint_names,
         order=options.order,
@@ -616,5 +650,5 @@ def _result(scene, options, problem, world, best: Attempt, attempts, solves, tim
         timing=timing,
         seed=options.seed,
         options=options.to_dict(),
-        scene_file=str(Path(scene.source).resolve()) if scene.source else "",
+        scene_file=str(Path(source).resolve()) if source else "",
     )

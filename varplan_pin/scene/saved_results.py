@@ -17,7 +17,7 @@ from varplan_pin.core.options import PlannerOptions
 from varplan_pin.geometry.verification import verify_path
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.planning.result import Result
-from varplan_pin.scene.yaml_format import Scene, load_scene
+from varplan_pin.scene import Scene, load_scene
 from varplan_pin.trajectory.export import DEFAULT_RATE_HZ, export
 
 

@@ -26,7 +26,6 @@ their local z axis; ``length`` excludes a capsule's caps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,31 +45,7 @@ from varplan_pin.robots.dh import (
 )
 from varplan_pin.robots.example_robots import load_example_robot
 from varplan_pin.robots.robot import Robot
-
-
-@dataclass
-class Scene:
-    """Everything a plan needs.
-
-    Attributes:
-        name: Scene name.
-        robot: The robot.
-        obstacles: Fixed obstacles.
-        start: Condition at ``s = 0``.
-        goal: Condition at ``s = 1``.
-        options: Planner options.
-        description: Free text (what came from the paper, what was chosen).
-        source: File the scene was read from, if any.
-    """
-
-    name: str
-    robot: Robot
-    obstacles: list[Obstacle]
-    start: EndCondition
-    goal: EndCondition
-    options: PlannerOptions = field(default_factory=PlannerOptions)
-    description: str = ""
-    source: str | None = None
+from varplan_pin.scene.scene import Scene
 
 
 def _obstacle(r: FieldReader, data: Any, index: int, base: Path) -> Obstacle:

@@ -1,8 +1,12 @@
-"""Solver backends, registered by name behind guarded imports.
+"""Solver backends, registered by name with a declaration of what each takes.
 
-Each backend is a function ``solve(problem, x0, deadline, **options) ->
-SolverOutput``; options are passed through untouched. Adding a backend is one
-module and one line here.
+- ``al``: the paper's augmented Lagrangian method (always available);
+- ``ipopt``: Ipopt through CasADi (``pip install casadi``).
+
+A backend module defines ``solve(problem, x0, deadline, **options) ->
+SolverOutput``; registering it is one :class:`Backend` and a call to
+:func:`register_backend` (see ``docs/extending.md``). Options are passed
+through to ``solve`` after :meth:`Backend.check_options`.
 """
 
 from __future__ import annotations
@@ -10,37 +14,115 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from varplan_pin.core.errors import SolverNotFound
+from varplan_pin.solvers.backend import Backend, OptionSpec
 from varplan_pin.solvers.solution import SolverOutput
 
-SolveFunction = Callable[..., SolverOutput]
-
-solvers: dict[str, SolveFunction] = {}
-install_hints: dict[str, str] = {}
-
-from varplan_pin.solvers.augmented_lagrangian import solve as _al_solve  # noqa: E402
-
-solvers["al"] = _al_solve
-
-try:
-    from varplan_pin.solvers.ipopt_ import solve as _ipopt_solve
-except ImportError:
-    install_hints["ipopt"] = "pip install casadi"
-else:
-    solvers["ipopt"] = _ipopt_solve
-
-available_solvers = sorted(solvers)
+BACKENDS: dict[str, Backend] = {}
 
 
-def get_solver(name: str) -> SolveFunction:
+def register_backend(backend: Backend) -> Backend:
+    """Make ``backend`` selectable by its name (replacing one of the same name)."""
+    BACKENDS[backend.name] = backend
+    return backend
+
+
+_float = OptionSpec("float")
+_positive = OptionSpec("float", positive=True)
+_count = OptionSpec("int", positive=True)
+_multipliers = OptionSpec("vector", nullable=True)
+
+register_backend(
+    Backend(
+        name="al",
+        module="varplan_pin.solvers.augmented_lagrangian",
+        description="the paper's augmented Lagrangian method (projected Gauss-Newton inner solves)",
+        requires=("scipy",),
+        options={
+            "max_outer": _count,
+            "inner": OptionSpec("str", choices=("newton", "lbfgsb")),
+            "inner_max_iterations": _count,
+            "inner_gtol": _positive,
+            "first_inner_gtol": _positive,
+            "max_step": _positive,
+            "inner_rtol": OptionSpec("float"),
+            "max_evaluations": _count,
+            "penalty_init": _positive,
+            "penalty_growth": _positive,
+            "penalty_max": _positive,
+            "feasibility_ratio": _positive,
+            "eq_tol": _positive,
+            "ineq_tol": _positive,
+            "dual_tol": _positive,
+            "objective_rtol": _positive,
+            "equality_multipliers": _multipliers,
+            "inequality_multipliers": _multipliers,
+            "verbose": OptionSpec("bool"),
+        },
+        evaluation_budget="max_evaluations",
+        # The obstacle-free warm-up only settles the free ends: a few outer
+        # iterations are enough.
+        warm_up_options={"max_outer": 8},
+        warm_starts=True,
+    )
+)
+register_backend(
+    Backend(
+        name="ipopt",
+        module="varplan_pin.solvers.ipopt_",
+        description="Ipopt (interior point) through CasADi, L-BFGS Hessian",
+        requires=("casadi",),
+        install_hint="pip install casadi",
+        options={
+            "ipopt_options": OptionSpec("mapping"),
+            "nlpsol_options": OptionSpec("mapping"),
+            "verbose": OptionSpec("bool"),
+            "aggregation": OptionSpec("str", choices=("ks", "none")),
+            "ks_distance": OptionSpec("float", positive=True, nullable=True),
+            "max_outer": OptionSpec("int", doc="accepted for other backends' sake, ignored"),
+        },
+        option_prefixes=("ipopt.",),
+    )
+)
+
+
+def available_backends() -> list[str]:
+    """Names of the registered backends whose requirements are installed."""
+    return sorted(name for name, b in BACKENDS.items() if b.available)
+
+
+def get_backend(name: str) -> Backend:
     """The backend registered as ``name``; raises :class:`SolverNotFound`."""
-    if name in solvers:
-        return solvers[name]
-    if name in install_hints:
+    backend = BACKENDS.get(name)
+    if backend is not None and backend.available:
+        return backend
+    present = available_backends()
+    if backend is not None:
         raise SolverNotFound(
-            f"solver {name!r} is not installed ({install_hints[name]}); "
-            f"available: {available_solvers}"
+            f"solver {name!r} is not installed ({backend.install_hint}); available: {present}"
         )
-    raise SolverNotFound(f"unknown solver {name!r}; available: {available_solvers}")
+    raise SolverNotFound(f"unknown solver {name!r}; available: {present}")
 
 
-__all__ = ["SolverOutput", "available_solvers", "get_solver", "solvers"]
+def get_solver(name: str) -> Callable[..., SolverOutput]:
+    """The ``solve`` function of backend ``name`` (:meth:`Backend.solve`)."""
+    return get_backend(name).solve
+
+
+def __getattr__(name: str):
+    # ``available_solvers`` is computed on access: registering a backend or
+    # installing a requirement changes it.
+    if name == "available_solvers":
+        return available_backends()
+    raise AttributeError(name)
+
+
+__all__ = [
+    "BACKENDS",
+    "Backend",
+    "OptionSpec",
+    "SolverOutput",
+    "available_backends",
+    "get_backend",
+    "get_solver",
+    "register_backend",
+]

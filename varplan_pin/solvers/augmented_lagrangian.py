@@ -34,13 +34,16 @@ largest penalty makes no progress on the infeasibility.
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import lapack
 from scipy.optimize import minimize
 
-from varplan_pin.planning.problem import Problem
 from varplan_pin.solvers.solution import SolverOutput
+
+if TYPE_CHECKING:
+    from varplan_pin.transcription.problem import Problem
 
 MULTIPLIER_CAP = 1e8
 INNER_WINDOW = 4  # inner iterations over which ``inner_rtol`` measures the decrease
@@ -440,3 +443,26 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
         ):
             return x, iteration + 1, True, "relative decrease below inner_rtol"
     return x, max_iterations, False, "iteration limit"
+
+
+def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+    """Augmented Lagrangian options resuming ``output`` on ``refined`` (more samples).
+
+    The old samples keep their multipliers (they are the same constraints),
+    the new ones start at zero: a refined re-solve then only has to settle
+    the new samples instead of rebuilding every multiplier over the first
+    outer iterations. The penalty resumes where it ended unless the options
+    set ``penalty_init`` (the caller applies these as defaults; the
+    MotionBenchMaker options do set it).
+    """
+    extra = output.extra
+    columns = previous.num_inequality_columns
+    old = np.asarray(extra["inequality_multipliers"]).reshape(-1, columns)
+    mu = np.zeros((len(refined.sample_params), columns))
+    rows = np.searchsorted(refined.sample_params, previous.sample_params)
+    mu[rows] = old
+    return {
+        "equality_multipliers": extra["equality_multipliers"],
+        "inequality_multipliers": mu.ravel(),
+        "penalty_init": extra["final_penalty"],
+    }

@@ -1,6 +1,6 @@
 """Ipopt (through CasADi's ``nlpsol``) on the same transcription as the AL backend.
 
-The program handed to Ipopt is exactly :class:`~varplan_pin.problem.Problem`::
+The program handed to Ipopt is exactly :class:`~varplan_pin.transcription.Problem`::
 
     minimise    f(x)
     subject to  h(x) = 0,  g(x) <= 0,  lower <= x <= upper
@@ -79,14 +79,16 @@ import time
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from varplan_pin.planning.problem import Problem
 from varplan_pin.solvers.solution import SolverOutput
+
+if TYPE_CHECKING:
+    from varplan_pin.transcription.problem import Problem
 
 # Ipopt return_status -> the short statuses shared by the backends.
 STATUS = {

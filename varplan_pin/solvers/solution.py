@@ -9,7 +9,7 @@ import numpy as np
 
 @dataclass
 class SolverOutput:
-    """The outcome of one backend run on one :class:`~varplan_pin.problem.Problem`.
+    """The outcome of one backend run on one :class:`~varplan_pin.transcription.Problem`.
 
     Attributes:
         x: Final decision vector (control points, row-major).

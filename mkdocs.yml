@@ -1,0 +1,50 @@
+site_name: varplan_pin
+site_description: Direct variational path planning for redundant manipulators (Shukla et al. 2013) on Pinocchio and Coal
+docs_dir: docs
+strict: true
+
+theme:
+  name: material
+  features:
+    - content.code.copy
+    - navigation.sections
+    - toc.follow
+
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_if_no_docstring: false
+            members_order: source
+            merge_init_into_class: true
+            separate_signature: true
+
+nav:
+  - Home: index.md
+  - Method: method.md
+  - Scene files: scenes.md
+  - Command line: cli.md
+  - Benchmarks:
+      - Running the benchmarks: benchmarks.md
+      - "MotionBenchMaker results (generated)": bench_mbm.md
+      - "MotionBenchMaker, two OMPL checkers (generated)": bench_mbm_checkers.md
+      - "Method I against Method II (generated)": compare.md
+  - Errors and guarantees: errors.md
+  - Known limits: limits.md
+  - Extending: extending.md
+  - API reference: api.md

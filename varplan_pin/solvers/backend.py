@@ -1,0 +1,166 @@
+"""What a solver backend is: a ``solve`` function and a declaration of what it takes.
+
+The planner asks a backend, never a backend's name, what it supports:
+
+- ``options``: the keyword options it accepts and their types, checked before
+  planning (a wrong key or type is an :class:`~varplan_pin.core.errors.InputError`,
+  with a "did you mean" suggestion); ``option_prefixes`` are passed through
+  unchecked to the underlying solver (e.g. ``ipopt.<name>``);
+- ``evaluation_budget``: the option that bounds its function evaluations, if
+  any (the planner's budgets for straight-line guesses and refinements use it);
+- ``warm_up_options``: the defaults of the obstacle-free warm-up solve;
+- ``warm_start``: options resuming a solve on a refined problem (multipliers).
+
+The module holding ``solve`` is imported on first use, so that listing the
+backends imports no solver library.
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import importlib.util
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from varplan_pin.core.errors import InputError
+
+if TYPE_CHECKING:
+    from varplan_pin.solvers.solution import SolverOutput
+    from varplan_pin.transcription.problem import Problem
+
+#: Option kinds and the Python values they accept.
+KINDS: dict[str, Callable[[Any], bool]] = {
+    "int": lambda v: isinstance(v, int | np.integer) and not isinstance(v, bool),
+    "float": lambda v: (
+        isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+    ),
+    "bool": lambda v: isinstance(v, bool),
+    "str": lambda v: isinstance(v, str),
+    "mapping": lambda v: isinstance(v, Mapping),
+    "vector": lambda v: isinstance(v, list | tuple | np.ndarray),
+}
+EXPECTED = {
+    "int": "an integer",
+    "float": "a number",
+    "bool": "true or false",
+    "str": "a string",
+    "mapping": "a mapping",
+    "vector": "a list of numbers",
+}
+
+
+@dataclass(frozen=True)
+class OptionSpec:
+    """One option a backend accepts.
+
+    Attributes:
+        kind: One of :data:`KINDS`.
+        choices: Allowed values, if restricted.
+        positive: Numbers must be > 0.
+        nullable: None is accepted too.
+        doc: One line on what it does.
+    """
+
+    kind: str
+    choices: tuple[Any, ...] | None = None
+    positive: bool = False
+    nullable: bool = False
+    doc: str = ""
+
+    def problem_with(self, value: Any) -> str | None:
+        """Why ``value`` is not acceptable, or None."""
+        if value is None and self.nullable:
+            return None
+        if not KINDS[self.kind](value):
+            return f"expected {EXPECTED[self.kind]}"
+        if self.choices is not None and value not in self.choices:
+            return f"expected one of {list(self.choices)}"
+        if self.kind in ("int", "float"):
+            if not np.isfinite(value):
+                return "expected a finite number"
+            if self.positive and value <= 0:
+                return f"expected {EXPECTED[self.kind]} > 0"
+        return None
+
+
+@dataclass(frozen=True)
+class Backend:
+    """A registered solver backend.
+
+    Attributes:
+        name: Name used in ``PlannerOptions.solver`` and ``--solver``.
+        module: Module defining ``solve(problem, x0, deadline, **options)``.
+        description: One line for listings.
+        requires: Top-level modules it imports (checked without importing them).
+        install_hint: How to install what it requires.
+        options: The options it accepts (see :class:`OptionSpec`).
+        option_prefixes: Option keys starting with one of these are passed
+            through unchecked.
+        evaluation_budget: Name of its option bounding function evaluations.
+        warm_up_options: Defaults of the obstacle-free warm-up solve.
+        warm_starts: Whether ``module`` defines ``warm_start_options``.
+        fixed_options: Options this backend is always given (e.g. a CasADi plugin name).
+    """
+
+    name: str
+    module: str
+    description: str = ""
+    requires: tuple[str, ...] = ()
+    install_hint: str = ""
+    options: Mapping[str, OptionSpec] = field(default_factory=dict)
+    option_prefixes: tuple[str, ...] = ()
+    evaluation_budget: str | None = None
+    warm_up_options: Mapping[str, Any] = field(default_factory=dict)
+    warm_starts: bool = False
+    fixed_options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def available(self) -> bool:
+        """Whether everything it requires is installed."""
+        return all(importlib.util.find_spec(name) is not None for name in self.requires)
+
+    def load(self) -> ModuleType:
+        return importlib.import_module(self.module)
+
+    def solve(
+        self, problem: Problem, x0: np.ndarray, deadline: float | None = None, **options: Any
+    ) -> SolverOutput:
+        """Run the backend on ``problem`` from ``x0`` (options passed through)."""
+        return self.load().solve(problem, x0, deadline, **self.fixed_options, **options)
+
+    def check_options(
+        self, options: Mapping[str, Any], source: str | None = None, field: str = "solver_options"
+    ) -> None:
+        """Raise :class:`InputError` naming the first unknown key or badly typed value."""
+        if not isinstance(options, Mapping):
+            raise InputError(f"expected a mapping, got {options!r}", source, field)
+        for key, value in options.items():
+            if not isinstance(key, str):
+                raise InputError(f"option names are strings, got {key!r}", source, field)
+            if any(key.startswith(prefix) for prefix in self.option_prefixes):
+                continue
+            spec = self.options.get(key)
+            if spec is None:
+                close = difflib.get_close_matches(key, list(self.options), n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                allowed = sorted(self.options) + [f"{p}<name>" for p in self.option_prefixes]
+                raise InputError(
+                    f"unknown option {key!r} for the {self.name} backend{hint} "
+                    f"(allowed: {', '.join(allowed)})",
+                    source,
+                    f"{field}.{key}",
+                )
+            why = spec.problem_with(value)
+            if why:
+                raise InputError(f"{value!r} is invalid; {why}", source, f"{field}.{key}")
+
+    def warm_start(self, previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+        """Options resuming ``output`` (a solve of ``previous``) on ``refined``."""
+        if not self.warm_starts:
+            return {}
+        return self.load().warm_start_options(previous, refined, output)
