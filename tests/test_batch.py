@@ -1,4 +1,4 @@
-"""Many problems in parallel: thread and process pools, Dask (varplan_pin.batch)."""
+"""Many problems in parallel: thread and process pools, Dask (varplan_pin.bench.batch)."""
 
 from __future__ import annotations
 

@@ -23,7 +23,7 @@ from varplan_pin.geometry.world import EPA_TOLERANCE, GJK_TOLERANCE, CollisionWo
 
 needs_extension = pytest.mark.skipif(
     not batch_distance.available(),
-    reason="varplan_pin._coal_batch is not built (.ci/run requires it)",
+    reason="varplan_pin.geometry._coal_batch is not built (.ci/run requires it)",
 )
 
 
@@ -283,7 +283,7 @@ def test_first_hull_collision_equals_the_broad_phase(spec):
     from varplan_pin.kinematics import kernel as kinematics_kernel
 
     if not kinematics_kernel.available():
-        pytest.skip("varplan_pin._pin_kernels is not built")
+        pytest.skip("varplan_pin.kinematics._pin_kernels is not built")
     scene = problem_scene(parse_spec(spec), goal="pose")
     world = CollisionWorld(scene.robot, scene.obstacles)
     qs = random_configurations(scene.robot, 12, 300)

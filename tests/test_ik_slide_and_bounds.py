@@ -1,13 +1,13 @@
 """Sliding IK solutions along the self-motion manifold, batched clearance bounds, certified checks.
 
-* :func:`varplan_pin.ik.closest_solution` on the benchmark's 7-DoF Panda: the
+* :func:`varplan_pin.kinematics.ik.closest_solution` on the benchmark's 7-DoF Panda: the
   result still satisfies the end condition, is never farther from the
   reference, usually nearer, and keeps a given predicate (a joint bound, no
   collision in a benchmark scene).
 * :meth:`CollisionWorld.clearance_bounds_many` equals
   :meth:`CollisionWorld.clearance_bounds` configuration by configuration, and
   its bounds are lower bounds of the exact distances.
-* :func:`varplan_pin.metrics.verify_path` (certified intervals): a verified
+* :func:`varplan_pin.geometry.verification.verify_path` (certified intervals): a verified
   path is free at dense samples, a reported collision is consistent, and the
   checked grid is sorted, spans [0, 1] and has joint steps of at most
   ``max_step``.

@@ -1,4 +1,4 @@
-"""Tests of the paper's proximity / infringement measure (varplan_pin.infringement)."""
+"""Tests of the paper's proximity / infringement measure (varplan_pin.geometry.infringement)."""
 
 from __future__ import annotations
 

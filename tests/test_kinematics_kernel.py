@@ -20,7 +20,7 @@ from varplan_pin.kinematics.ik import (
 
 needs_extension = pytest.mark.skipif(
     not kinematics_kernel.available(),
-    reason="varplan_pin._pin_kernels is not built (.ci/run requires it)",
+    reason="varplan_pin.kinematics._pin_kernels is not built (.ci/run requires it)",
 )
 
 # A spatial chain with a prismatic joint: both joint kinds, off-axis offsets.

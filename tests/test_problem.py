@@ -11,7 +11,6 @@ from varplan_pin.core.bspline import BSplinePath, open_uniform_knots
 from varplan_pin.ends import Configuration
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.kinematics.ik import solve_ik
-
 from varplan_pin.transcription.problem import SLOPE_EPS, Problem, penalty
 
 DEEP = -0.1  # [m] rows deeper than this are skipped (EPA is not smooth there)

@@ -15,7 +15,7 @@
 
 Only problems, ``run`` and ``kwargs`` cross process boundaries (pickled);
 every worker builds the robot and collision geometry itself, once per process
-(:func:`varplan_pin.mbm.mbm_robot` is cached). On a remote Dask cluster the
+(:func:`varplan_pin.bench.mbm.mbm_robot` is cached). On a remote Dask cluster the
 workers need ``varplan_pin`` installed.
 """
 
@@ -115,7 +115,7 @@ def plan_many(
     """Run ``run(problem, **kwargs)`` for every problem on ``executor``; yield the records.
 
     Args:
-        problems: Problems (picklable; :class:`~varplan_pin.mbm.MBMProblem` is).
+        problems: Problems (picklable; :class:`~varplan_pin.bench.mbm.MBMProblem` is).
         executor: Where to run; by default a :func:`process_pool` of
             ``workers`` processes, created here and shut down when the
             generator finishes or is closed.

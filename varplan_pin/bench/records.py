@@ -4,7 +4,7 @@ A *record* is a flat JSON-able dict (see :data:`RECORD_KEYS`); records are
 stored as JSON lines (:func:`write_records`, :func:`read_records`), summarised
 per method, goal mode and family (:func:`summarize`) and printed as Markdown
 tables (:func:`format_summary`). Many problems are run in parallel by
-:func:`varplan_pin.batch.plan_many`.
+:func:`varplan_pin.bench.batch.plan_many`.
 
 Methods:
 
@@ -31,10 +31,10 @@ import numpy as np
 from varplan_pin.bench.mbm import MBMProblem, problem_scene
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.jsonable import to_jsonable
 from varplan_pin.ends import Pose
 from varplan_pin.geometry.verification import FINE_SAMPLES, l2_length, path_length, verify_path
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.planning.result import _jsonable
 from varplan_pin.robots.robot import Robot
 from varplan_pin.scene import plan
 
@@ -153,7 +153,7 @@ def run_problem(
 
     Args:
         problem: The benchmark problem.
-        goal: ``"pose"`` or ``"config"`` (see :func:`varplan_pin.mbm.problem_scene`).
+        goal: ``"pose"`` or ``"config"`` (see :func:`varplan_pin.bench.mbm.problem_scene`).
         method: ``"al"`` / ``"ipopt"`` (our planner) or a peer name (``"ompl"``).
         seed: Seed of the planner.
         time_limit: Planning budget [s].
@@ -402,7 +402,7 @@ def format_summary(summary: dict) -> str:
 def write_records(path: str | Path, records: Iterable[dict]) -> list[dict]:
     """Append each record to ``path`` as one JSON line, as it comes; returns them.
 
-    ``records`` may be a generator (e.g. :func:`varplan_pin.batch.plan_many`):
+    ``records`` may be a generator (e.g. :func:`varplan_pin.bench.batch.plan_many`):
     each line is flushed when written, so an interrupted batch keeps the
     finished records. Non-finite floats are written as ``null``.
     """
@@ -411,7 +411,7 @@ def write_records(path: str | Path, records: Iterable[dict]) -> list[dict]:
     written = []
     with path.open("a") as stream:
         for record in records:
-            line = json.dumps(_jsonable(record, nonfinite_as_none=True), allow_nan=False)
+            line = json.dumps(to_jsonable(record, nonfinite_as_none=True), allow_nan=False)
             stream.write(line + "\n")
             stream.flush()
             written.append(record)

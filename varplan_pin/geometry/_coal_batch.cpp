@@ -440,7 +440,7 @@ class BatchDistance {
 };
 
 PYBIND11_MODULE(_coal_batch, m) {
-  m.doc() = "Batched Coal distance queries (see varplan_pin.collision).";
+  m.doc() = "Batched Coal distance queries (see varplan_pin.geometry.world).";
   // The Coal headers this was compiled against; the loader refuses the module
   // when the installed Coal differs (its classes' layout could).
   m.attr("COAL_VERSION") = COAL_VERSION;

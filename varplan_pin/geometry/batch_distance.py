@@ -1,10 +1,10 @@
 """Batched Coal distance queries, through the optional C++ extension.
 
-:meth:`CollisionWorld.distances <varplan_pin.collision.CollisionWorld.distances>`
+:meth:`CollisionWorld.distances <varplan_pin.geometry.world.CollisionWorld.distances>`
 asks Coal for the distances of a few hundred (sample, pair) combinations per
 optimiser evaluation. From Python that is one ``computeDistances`` call per
 sample and one attribute read per pair result, and the loop cost about twice
-the queries themselves. The extension ``varplan_pin._coal_batch`` (built from
+the queries themselves. The extension ``varplan_pin.geometry._coal_batch`` (built from
 ``_coal_batch.cpp`` at install time) runs the same queries, one
 ``coal::ComputeDistance`` per pair as Pinocchio keeps them, over the whole
 batch in one call.
@@ -39,7 +39,7 @@ def available() -> bool:
         return False
     if _coal_batch.COAL_VERSION != coal.__version__:
         warnings.warn(
-            f"varplan_pin._coal_batch was built against Coal {_coal_batch.COAL_VERSION} "
+            f"varplan_pin.geometry._coal_batch was built against Coal {_coal_batch.COAL_VERSION} "
             f"but Coal {coal.__version__} is installed; using the Python loop "
             "(reinstall varplan_pin to rebuild the extension)",
             RuntimeWarning,

@@ -10,7 +10,7 @@ Per configuration ``q`` the measure is one scalar:
   the obstacles and to the other links it is checked against, ``L_j`` [m] its
   length (``robot.link_lengths``). ``d > 0`` unless a link touches something.
   Its gradient is ``sum_j grad(ds_j) / L_j``, the gradient of each link's
-  minimising pair (Coal witness points, see :mod:`varplan_pin.collision`).
+  minimising pair (Coal witness points, see :mod:`varplan_pin.geometry.world`).
 
 * **collision** (some pair's signed distance < 0)::
 

@@ -182,7 +182,7 @@ class CollisionWorld:
         )
         self._init_fast_paths()
         # The optimiser's distance queries in one C++ call per batch when the
-        # extension is built (varplan_pin.batch_distance); same queries, same answers.
+        # extension is built (varplan_pin.geometry.batch_distance); same queries, same answers.
         self._batch = batch_for(
             self.opt_model,
             self.pairs,
@@ -192,7 +192,7 @@ class CollisionWorld:
             cached_count=self.num_robot_geometries,
         )
         # Kinematics of whole batches in one C++ call when that extension is
-        # built (varplan_pin.kinematics_kernel); the same placements and Jacobians.
+        # built (varplan_pin.kinematics.kernel); the same placements and Jacobians.
         self._kernel = kernel_for(robot)
         if self._batch is not None:
             slot = np.full(len(self.parent_joint), -1)

@@ -11,8 +11,8 @@
 //   given joints at every sample (S, M, 4, 4) and the world-frame joint
 //   Jacobian data.J of every sample (S, 6, nv);
 // - `residual_and_jacobian`: the end-condition residuals of varplan_pin.ends;
-// - `solve_ik`: varplan_pin.ik.solve_ik's damped least-squares loop;
-// - `slide`: the iterates of varplan_pin.ik.closest_solution's slide;
+// - `solve_ik`: varplan_pin.kinematics.ik.solve_ik's damped least-squares loop;
+// - `slide`: the iterates of varplan_pin.kinematics.ik.closest_solution's slide;
 // - `jacobian_differences`: the central differences of an end Jacobian.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
@@ -73,7 +73,7 @@ class Kinematics {
     return py::make_tuple(to_array(r), to_array(jac));
   }
 
-  // The loop of varplan_pin.ik.solve_ik, step for step (see there); `kind`
+  // The loop of varplan_pin.kinematics.ik.solve_ik, step for step (see there); `kind`
   // 0 is a position target (3,), 1 a pose target (4, 4). `stall_iterations`
   // < 0 never gives up early. Returns (q, converged, iterations).
   py::tuple solve_ik(int kind, int frame, Array target, Array q0, Array lower, Array upper,
@@ -107,7 +107,7 @@ class Kinematics {
     return py::make_tuple(to_array(q), r.norm() < tolerance, iteration);
   }
 
-  // The slide of varplan_pin.ik.closest_solution (see there): SQP steps on
+  // The slide of varplan_pin.kinematics.ik.closest_solution (see there): SQP steps on
   // min |q - reference|^2 s.t. h(q) = 0, capped at `max_step` per joint.
   // Returns every iterate, (K, nq).
   py::array_t<double> slide(int kind, int frame, Array target, Array q0, Array reference,
@@ -139,7 +139,7 @@ class Kinematics {
   }
 
   // Central differences of the end Jacobian: D[i] = J(q + step e_i) - J(q - step e_i)
-  // (not yet divided by 2 step), (nv, rows, nv), for varplan_pin.problem's
+  // (not yet divided by 2 step), (nv, rows, nv), for varplan_pin.transcription.problem's
   // curvature term (2 nv Jacobians in one call).
   py::array_t<double> jacobian_differences(int kind, int frame, Array target, Array q0,
                                            double step) {
@@ -187,7 +187,7 @@ class Kinematics {
   }
 
   // `matrix^-1 rhs` for a small symmetric positive definite matrix, as
-  // varplan_pin.ik._spd_solve (Cholesky, LU when it is not positive definite).
+  // varplan_pin.kinematics.ik._spd_solve (Cholesky, LU when it is not positive definite).
   static Vector spd_solve(const Eigen::MatrixXd& matrix, const Vector& rhs) {
     Eigen::LLT<Eigen::MatrixXd> llt(matrix);
     if (llt.info() == Eigen::Success) return llt.solve(rhs);
@@ -298,7 +298,7 @@ class Kinematics {
 };
 
 PYBIND11_MODULE(_pin_kernels, m) {
-  m.doc() = "Compiled kinematics for varplan_pin (see varplan_pin.kinematics_kernel).";
+  m.doc() = "Compiled kinematics for varplan_pin (see varplan_pin.kinematics.kernel).";
   // The Pinocchio headers this was compiled against; the loader refuses the
   // module when the installed Pinocchio differs (its model layout could).
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;

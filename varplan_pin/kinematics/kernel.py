@@ -7,18 +7,18 @@ one element at a time (about 170 us for 32 Panda samples, against 15 us in
 one call; ``benchmarks/micro_bench.py``), and inverse kinematics ran about
 1700 Newton steps a plan, a random start about 9 times slower than compiled.
 The extension
-``varplan_pin._pin_kernels`` (built from ``_pin_kernels.cpp`` at install
+``varplan_pin.kinematics._pin_kernels`` (built from ``_pin_kernels.cpp`` at install
 time, linked to the ``pin`` wheel's own ``libpinocchio_default``) runs the
 same Pinocchio algorithms over a batch, or over a whole Newton loop, in one
 call. Placements and Jacobians are bit for bit those of the Python calls;
-the IK loop agrees with :func:`varplan_pin.ik.solve_ik` to rounding (about
+the IK loop agrees with :func:`varplan_pin.kinematics.ik.solve_ik` to rounding (about
 1e-14 rad; its 6 x 6 solves are Eigen's Cholesky, not LAPACK's).
 
 The extension is optional: :func:`kernel_for` returns None, and callers keep
 their Python path, when it was not built, when it was built against another
 Pinocchio version than the one installed, or when the environment variable
 ``VARPLAN_PURE_PYTHON`` is set to a non-empty value other than ``0`` (the
-same switch as :mod:`varplan_pin.batch_distance`).
+same switch as :mod:`varplan_pin.geometry.batch_distance`).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ def available() -> bool:
         if not _warned:
             _warned = True
             warnings.warn(
-                f"varplan_pin._pin_kernels was built against Pinocchio "
+                f"varplan_pin.kinematics._pin_kernels was built against Pinocchio "
                 f"{_pin_kernels.PINOCCHIO_VERSION} but Pinocchio {pin.__version__} is "
                 "installed; using the Python calls (reinstall varplan_pin to rebuild it)",
                 RuntimeWarning,

@@ -630,7 +630,7 @@ def _result(label, options, problem, world, best: Attempt, attempts, solves, tim
         "dual_residual": out.dual_residual,
         "checked_configurations": len(ver.s),
         "collision_pairs": world.num_pairs,
-        # Which distance path served the optimiser (varplan_pin.batch_distance).
+        # Which distance path served the optimiser (varplan_pin.geometry.batch_distance).
         "distance_queries": world.distance_queries,
         "attempt_reasons": [a.reason for a in attempts],
     }

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from collections.abc import Iterator, MutableMapping
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,85 @@ import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.jsonable import to_jsonable
+
+
+@dataclass
+class Metrics(MutableMapping):
+    """Measures of a planned path; None where the result has no path.
+
+    Also a mapping of the measures it has (``metrics["path_length"]``,
+    ``metrics.get("l2_length")``, ``dict(metrics)``), the form results had
+    before this class, which their JSON keeps.
+
+    Attributes:
+        path_length: Total joint movement ``sum_j int |q_j'| ds`` [rad].
+        optimal_length: Least total joint movement between the path's end
+            configurations, ``sum_j |q_j(1) - q_j(0)|`` [rad] (monotonic optimum).
+        l2_length: Euclidean arc length in joint space ``int |q'| ds`` [rad].
+        curvature_max: Largest joint-space curvature (Eq. 13) [1/rad].
+        curvature_mean: Mean joint-space curvature over 201 samples [1/rad].
+        min_distance: Smallest certified distance to the obstacles and between
+            links along the path [m].
+        start_error: Tool position error at ``s = 0`` [m].
+        goal_error: Tool position error at ``s = 1`` [m].
+        action: The objective's action ``1/2 int q'^T W q' ds`` [rad^2].
+        min_distance_profile: ``{"s": [...], "d": [...]}``: distance [m] at
+            the checked parameters.
+        curvature_profile: ``{"s": [...], "kappa": [...]}`` [1/rad].
+    """
+
+    path_length: float | None = None
+    optimal_length: float | None = None
+    l2_length: float | None = None
+    curvature_max: float | None = None
+    curvature_mean: float | None = None
+    min_distance: float | None = None
+    start_error: float | None = None
+    goal_error: float | None = None
+    action: float | None = None
+    min_distance_profile: dict[str, list[float]] | None = None
+    curvature_profile: dict[str, list[float]] | None = None
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | Metrics | None) -> Metrics:
+        """From the mapping form (unknown keys are errors)."""
+        if isinstance(data, Metrics):
+            return data
+        names = {f.name for f in fields(cls)}
+        unknown = set(data or {}) - names
+        if unknown:
+            raise KeyError(f"unknown metrics {sorted(unknown)}")
+        return cls(**dict(data or {}))
+
+    # Mapping view: the measures that are set.
+    def __getitem__(self, key: str) -> Any:
+        value = getattr(self, key, None) if key in self._names() else None
+        if value is None:
+            raise KeyError(key)
+        return value
+
+    def __setitem__(self, key: str, value: Any) -> None:
+        if key not in self._names():
+            raise KeyError(f"unknown metric {key!r}")
+        setattr(self, key, value)
+
+    def __delitem__(self, key: str) -> None:
+        self[key]  # KeyError if unset
+        setattr(self, key, None)
+
+    def __iter__(self) -> Iterator[str]:
+        return (name for name in self._names() if getattr(self, name) is not None)
+
+    def __len__(self) -> int:
+        return sum(1 for _ in self)
+
+    @classmethod
+    def _names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    def to_dict(self) -> dict[str, Any]:
+        return to_jsonable(dict(self))
 
 
 @dataclass
@@ -31,10 +111,8 @@ class Result:
         control_points: (n+1, N) control configurations [rad or m].
         s: Parameters of the dense check samples.
         samples: Dense joint configurations (the checked ones), (S, N).
-        metrics: Path measures (``path_length`` [rad], ``optimal_length``
-            [rad], ``l2_length`` [rad], ``curvature_max``, ``curvature_mean``,
-            ``min_distance`` [m], ``start_error``, ``goal_error`` [m], and the
-            profiles ``min_distance_profile`` and ``curvature_profile``).
+        metrics: Path measures with their units (:class:`Metrics`; empty
+            without a path).
         solver_stats: Iterations, evaluations, residuals, attempts.
         timing: ``total_s`` and its parts [s].
         seed: Seed used.
@@ -51,12 +129,16 @@ class Result:
     control_points: np.ndarray
     s: np.ndarray
     samples: np.ndarray
-    metrics: dict[str, Any] = field(default_factory=dict)
+    metrics: Metrics = field(default_factory=Metrics)
     solver_stats: dict[str, Any] = field(default_factory=dict)
     timing: dict[str, float] = field(default_factory=dict)
     seed: int = 0
     options: dict[str, Any] = field(default_factory=dict)
     scene_file: str = ""
+
+    def __post_init__(self) -> None:
+        # A mapping (results written before Metrics existed, dataclasses.replace).
+        self.metrics = Metrics.from_dict(self.metrics)
 
     @property
     def path(self) -> BSplinePath:
@@ -64,14 +146,19 @@ class Result:
         return BSplinePath(self.control_points, self.order)
 
     def trajectory(self, robot=None, **kwargs):
-        """This path timed within joint limits: :func:`varplan_pin.timing.time_parameterize`."""
+        """This path timed within joint limits.
+
+        See :func:`varplan_pin.trajectory.timing.time_parameterize`.
+        """
+        # Imported on use: scipy.interpolate is slow to import.
         from varplan_pin.trajectory.timing import trajectory
 
         return trajectory(self, robot, **kwargs)
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
-        return _jsonable(data)
+        data["metrics"] = self.metrics.to_dict()
+        return to_jsonable(data)
 
     def to_json(self, path: str | Path | None = None) -> str:
         text = json.dumps(self.to_dict(), indent=1, allow_nan=True)
@@ -96,17 +183,3 @@ class Result:
             raise InputError(f"cannot read result ({exc.strerror})", source=str(path)) from None
         except (ValueError, TypeError, KeyError) as exc:
             raise InputError(f"not a varplan result JSON ({exc})", source=str(path)) from None
-
-
-def _jsonable(value: Any, nonfinite_as_none: bool = False) -> Any:
-    """``value`` with numpy types turned into Python ones (and NaN / inf into None if asked)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v, nonfinite_as_none) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v, nonfinite_as_none) for v in value]
-    if isinstance(value, np.ndarray | np.generic):
-        plain = value.tolist()
-        return _jsonable(plain, True) if nonfinite_as_none else plain
-    if nonfinite_as_none and isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value

@@ -74,9 +74,9 @@ class Robot:
     # Convex hulls of the collision meshes by geometry name, built on first
     # use (Qhull, several milliseconds a plan otherwise) and shared read-only.
     hull_cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
-    # The same shapes for the batched distance queries (varplan_pin.batch_distance).
+    # The same shapes for the batched distance queries (varplan_pin.geometry.batch_distance).
     batch_shape_cache: dict = field(default_factory=dict, repr=False, compare=False)
-    # The compiled kinematics of the model (varplan_pin.kinematics_kernel).
+    # The compiled kinematics of the model (varplan_pin.kinematics.kernel).
     kernel_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __getstate__(self) -> dict:

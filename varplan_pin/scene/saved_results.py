@@ -62,7 +62,8 @@ def load_result_for_scene(
 def reverify(result: Result, scene: Scene, world: CollisionWorld | None = None) -> tuple[bool, str]:
     """Re-run the planner's acceptance test on a saved result in ``scene``.
 
-    As in :func:`varplan_pin.planner.plan`: :func:`~varplan_pin.metrics.verify_path`
+    As in :meth:`varplan_pin.planning.Planner.plan`:
+    :func:`~varplan_pin.geometry.verification.verify_path`
     on the exact geometry of ``CollisionWorld(scene.robot, scene.obstacles)``
     (conservative advancement, steps of the result's ``check_step``), the
     joint limits, and both end errors (tool position error and end-condition

@@ -23,7 +23,7 @@ Kreisselmeier-Steinhauser function::
     G_s = m_s + (1 / rho) log sum_c exp(rho (g_sc - m_s)),   m_s = max_c g_sc,
 
 whose gradient is the softmax-weighted sum of the pair gradients, taken from
-the factored :class:`~varplan_pin.problem.ConstraintJacobian`. ``G_s >= m_s``,
+the factored :class:`~varplan_pin.transcription.problem.ConstraintJacobian`. ``G_s >= m_s``,
 so ``G_s <= 0`` implies every ``g_sc <= 0``: the aggregate is conservative,
 by at most ``log(C_s) / rho`` where ``C_s`` counts the pairs within a few
 ``1 / rho`` of the worst one (far pairs contribute nothing). ``rho`` is set

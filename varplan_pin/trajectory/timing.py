@@ -47,13 +47,15 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError, VarplanError
-from varplan_pin.planning.result import Result
+
+if TYPE_CHECKING:
+    from varplan_pin.planning.result import Result
 
 METHODS = ("scale", "toppra")
 DEFAULT_ACCELERATION_FACTOR = 2.0
@@ -264,9 +266,9 @@ def time_parameterize(
     """Time a planned path within joint velocity and acceleration limits, rest to rest.
 
     Args:
-        result_or_path: A :class:`~varplan_pin.result.Result` (with control
-            points) or a :class:`~varplan_pin.bspline.BSplinePath`.
-        robot: The :class:`~varplan_pin.robot.Robot`; its model's
+        result_or_path: A :class:`~varplan_pin.planning.result.Result` (with control
+            points) or a :class:`~varplan_pin.core.bspline.BSplinePath`.
+        robot: The :class:`~varplan_pin.robots.robot.Robot`; its model's
             ``velocityLimit`` is the default ``max_velocity`` and its joint
             names must match the result's. Optional if ``max_velocity`` is given.
         max_velocity: Per-joint velocity limits [rad/s], one number for all
@@ -283,7 +285,7 @@ def time_parameterize(
 
     Returns:
         The :class:`Trajectory`. The path is not re-verified here (see
-        :func:`varplan_pin.export.reverify`).
+        :func:`varplan_pin.trajectory.export.reverify`).
 
     Raises:
         InputError: A bad argument (named with its value), or ``toppra``
@@ -325,7 +327,7 @@ def time_parameterize(
 
 def trajectory(result: Result, robot: Any = None, **kwargs) -> Trajectory:
     """``Result.trajectory(robot, ...)``: :func:`time_parameterize` of a result."""
-    if not isinstance(result, Result):
+    if not _is_result(result):
         raise InputError(f"expected a Result, got {type(result).__name__}", None, "result")
     return time_parameterize(result, robot, **kwargs)
 
@@ -488,10 +490,16 @@ def _static(path, names, vmax, amax, method) -> Trajectory:
 
 
 # ----------------------------------------------------------------- checking
+def _is_result(value: Any) -> bool:
+    """Whether ``value`` has a result's path fields (this layer sits below the
+    planner's :class:`~varplan_pin.planning.Result` and does not import it)."""
+    return all(hasattr(value, name) for name in ("control_points", "order", "joint_names", "found"))
+
+
 def _path_and_names(
     result_or_path: Any, robot: Any, joint_names: list[str] | None
 ) -> tuple[BSplinePath, list[str]]:
-    if isinstance(result_or_path, Result):
+    if _is_result(result_or_path):
         result = result_or_path
         if result.control_points.size == 0:
             raise InputError(

@@ -169,7 +169,7 @@ class Problem:
         goal: Condition on ``p_n``.
         options: Planner options (sizes, weights, measure, clearance).
         with_obstacles: If False, the program has no obstacle constraint.
-        measure: Paper measure object (``varplan_pin.infringement``), needed
+        measure: Paper measure object (``varplan_pin.geometry.infringement``), needed
             when ``options.measure == "paper"``.
         sample_params: Collision sample parameters in [0, 1]; by default
             ``options.collision_samples`` uniform ones. The planner adds

@@ -78,7 +78,7 @@ def draw(
     Args:
         vis: A ``meshcat.Visualizer`` (live, or the in-memory one of :func:`static_html`).
         scene: The scene the result was planned for.
-        result: A found :class:`~varplan_pin.result.Result`.
+        result: A found :class:`~varplan_pin.planning.result.Result`.
         fps: Animation frame rate.
         duration: Animation length [s]; the path is resampled uniformly in ``s``.
         ghosts: Draw the control configurations as semi-transparent ghosts.

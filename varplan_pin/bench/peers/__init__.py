@@ -2,7 +2,7 @@
 
 Each peer is a function ``plan(world, q_start, q_goal, *, time_limit, seed,
 ...) -> PeerPath`` planning between two joint configurations of a
-:class:`~varplan_pin.collision.CollisionWorld`. Peers whose package is not
+:class:`~varplan_pin.geometry.world.CollisionWorld`. Peers whose package is not
 installed are listed in :data:`install_hints`.
 """
 

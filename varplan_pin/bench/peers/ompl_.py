@@ -1,7 +1,7 @@
 """OMPL's RRT-Connect with OMPL's path simplifier, as a peer planner for benchmarks.
 
 Plans in joint space between two configurations of a
-:class:`~varplan_pin.collision.CollisionWorld`:
+:class:`~varplan_pin.geometry.world.CollisionWorld`:
 
 * state space: ``RealVectorStateSpace(N)`` bounded by the robot's joint limits;
 * state validity: within the joint limits and no colliding pair on the
