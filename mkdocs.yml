@@ -3,6 +3,12 @@ site_description: Direct variational path planning for redundant manipulators (S
 docs_dir: docs
 strict: true
 
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
 theme:
   name: material
   features:
