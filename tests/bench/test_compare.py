@@ -11,7 +11,7 @@ from varplan_pin.bench.compare import PAPER, Row, decrease_split, markdown, writ
 from varplan_pin.planning.method_ii import plan_method_ii
 from varplan_pin.scene import load_scene
 
-SCENE = Path(__file__).resolve().parent.parent / "scenes" / "planar_three_obstacles.yaml"
+SCENE = Path(__file__).resolve().parents[2] / "scenes" / "planar_three_obstacles.yaml"
 
 
 def row(method, seed, length, optimum, scene="s", found=True):

@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-SCENE = Path(__file__).resolve().parent.parent / "scenes" / "planar_three_obstacles.yaml"
+SCENE = Path(__file__).resolve().parents[2] / "scenes" / "planar_three_obstacles.yaml"
 
 
 def run(*args: str) -> subprocess.CompletedProcess:

@@ -16,7 +16,7 @@ from varplan_pin.planning.initial_guess import end_candidates, interpolate, rank
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import load_scene, plan
 
-SCENES = sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.yaml"))
+SCENES = sorted((Path(__file__).resolve().parents[2] / "scenes").glob("*.yaml"))
 PAPER_SCENES = ["planar_three_obstacles", "staggered_cubes", "shelves", "bars"]
 
 
@@ -55,7 +55,7 @@ def test_the_four_paper_scenes_are_shipped():
 
 @pytest.fixture(scope="module", params=PAPER_SCENES)
 def planned(request):
-    scene = load_scene(Path(__file__).resolve().parent.parent / "scenes" / f"{request.param}.yaml")
+    scene = load_scene(Path(__file__).resolve().parents[2] / "scenes" / f"{request.param}.yaml")
     return scene, plan(scene, seed=0)
 
 
@@ -100,7 +100,7 @@ def test_result_json_round_trip(planned, tmp_path):
 @pytest.mark.parametrize("name", PAPER_SCENES)
 def test_scene_is_non_trivial(name):
     """The straight joint-space line between the best IK pair collides."""
-    scene = load_scene(Path(__file__).resolve().parent.parent / "scenes" / f"{name}.yaml")
+    scene = load_scene(Path(__file__).resolve().parents[2] / "scenes" / f"{name}.yaml")
     world, line = best_pair_line(scene, 101)
     assert any(world.in_collision(q) for q in line)
 

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from varplan_pin.core.errors import InputError
 from varplan_pin.scene import scene_from_dict
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 BASE = yaml.safe_load((ROOT / "scenes" / "planar_three_obstacles.yaml").read_text())
 
 scalars = st.one_of(

@@ -23,7 +23,7 @@ from varplan_pin.scene import load_scene, plan
 from varplan_pin.viz import comparison_figures, paper_figures, serve, static_html
 from varplan_pin.viz.meshcat_view import GHOST_COLOR, OBSTACLE_COLOR, ROBOT_COLOR
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "scenes" / "planar_three_obstacles.yaml"
 CHROMIUM = Path("/usr/bin/chromium")
 
