@@ -30,7 +30,7 @@ SECTION = re.compile(r"^## `varplan ([a-z][a-z0-9-]*)`[ \t]*$", re.MULTILINE)
 FLAG = re.compile(r"(?:([a-z][a-z0-9-]*)\s+)?(?<![\w-])(--[a-z][a-z0-9-]*)")
 # Subcommands documented ahead of their implementation (expected failures
 # until they land; remove a name once its subcommand exists).
-PENDING = {"scenes"}
+PENDING: set[str] = set()
 
 
 def documented_flags(commands: set[str]) -> tuple[dict[str, set[str]], dict[str, set[str]]]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -277,6 +278,19 @@ def _cmd_robots(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    import yaml
+
+    from varplan_pin.scene import packaged_scenes
+
+    for name, path in packaged_scenes().items():
+        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+        text = " ".join(str(data.get("description", "")).split())
+        sentence = re.split(r"\.\s+(?=[A-Z])", text)[0]
+        print(f"paper:{name:24s} {sentence}")
+    return 0
+
+
 def _cmd_solvers(args: argparse.Namespace) -> int:
     from varplan_pin.solvers import available_solvers
 
@@ -290,7 +304,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("plan", help="plan a path for a scene file and print a summary")
-    p.add_argument("scene", nargs="?", default=None, help="scene YAML file")
+    p.add_argument(
+        "scene",
+        nargs="?",
+        default=None,
+        help="scene YAML file, or paper:NAME (see `varplan scenes`)",
+    )
     p.add_argument("--mbm", metavar="FAMILY:INDEX", help="a MotionBenchMaker problem instead")
     p.add_argument("--goal", choices=["pose", "config"], default="pose", help="MBM goal mode")
     p.add_argument("--out", help="write the result as JSON to this file")
@@ -371,6 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     vf.set_defaults(func=_cmd_verify)
     r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
     r.set_defaults(func=_cmd_robots)
+    sc = sub.add_parser("scenes", help="list the packaged scenes (plan them as paper:NAME)")
+    sc.set_defaults(func=_cmd_scenes)
     s = sub.add_parser("solvers", help="list the available solver backends")
     s.set_defaults(func=_cmd_solvers)
     return parser

@@ -108,7 +108,7 @@ def load_example_robot(
     entry = EXAMPLE_ROBOTS[name]
     folder = robots_folder()
     urdf = folder / entry.urdf
-    return Robot.from_urdf_file(
+    robot = Robot.from_urdf_file(
         urdf,
         name=name,
         tool_frame=tool_frame or entry.tool_frame,
@@ -117,3 +117,8 @@ def load_example_robot(
         srdf_path=folder / entry.srdf if entry.srdf else None,
         locked_joints=entry.locked_joints,
     )
+    tool: dict = {"frame": robot.tool_frame}
+    if tool_offset is not None:
+        tool["offset"] = [float(v) for v in tool_offset]
+    robot.spec = {"example": name, "tool": tool}  # its name, not its URDF file
+    return robot

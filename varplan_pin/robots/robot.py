@@ -61,6 +61,8 @@ class Robot:
             (adjacent links, SRDF ``disable_collisions``).
         link_lengths: Length of each collision geometry [m], by name, used by
             the paper's normalised proximity measure.
+        spec: The scene-file form of the robot (see :mod:`varplan_pin.robots.sources`),
+            or None for a robot with no file form.
     """
 
     name: str
@@ -71,6 +73,8 @@ class Robot:
     tool_offset: np.ndarray
     disabled_pairs: set[tuple[str, str]] = field(default_factory=set)
     link_lengths: dict[str, float] = field(default_factory=dict)
+    #: The scene-file form of this robot (``{"urdf": path, ...}``), if it has one.
+    spec: dict | None = field(default=None, compare=False)
     # Convex hulls of the collision meshes by geometry name, built on first
     # use (Qhull, several milliseconds a plan otherwise) and shared read-only.
     hull_cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
@@ -151,7 +155,103 @@ class Robot:
             visual = pin.buildGeomFromUrdfString(full, urdf_xml, pin.VISUAL, None, dirs)
         except (RuntimeError, ValueError, OSError) as exc:
             raise InputError(f"cannot load the URDF geometry ({exc})", source=source) from None
+        return cls._from_models(
+            full,
+            collision,
+            visual,
+            name=name,
+            tool_frame=tool_frame,
+            tool_offset=tool_offset,
+            srdf_path=srdf_path,
+            locked_joints=locked_joints,
+            link_lengths=link_lengths,
+            source=source,
+        )
 
+    @classmethod
+    def from_pinocchio(
+        cls,
+        model: pin.Model,
+        collision_model: pin.GeometryModel,
+        visual_model: pin.GeometryModel | None = None,
+        *,
+        tool_frame: str,
+        tool_offset: np.ndarray | None = None,
+        srdf: str | Path | None = None,
+        locked_joints: dict[str, float] | None = None,
+        name: str | None = None,
+        urdf: str | Path | None = None,
+    ) -> Robot:
+        """A robot from the Pinocchio objects a user already has.
+
+        The models are copied: the planner adds its tool frame to its own
+        copy, never to ``model``.
+
+        Args:
+            model: Kinematic model (e.g. from ``pin.buildModelsFromUrdf``).
+            collision_model: Its collision geometry (meshes as Coal BVHs).
+            visual_model: Its visual geometry, for viewers (the collision
+                geometry by default).
+            tool_frame: Frame carrying the tool point (a link or joint name).
+            tool_offset: Tool point in ``tool_frame`` [m]; zero by default.
+            srdf: Optional SRDF whose ``disable_collisions`` are honoured.
+            locked_joints: Joints removed from planning, by name, with the
+                value [rad or m] they are locked at.
+            name: Robot name (the model's by default).
+            urdf: The URDF file the models came from, if any: it gives the
+                robot a file form, so that scenes with it can be written out
+                (:meth:`varplan_pin.scene.Scene.to_yaml`).
+
+        Raises:
+            InputError: A joint with ``nq != nv`` (continuous or free-flyer;
+                the URDF path plans continuous joints as revolute ones within
+                [-2 pi, 2 pi]: use :meth:`from_urdf_file`, or lock the joint),
+                a missing tool frame or locked joint.
+        """
+        name = name or model.name or "robot"
+        for jid in range(1, model.njoints):
+            joint = model.joints[jid]
+            if joint.nq != joint.nv:
+                raise InputError(
+                    f"joint {model.names[jid]!r} has nq={joint.nq} != nv={joint.nv} "
+                    "(continuous or free-flyer); build the robot with Robot.from_urdf_file, "
+                    "which plans continuous joints as revolute ones within [-2 pi, 2 pi], "
+                    "or lock the joint with locked_joints",
+                    source=name,
+                    field="model",
+                )
+        visual = (visual_model if visual_model is not None else collision_model).copy()
+        robot = cls._from_models(
+            pin.Model(model),
+            collision_model.copy(),
+            visual,
+            name=name,
+            tool_frame=tool_frame,
+            tool_offset=tool_offset,
+            srdf_path=srdf,
+            locked_joints=locked_joints,
+            source=name,
+        )
+        if urdf is not None:
+            robot.spec = urdf_spec(urdf, tool_frame, tool_offset, srdf, locked_joints)
+        return robot
+
+    @classmethod
+    def _from_models(
+        cls,
+        full: pin.Model,
+        collision: pin.GeometryModel,
+        visual: pin.GeometryModel,
+        *,
+        name: str,
+        tool_frame: str,
+        tool_offset: np.ndarray | None,
+        srdf_path: str | Path | None,
+        locked_joints: dict[str, float] | None,
+        link_lengths: dict[str, float] | None = None,
+        source: str,
+    ) -> Robot:
+        """The robot of models the caller owns (they are reduced and changed)."""
         locked = dict(locked_joints or {})
         q_ref = pin.neutral(full)
         lock_ids = []
@@ -203,7 +303,16 @@ class Robot:
             raise InputError(f"cannot read URDF ({exc.strerror})", source=str(path)) from None
         kwargs.setdefault("name", path.stem)
         kwargs.setdefault("package_dirs", [str(path.parent), str(path.parent.parent)])
-        return cls.from_urdf_string(text, source=str(path), **kwargs)
+        robot = cls.from_urdf_string(text, source=str(path), **kwargs)
+        robot.spec = urdf_spec(
+            path,
+            kwargs["tool_frame"],
+            kwargs.get("tool_offset"),
+            kwargs.get("srdf_path"),
+            kwargs.get("locked_joints"),
+            kwargs["package_dirs"],
+        )
+        return robot
 
     # -------------------------------------------------------------- kinematics
     @property
@@ -285,6 +394,29 @@ class Robot:
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         q = np.asarray(q)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
+
+
+def urdf_spec(
+    urdf: str | Path,
+    tool_frame: str,
+    tool_offset: np.ndarray | None = None,
+    srdf: str | Path | None = None,
+    locked_joints: dict[str, float] | None = None,
+    package_dirs: list[str] | None = None,
+) -> dict:
+    """The scene-file form ``{"urdf": ..., "tool": ...}`` of a URDF robot (absolute paths)."""
+    spec: dict = {"urdf": str(Path(urdf).resolve())}
+    if srdf is not None:
+        spec["srdf"] = str(Path(srdf).resolve())
+    if package_dirs:
+        spec["package_dirs"] = [str(Path(d).resolve()) for d in package_dirs]
+    if locked_joints:
+        spec["locked_joints"] = {str(k): float(v) for k, v in locked_joints.items()}
+    tool: dict = {"frame": tool_frame}
+    if tool_offset is not None:
+        tool["offset"] = [float(v) for v in np.asarray(tool_offset, dtype=float).reshape(3)]
+    spec["tool"] = tool
+    return spec
 
 
 def _adjacent_pairs(model: pin.Model, collision: pin.GeometryModel) -> set[tuple[str, str]]:

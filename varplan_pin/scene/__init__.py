@@ -7,6 +7,6 @@ the reverse.
 """
 
 from varplan_pin.scene.scene import Scene, plan
-from varplan_pin.scene.yaml_format import load_scene, scene_from_dict
+from varplan_pin.scene.yaml_format import load_scene, packaged_scenes, scene_from_dict
 
-__all__ = ["Scene", "load_scene", "plan", "scene_from_dict"]
+__all__ = ["Scene", "load_scene", "packaged_scenes", "plan", "scene_from_dict"]

@@ -31,20 +31,14 @@ from typing import Any
 
 import yaml
 
+from varplan_pin import data
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.fields import FieldReader, placement_from_data
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import EndCondition, end_from_data
 from varplan_pin.geometry.obstacles import SHAPES, Obstacle
-from varplan_pin.robots.dh import (
-    TOOL_FRAME,
-    chain_from_dict,
-    chain_to_robot,
-    chain_to_urdf,
-    load_dh_file,
-)
-from varplan_pin.robots.example_robots import load_example_robot
 from varplan_pin.robots.robot import Robot
+from varplan_pin.robots.sources import robot_from_data
 from varplan_pin.scene.scene import Scene
 
 
@@ -90,76 +84,6 @@ def _end(r: FieldReader, data: Any, where: str, robot: Robot) -> EndCondition:
     return end_from_data(data, robot, r.source, where)
 
 
-def _in_scene(r: FieldReader, exc: InputError, where: str) -> InputError:
-    """``exc`` (raised while building the robot) re-attributed to the scene file."""
-    # Keep the whole message (it contains ": " itself), minus its own prefix.
-    text = str(exc)
-    for part in (exc.source, exc.field):
-        if part and text.startswith(f"{part}: "):
-            text = text[len(part) + 2 :]
-    return r.error("robot.tool.frame" if exc.field == "tool.frame" else where, text)
-
-
-def _robot(r: FieldReader, data: Any, base: Path) -> Robot:
-    allowed = {"dh", "urdf", "srdf", "example", "tool", "package_dirs", "locked_joints"}
-    r.mapping(data, "robot", allowed)
-    kinds = [k for k in ("dh", "urdf", "example") if k in data]
-    if len(kinds) != 1:
-        raise r.error("robot", f"give exactly one of dh, urdf, example; got {sorted(data)}")
-    tool = r.mapping(data.get("tool", {}), "robot.tool", {"frame", "offset"})
-    offset = r.vector(tool["offset"], "robot.tool.offset", 3) if "offset" in tool else None
-    frame = tool.get("frame")
-    if frame is not None and not isinstance(frame, str):
-        raise r.error("robot.tool.frame", f"expected a frame name, got {frame!r}")
-    if "example" in data:
-        name = data["example"]
-        if not isinstance(name, str):
-            raise r.error("robot.example", f"expected a robot name, got {name!r}")
-        try:
-            return load_example_robot(name, frame, offset)
-        except InputError as exc:
-            raise _in_scene(r, exc, "robot.example") from None
-    if "dh" in data:
-        if isinstance(data["dh"], dict):
-            chain = chain_from_dict(data["dh"], source=f"{r.source}: robot.dh")
-        else:
-            chain = load_dh_file(r.path(data["dh"], "robot.dh", base))
-        if frame is None and offset is None:
-            return chain_to_robot(chain)
-        # A fresh model: the default robot's model already carries the tool frame.
-        text, lengths = chain_to_urdf(chain)
-        try:
-            return Robot.from_urdf_string(
-                text,
-                name=chain.name,
-                tool_frame=frame or TOOL_FRAME,
-                tool_offset=offset,
-                link_lengths=lengths,
-                source=chain.name,
-            )
-        except InputError as exc:
-            raise _in_scene(r, exc, "robot.dh") from None
-    urdf = r.path(data["urdf"], "robot.urdf", base)
-    srdf = r.path(data["srdf"], "robot.srdf", base) if "srdf" in data else None
-    dirs = data.get("package_dirs", [])
-    if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
-        raise r.error("robot.package_dirs", f"expected a list of folders, got {dirs!r}")
-    locked_data = data.get("locked_joints", {})
-    if not isinstance(locked_data, dict):
-        raise r.error("robot.locked_joints", f"expected a mapping, got {locked_data!r}")
-    locked = {str(k): r.number(v, f"robot.locked_joints.{k}") for k, v in locked_data.items()}
-    if frame is None:
-        raise r.error("robot.tool.frame", "a URDF robot needs a tool frame")
-    return Robot.from_urdf_file(
-        urdf,
-        tool_frame=frame,
-        tool_offset=offset,
-        package_dirs=[str(urdf.parent), str(urdf.parent.parent)] + [str(base / d) for d in dirs],
-        srdf_path=srdf,
-        locked_joints=locked,
-    )
-
-
 def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None) -> Scene:
     """Validate a scene mapping (the parsed YAML) into a :class:`Scene`."""
     r = FieldReader(source)
@@ -170,7 +94,7 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
         {"name", "description", "robot", "obstacles", "task", "planner"},
         {"robot", "task"},
     )
-    robot = _robot(r, data["robot"], base)
+    robot = robot_from_data(data["robot"], source, base)
     obstacles_data = data.get("obstacles", []) or []
     if not isinstance(obstacles_data, list):
         raise r.error("obstacles", f"expected a list, got {obstacles_data!r}")
@@ -201,8 +125,43 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
     )
 
 
+PACKAGED_PREFIX = "paper:"
+
+
+def packaged_scenes() -> dict[str, Path]:
+    """The scenes shipped with the package, by name (``paper:<name>``)."""
+    return data.paper_scenes()
+
+
+def packaged_scene_path(name: str) -> Path:
+    """The file of the packaged scene ``name`` (its file stem, or a unique prefix).
+
+    Raises:
+        InputError: No packaged scene, or several, match ``name``.
+    """
+    scenes = packaged_scenes()
+    if name in scenes:
+        return scenes[name]
+    matches = [stem for stem in scenes if stem.startswith(name)] if name else []
+    if len(matches) == 1:
+        return scenes[matches[0]]
+    names = ", ".join(PACKAGED_PREFIX + s for s in scenes)
+    why = f"ambiguous ({', '.join(matches)})" if matches else "unknown"
+    raise InputError(
+        f"{why} packaged scene {PACKAGED_PREFIX + name!r}; packaged: {names}", field="scene"
+    )
+
+
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene YAML file (see the module docstring)."""
+    """Read and validate a scene YAML file (see the module docstring).
+
+    Args:
+        path: A file, or ``paper:<name>`` for a scene shipped with the
+            package (``varplan scenes`` lists them; a unique prefix of the
+            name is enough, e.g. ``paper:planar``).
+    """
+    if isinstance(path, str) and path.startswith(PACKAGED_PREFIX):
+        path = packaged_scene_path(path[len(PACKAGED_PREFIX) :])
     path = Path(path)
     try:
         text = path.read_text()
