@@ -20,14 +20,53 @@ Everything else is imported from its subpackage: ``varplan_pin.robots``,
 ``.planning``, ``.trajectory``, ``.scene``, ``.viz``, ``.bench``.
 """
 
-from varplan_pin.core.errors import InputError, SolverNotFound, VarplanError
-from varplan_pin.core.options import PlannerOptions
-from varplan_pin.ends import Configuration, EndCondition, Pose, Position
-from varplan_pin.geometry.obstacles import Obstacle
-from varplan_pin.planning.planner import Planner
-from varplan_pin.planning.result import Result
-from varplan_pin.robots.robot import Robot
-from varplan_pin.scene import Scene, load_scene, plan
+from typing import TYPE_CHECKING
+
+# The public names load on first use (PEP 562), so that `varplan --help` and
+# tools that only need a submodule do not pay for Pinocchio and Coal.
+_PUBLIC = {
+    "InputError": "varplan_pin.core.errors",
+    "SolverNotFound": "varplan_pin.core.errors",
+    "VarplanError": "varplan_pin.core.errors",
+    "PlannerOptions": "varplan_pin.core.options",
+    "Configuration": "varplan_pin.ends",
+    "EndCondition": "varplan_pin.ends",
+    "Pose": "varplan_pin.ends",
+    "Position": "varplan_pin.ends",
+    "Obstacle": "varplan_pin.geometry.obstacles",
+    "Planner": "varplan_pin.planning.planner",
+    "Result": "varplan_pin.planning.result",
+    "Robot": "varplan_pin.robots.robot",
+    "Scene": "varplan_pin.scene",
+    "load_scene": "varplan_pin.scene",
+    "plan": "varplan_pin.scene",
+}
+
+if TYPE_CHECKING:
+    from varplan_pin.core.errors import InputError, SolverNotFound, VarplanError
+    from varplan_pin.core.options import PlannerOptions
+    from varplan_pin.ends import Configuration, EndCondition, Pose, Position
+    from varplan_pin.geometry.obstacles import Obstacle
+    from varplan_pin.planning.planner import Planner
+    from varplan_pin.planning.result import Result
+    from varplan_pin.robots.robot import Robot
+    from varplan_pin.scene import Scene, load_scene, plan
+
+
+def __getattr__(name: str):
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'varplan_pin' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PUBLIC))
+
 
 __version__ = "0.2.0"
 

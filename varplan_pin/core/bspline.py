@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.interpolate import BSpline
 
 
 def open_uniform_knots(num_control_points: int, order: int) -> np.ndarray:
@@ -53,6 +52,8 @@ def basis_matrix(
     s = np.atleast_1d(np.asarray(s, dtype=float))
     knots = open_uniform_knots(num_control_points, order)
     eye = np.eye(num_control_points)
+    from scipy.interpolate import BSpline  # slow to import: on first use
+
     spline = BSpline(knots, eye, order - 1, extrapolate=False)
     if derivative:
         spline = spline.derivative(derivative)

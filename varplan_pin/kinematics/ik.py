@@ -11,7 +11,6 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg import lapack
 
 from varplan_pin.kinematics.kernel import kernel_for
 
@@ -35,6 +34,8 @@ def _spd_solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     against 5.5 us for ``numpy.linalg.solve`` (its checks and dispatch), and
     IK runs tens of thousands of them per benchmark problem set.
     """
+    from scipy.linalg import lapack  # slow to import: on first use
+
     _, solution, info = lapack.dposv(matrix, rhs)
     if info != 0:  # not positive definite (a degenerate Jacobian without damping)
         return np.linalg.solve(matrix, rhs)

@@ -27,8 +27,6 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-import yourdfpy
-from yourdfpy import urdf as U
 
 from varplan_pin.core.errors import InputError
 from varplan_pin.robots.robot import Robot
@@ -110,6 +108,10 @@ def chain_to_urdf(chain: DHChain) -> tuple[str, dict[str, float]]:
 
     Collision geometry names follow Pinocchio's ``<link>_0`` convention.
     """
+    # yourdfpy (and trimesh under it) take about a second to import: on use.
+    import yourdfpy
+    from yourdfpy import urdf as U
+
     links = [U.Link(name="base_link")]
     joints = []
     lengths: dict[str, float] = {}

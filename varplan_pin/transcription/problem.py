@@ -31,9 +31,12 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
+
+if TYPE_CHECKING:
+    import scipy.sparse
 
 from varplan_pin.core.bspline import basis_matrix, gauss_legendre_nodes
 from varplan_pin.core.options import PlannerOptions
@@ -79,7 +82,9 @@ class ConstraintJacobian:
         full = self.basis[:, None, :, None] * self.point_grads[:, :, None, :]
         return full.reshape(s * c, m * n)
 
-    def to_sparse(self) -> sp.csr_matrix:
+    def to_sparse(self) -> scipy.sparse.csr_matrix:
+        import scipy.sparse as sp  # slow to import: on first use
+
         return sp.csr_matrix(self.to_dense())
 
 
@@ -127,7 +132,9 @@ class SparseConstraintJacobian:
     def to_dense(self) -> np.ndarray:
         return ConstraintJacobian(self.basis, self.point_grads).to_dense()
 
-    def to_sparse(self) -> sp.csr_matrix:
+    def to_sparse(self) -> scipy.sparse.csr_matrix:
+        import scipy.sparse as sp  # slow to import: on first use
+
         return sp.csr_matrix(self.to_dense())
 
 
@@ -378,7 +385,7 @@ class Problem:
     # --------------------------------------------------------------- equalities
     def equalities(
         self, x: np.ndarray, dense: bool = False
-    ) -> tuple[np.ndarray, sp.csr_matrix | np.ndarray]:
+    ) -> tuple[np.ndarray, scipy.sparse.csr_matrix | np.ndarray]:
         """Scaled ``h(x)`` and its Jacobian (rows: start then goal).
 
         Position rows are divided by ``length_scale``; configuration rows [rad]
@@ -400,7 +407,11 @@ class Problem:
             jac[h0.size :, nx - n :] = j1
             cached = self._remember("equalities", x, 1, (np.concatenate([h0, h1]), jac))
         h, jac = cached
-        return h, (jac if dense else sp.csr_matrix(jac))
+        if dense:
+            return h, jac
+        import scipy.sparse as sp  # slow to import: on first use
+
+        return h, sp.csr_matrix(jac)
 
     def equality_curvature(self, x: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """``sum_m w_m Hess h_m(x)`` (nx x nx), by central differences of the

@@ -1,0 +1,57 @@
+"""Planner: built once, planned in many times, with answers independent of query order."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+from conftest import PLANAR_SCENE
+
+from varplan_pin import Configuration, Planner, Position, load_scene
+from varplan_pin.bench.mbm import get_problem, problem_scene
+from varplan_pin.scene import plan
+
+
+def _same(a, b):
+    assert a.found == b.found
+    assert a.control_points.tobytes() == b.control_points.tobytes()
+
+
+def test_one_call_plan_is_the_planner():
+    scene = load_scene(PLANAR_SCENE)
+    alone = plan(scene, seed=0)
+    planned = scene.planner().plan(scene.start, scene.goal, seed=0, name=scene.name)
+    _same(alone, planned)
+    assert alone.scene == planned.scene == scene.name
+
+
+def test_queries_do_not_depend_on_their_order_planar():
+    scene = load_scene(PLANAR_SCENE)
+    other_goal = Position(np.array([35.0, -10.0, 0.0]))
+    first = Planner(scene.robot, scene.obstacles, scene.options).plan(
+        scene.start, scene.goal, seed=3
+    )
+    planner = Planner(scene.robot, scene.obstacles, scene.options)
+    planner.plan(scene.start, other_goal, seed=1)
+    planner.plan(other_goal, scene.start, seed=2)
+    second = planner.plan(scene.start, scene.goal, seed=3)
+    _same(first, second)
+
+
+@pytest.mark.parametrize("goal_mode", ["pose", "config"])
+def test_queries_do_not_depend_on_their_order_mbm(goal_mode):
+    scene = problem_scene(get_problem("box", 1), goal_mode)
+    other = get_problem("box", 2)
+    alone = scene.planner().plan(scene.start, scene.goal, seed=0)
+    planner = scene.planner()
+    # Another query in the same scene first: the other problem's start, reversed.
+    planner.plan(scene.start, Configuration(np.array(other.start)), seed=0)
+    again = planner.plan(scene.start, scene.goal, seed=0)
+    _same(alone, again)
+
+
+def test_a_scene_pickles_and_plans_the_same():
+    scene = load_scene(PLANAR_SCENE)
+    copy = pickle.loads(pickle.dumps(scene))
+    _same(plan(scene, seed=0), plan(copy, seed=0))
