@@ -242,8 +242,21 @@ class CollisionModel:
             dtype=bool,
         )
         self._init_fast_paths()
-        # The optimiser's distance queries in one C++ call per batch when the
-        # extension is built (varplan_pin.geometry.batch_distance); same queries, same answers.
+        self.build_batch()
+        # Kinematics of whole batches in one C++ call when that extension is
+        # built (varplan_pin.kinematics.kernel); the same placements and Jacobians.
+        self.kernel = kernel_for(robot)
+
+    def build_batch(self) -> None:
+        """(Re)build the batched Coal queries, with every pair's warm start cleared.
+
+        The optimiser's distance queries run in one C++ call per batch when the
+        extension is built (varplan_pin.geometry.batch_distance); same queries,
+        same answers. Each pair starts its GJK from its last separating
+        direction, so a new batch is what makes a query independent of the
+        ones before it.
+        """
+        robot = self.robot
         self.batch = batch_for(
             self.opt_model,
             self.pairs,
@@ -252,9 +265,6 @@ class CollisionModel:
             shape_cache=robot.batch_shape_cache,
             cached_count=self.num_robot_geometries,
         )
-        # Kinematics of whole batches in one C++ call when that extension is
-        # built (varplan_pin.kinematics.kernel); the same placements and Jacobians.
-        self.kernel = kernel_for(robot)
         if self.batch is not None:
             slot = np.full(len(self.parent_joint), -1)
             slot[self.moving_geoms] = self.moving_slot

@@ -79,12 +79,29 @@ class CollisionWorld:
 
     def __init__(self, robot: Robot, obstacles: list[Obstacle], convex_hulls: bool = True):
         self.geometry = CollisionModel(robot, obstacles, convex_hulls)
+        self._build_query_parts()
+
+    def _build_query_parts(self) -> None:
         self.workspace = Workspace(self.geometry)
         self.broad_phase = BroadPhase(self.geometry, self.workspace)
         self.signed_distances = SignedDistances(self.geometry, self.workspace)
         self.certifier = Certifier(
             self.geometry, self.workspace, self.broad_phase, self.signed_distances
         )
+
+    def reset_warm_starts(self) -> None:
+        """Answer the next queries as a newly built world would.
+
+        Coal starts each pair's GJK from the separating direction of its last
+        query, so distances depend, at the level of rounding, on the queries
+        before. The planner calls this at the start of every plan: a query
+        planned as the n-th in a :class:`~varplan_pin.planning.Planner` then
+        gives the same path as planned alone. The fixed geometry (models,
+        hulls, pairs, bounds) is kept; the Coal data and the batch of pair
+        queries are rebuilt (about a millisecond on the benchmark scenes).
+        """
+        self.geometry.build_batch()
+        self._build_query_parts()
 
     robot = _geometry_attribute("robot", "The robot.")
     model = _geometry_attribute("model", "The robot's Pinocchio model.")

@@ -214,6 +214,7 @@ def _plan(
     rng = np.random.default_rng(options.seed)
     robot = planner.robot
     world = planner.world
+    world.reset_warm_starts()  # answers independent of the queries before
     problem = planner.problem(start, goal, options)
     free_problem = planner.problem(start, goal, options, with_obstacles=False)
     label = (name, source)
