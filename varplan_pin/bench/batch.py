@@ -55,7 +55,7 @@ def process_pool(workers: int | None = None) -> cf.ProcessPoolExecutor:
     it runs (a Dask client, pytest-xdist, BLAS pools) in an undefined state,
     and Python 3.12+ warns about it. The fork server preloads
     :mod:`varplan_pin.bench` (Pinocchio, Coal, CasADi) once, so each worker
-    starts in milliseconds instead of re-importing them. As with ``spawn``,
+    starts quickly instead of re-importing them. As with ``spawn``,
     a script that calls this must guard its entry point with
     ``if __name__ == "__main__":``.
 
@@ -120,7 +120,7 @@ def plan_many(
             ``workers`` processes, created here and shut down when the
             generator finishes or is closed.
         run: A picklable (module-level) function returning a record;
-            :func:`varplan_pin.bench.run_problem` by default.
+            :func:`varplan_pin.bench.records.run_problem` by default.
         workers: Size of the default pool (default :func:`available_cpus`,
             at most one per problem); ignored with ``executor``.
         ordered: Yield in input order (the default: JSON lines files are

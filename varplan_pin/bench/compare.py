@@ -3,7 +3,7 @@
 Reproduces the layout of the paper's Tables 1-3: the decrease in path length
 from Method II to Method I, split into the choice of end configurations
 ``(opt_II - len_I) / len_II`` and monotonic optimality ``(len_II - opt_II) /
-len_II`` (SPEC section 7), each as the median over seeds with its range.
+len_II``, each as the median over seeds with its range.
 """
 
 from __future__ import annotations

@@ -50,11 +50,10 @@ GOAL_MODES = ("pose", "config")
 # Pairs farther than 3 cm (three clearances) are not queried: the obstacle
 # constraints are almost linear in the distance and inactive beyond a few
 # millimetres unless their multiplier grew, and a pair that comes within
-# 3 cm at a trial point is queried there. Against the default 0.1 m
-# (`python benchmarks/ab_bench.py pose '{"activation_distance": 0.1}' '{}'`):
-# evaluations over problems 2-11 (pose) 5462 and 5462, the same median L2,
-# plan time per problem 0.92 times; config mode 4570 and 4571. 0.02 m began
-# to change the course (5494).
+# 3 cm at a trial point is queried there. Against the default 0.1 m it
+# leaves the evaluations and paths as they are and saves time; a smaller
+# distance begins to change the course (compare with
+# `python benchmarks/ab_bench.py pose '{"activation_distance": 0.1}' '{}'`).
 MBM_OPTIONS = PlannerOptions(
     initial_guess="auto",
     clearance_taper=0.15,
@@ -62,36 +61,27 @@ MBM_OPTIONS = PlannerOptions(
     check_step=0.05,
     activation_distance=0.03,
 )
-# The augmented Lagrangian's primal tolerances for the benchmark (scaled
-# units: 1e-4 is 0.1 mm of end error or 0.1 mm into the 1 cm margin).
-# The ends are polished by Newton steps afterwards; tighter tolerances (the
-# defaults are 1e-7 and 1e-6) only grind at the noise floor of the distances:
-# eq_tol 1e-5 -> 1e-4 took the evaluations of problems 2-11 of every family
-# (pose) from 10013 to 9221 in total (median 61 -> 56.5), same paths.
-# Initial penalty 3e3: against 1e4, median evaluations 87 -> 61 (pose) and
-# 75 -> 68 (config) on problems 2-11 of every family, and 72 -> 59 on
-# problems 40-47 (pose), with slightly shorter paths; 1e3 has a longer tail.
-# Penalty at most 1e5 and "objective stationary" at 0.1 % per outer
-# iteration: with distances the Lagrangian is only piecewise smooth, and
-# larger penalties and tighter stationarity only ran the inner solver to its
-# iteration limit (table_under_pick: up to 20 outer iterations of 50 inner
-# ones). Evaluations in total: problems 2-11 of every family 10600 -> 9606
-# (pose) and 9044 -> 7793 (config), problems 40-47 (pose) 6961 -> 5960, with
-# the same paths (median L2 +0.3 % on the first set, equal on the others).
-# The first inner solve stops at a projected gradient of 1e-2 instead of 1e-3
-# (its multipliers are still zero, so precision there is wasted): evaluations
-# 9359 -> 9025 (pose, 2-11), 6028 -> 5847 (pose, 40-47), 7571 -> 7044
-# (config, 2-11), same paths.
-# Inner solves also end when 4 iterations gained under 0.03 % of the
-# augmented Lagrangian (``inner_rtol``): after a step into an obstacle the
-# trust radius collapses and regrows by doubling, and a first inner solve
-# spent 30 of its 39 iterations on its last 1.2 % (box:10). Evaluations:
-# problems 2-11 (pose) 8444 -> 6633, 40-47 (pose) 5875 -> 5503, 2-11 (config)
-# 6693 -> 5227, the same median L2 on each set (1e-4: 7104, 1e-3: 7264 and
-# 3e-3: 7423 on the first).
-# eq_tol 1e-3 saved another 3 % of the evaluations on the subsets but lost
-# bookshelf_small:95 (pose) in the full run: every attempt stopped 1.35 mm off
-# the goal pose where the end polish could not close the gap; 1e-4 solves it.
+# The augmented Lagrangian's options for the benchmark, each chosen on
+# MotionBenchMaker subsets for fewer evaluations with the same paths, and
+# checked on the full set (``benchmarks/ab_bench.py`` compares two option
+# sets; see docs/benchmarks.md):
+# - Primal tolerances 1e-4 (scaled units: 0.1 mm of end error or 0.1 mm into
+#   the 1 cm margin). The ends are polished by Newton steps afterwards;
+#   tighter tolerances (the defaults are 1e-7 and 1e-6) only grind at the
+#   noise floor of the distances. A looser eq_tol loses problems whose
+#   attempts all stop farther off the goal pose than the end polish closes.
+# - Initial penalty 3e3: fewer evaluations than 1e4, with slightly shorter
+#   paths; 1e3 has a longer tail.
+# - Penalty at most 1e5 and "objective stationary" at 0.1 % per outer
+#   iteration: with distances the Lagrangian is only piecewise smooth, and
+#   larger penalties and tighter stationarity only run the inner solver to
+#   its iteration limit (in table_under_pick especially).
+# - The first inner solve stops at a projected gradient of 1e-2 (its
+#   multipliers are still zero, so precision there is wasted).
+# - Inner solves also end when 4 iterations gained under 0.03 % of the
+#   augmented Lagrangian (``inner_rtol``): after a step into an obstacle the
+#   trust radius collapses and regrows by doubling, and a first inner solve
+#   can spend most of its iterations on its last percent.
 AL_OPTIONS = {
     "inner_rtol": 3e-4,
     "eq_tol": 1e-4,

@@ -1,4 +1,4 @@
-"""Open-uniform B-splines in joint space (SPEC section 1).
+"""Open-uniform B-splines in joint space (docs/method.md, "The path").
 
 A path is ``q(s) = sum_i p_i B_{i,k}(s)`` on ``s in [0, 1]`` with ``n + 1``
 control configurations ``p_i`` and order ``k`` (degree ``k - 1``). Because the

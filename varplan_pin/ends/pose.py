@@ -55,7 +55,7 @@ class Pose(EndCondition):
         q = np.asarray(q, dtype=float)
         frame = robot.tool_frame_id
         pin.computeJointJacobians(robot.model, robot.data, q)
-        # The tool frame only (IK calls this tens of thousands of times a plan).
+        # The tool frame only (IK calls this at every Newton step).
         pin.updateFramePlacement(robot.model, robot.data, frame)
         error = self.target.actInv(robot.data.oMf[frame])
         j_local = pin.getFrameJacobian(robot.model, robot.data, frame, pin.LOCAL)

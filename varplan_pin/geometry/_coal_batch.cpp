@@ -1,7 +1,7 @@
 // Batched Coal distance queries for CollisionWorld (see batch_distance.py).
 //
 // The Python loop around Coal (one computeDistances per sample, then one
-// attribute read per pair result) cost about twice the queries themselves.
+// attribute read per pair result) costs more than the queries themselves.
 // This module runs the same per-pair queries (one coal::ComputeDistance per
 // pair, with its own request, so each keeps its GJK warm start as in
 // Pinocchio's GeometryData) over a whole batch in one call:
@@ -372,9 +372,9 @@ class BatchDistance {
   // tb: the largest gap between their oriented bounding boxes (the local
   // AABBs, which contain the shapes) along the boxes' six face normals.
   // Projections onto a unit axis shrink distances, so each gap is a lower
-  // bound (the separating-axis test, without the nine edge axes). About a
-  // tenth of a GJK query on the Panda's hulls; it clears the elongated links
-  // that their bounding spheres do not.
+  // bound (the separating-axis test, without the nine edge axes). Much
+  // cheaper than a GJK query; it clears the elongated links that their
+  // bounding spheres do not.
   double box_gap(const coal::Transform3s& ta, int a, const coal::Transform3s& tb, int b) const {
     const coal::Matrix3s& ra = ta.getRotation();
     const coal::Matrix3s& rb = tb.getRotation();

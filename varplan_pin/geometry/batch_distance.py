@@ -3,7 +3,7 @@
 :meth:`CollisionWorld.distances <varplan_pin.geometry.world.CollisionWorld.distances>`
 asks Coal for the distances of a few hundred (sample, pair) combinations per
 optimiser evaluation. From Python that is one ``computeDistances`` call per
-sample and one attribute read per pair result, and the loop cost about twice
+sample and one attribute read per pair result, and the loop costs more than
 the queries themselves. The extension ``varplan_pin.geometry._coal_batch`` (built from
 ``_coal_batch.cpp`` at install time) runs the same queries, one
 ``coal::ComputeDistance`` per pair as Pinocchio keeps them, over the whole
@@ -85,8 +85,8 @@ def batch_for(
         shape_cache: Optional mapping kept by the caller across calls (per
             robot): the shapes of the first ``cached_count`` geometries (the
             robot's) are kept in it and taken from it when the name and
-            Coal object are the same, instead of being built again (qhull
-            costs about 0.4 ms a hull). Obstacles are never cached: each
+            Coal object are the same, instead of being built again (a qhull
+            run per hull). Obstacles are never cached: each
             scene brings its own.
         cached_count: How many leading geometries ``shape_cache`` serves.
 

@@ -70,8 +70,7 @@ class BroadPhase:
         Through the extensions when both are built: kinematics of the batch
         in one call, then sphere and oriented-box culling and Coal's boolean
         test of the remaining pairs, stopping at the first collision. The
-        same answers as the broad phase (checked on 6000 random Panda
-        configurations in three benchmark scenes), 1.0-1.5 times as fast on
+        same answers as the broad phase (tests compare them), and faster on
         the RRT's short edges (``benchmarks/micro_bench.py``).
         """
         batch, kernel = self.geometry.batch, self.geometry.kernel
@@ -85,9 +84,8 @@ class BroadPhase:
     def hull_pool(self):
         """Pinocchio's broad phase (a dynamic AABB tree) over the optimiser geometry.
 
-        Built on first use (under a millisecond). It checks a batch of
-        configurations in one C++ call, about 6 us a configuration on the
-        Panda in a shelf, against about 80 us for the Python-level sphere
+        Built on first use. It checks a batch of configurations in one C++
+        call, far cheaper a configuration than the Python-level sphere
         culling; the hulls contain their meshes, so a configuration it
         clears is collision-free on the exact geometry too.
         """
@@ -100,10 +98,9 @@ class BroadPhase:
     def _exact_flag(self, q: np.ndarray) -> bool:
         """Exact-geometry collision of ``q`` through the broad phase of the exact model.
 
-        The check of a configuration the hull broad phase flagged: about
-        40 us against 75-100 us for sphere culling, hulls, then meshes (the
-        fallback of :meth:`first_in_collision`), on flagged random Panda
-        configurations, with the same answers.
+        The check of a configuration the hull broad phase flagged: cheaper
+        than sphere culling, hulls, then meshes (the fallback of
+        :meth:`first_in_collision`), with the same answers.
         """
         if self._exact_manager is None:
             self._exact_manager = pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(

@@ -71,7 +71,7 @@ class Certifier:
         hull = np.array([compute(gm, gd, k).min_distance for k in low.tolist()])
         bounds[low] = np.maximum(bounds[low], hull)
         # Meshes only near contact: a smaller step on hull bounds costs less
-        # than mesh queries (about 40x a hull query on the Panda).
+        # than mesh queries, which cost many hull queries each.
         near = hull <= NEAR_CONTACT
         has_mesh = self.geometry.pair_has_mesh[low]
         refine = low[near & has_mesh].tolist()

@@ -3,8 +3,8 @@
 :class:`CollisionModel` holds two Coal geometry sets for the same pairs:
 
 * *optimiser geometry*: robot meshes replaced by their convex hulls (GJK/EPA
-  gives a signed distance, negative in penetration, in about a microsecond a
-  pair); primitives stay exact;
+  gives a cheap signed distance, negative in penetration); primitives stay
+  exact;
 * *exact geometry*: meshes as meshes (BVH of triangles), used to verify paths.
 
 It also holds what the queries derive from the geometry alone: the culled
@@ -39,10 +39,10 @@ NEAR_CONTACT = 1e-4  # [m] hull distances below this are re-checked on the meshe
 
 
 def norm3(v: np.ndarray) -> np.ndarray:
-    """``np.linalg.norm(v, axis=-1)`` for 3-vectors, bit for bit, several times faster.
+    """``np.linalg.norm(v, axis=-1)`` for 3-vectors, bit for bit, without its overhead.
 
     Sums the squares in the order NumPy's reduction uses, ``(x^2 + y^2) + z^2``
-    (checked bit for bit on NumPy 2.4), so culling decisions do not change.
+    (checked bit for bit on NumPy 2.4), so culling decides as with NumPy's norm.
     """
     v = v * v
     out = v[..., 0] + v[..., 1]
@@ -348,7 +348,7 @@ class CollisionModel:
             centres[...] = self.static_centres
             subscripts = "sgij,gj->sgi"
         moving = placements.take(self.moving_slot, axis=-3)
-        # The original subscripts and memory layout, so the sums round the same way.
+        # Fixed subscripts and memory layout, so that the sums always round the same way.
         rotations = np.ascontiguousarray(moving[..., :3, :3])
         centres[..., self.moving_geoms, :] = (
             np.einsum(subscripts, rotations, self.moving_centres) + moving[..., :3, 3]

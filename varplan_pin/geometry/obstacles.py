@@ -4,8 +4,9 @@ Each obstacle is a shape (box, sphere, cylinder, capsule or triangle mesh) and a
 ``pin.SE3`` placement; no file format is involved (scene files build these
 objects, see :mod:`varplan_pin.scene`)::
 
+    import numpy as np
     import pinocchio as pin
-    from varplan_pin.geometry import Obstacle
+    from varplan_pin.geometry.obstacles import Obstacle
 
     table = Obstacle.box("table", size=[1.0, 0.8, 0.05],
                          placement=pin.SE3(np.eye(3), np.array([0.5, 0.0, 0.4])))

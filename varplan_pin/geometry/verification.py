@@ -1,4 +1,4 @@
-"""Measures of a path (SPEC section 7) and its verification on exact geometry."""
+"""Measures of a path (the paper's lengths, curvature) and its verification on exact geometry."""
 
 from __future__ import annotations
 

@@ -98,7 +98,7 @@ class CollisionWorld:
         planned as the n-th in a :class:`~varplan_pin.planning.Planner` then
         gives the same path as planned alone. The fixed geometry (models,
         hulls, pairs, bounds) is kept; the Coal data and the batch of pair
-        queries are rebuilt (about a millisecond on the benchmark scenes).
+        queries are rebuilt (cheap next to a plan).
         """
         self.geometry.build_batch()
         self._build_query_parts()

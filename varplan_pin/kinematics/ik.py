@@ -20,19 +20,17 @@ if TYPE_CHECKING:
 
 STALL_ITERATIONS = 10  # give up after this many steps without a 10 % gain
 # Newton steps at most from a random start: a start that has not converged by
-# then rarely does, and a fresh start is cheaper. Measured on MotionBenchMaker
-# pose goals (random starts, Panda): 31 % converge, half of them within 16
-# steps; with (stall 20, 200 steps) a solution cost 178 steps on average, with
-# (10, 50) 114, and the IK of a plan 42 -> 33 ms (median, 42 problems).
+# then rarely does, and a fresh start is cheaper. Chosen, with
+# STALL_ITERATIONS, on the MotionBenchMaker pose goals; see docs/benchmarks.md.
 RANDOM_START_ITERATIONS = 50
 
 
 def _spd_solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """``matrix^-1 rhs`` for a small symmetric positive definite ``matrix``.
 
-    LAPACK's ``posv`` directly: about 1.3 us for the 6 x 6 systems of IK,
-    against 5.5 us for ``numpy.linalg.solve`` (its checks and dispatch), and
-    IK runs tens of thousands of them per benchmark problem set.
+    LAPACK's ``posv`` directly: for the 6 x 6 systems of IK the checks and
+    dispatch of ``numpy.linalg.solve`` cost more than the solve, and IK runs
+    very many of them.
     """
     from scipy.linalg import lapack  # slow to import: on first use
 
@@ -74,7 +72,7 @@ def solve_ik(
     spec = end.kernel_target
     kernel = kernel_for(robot) if spec is not None else None
     if kernel is not None:
-        # The loop below, compiled (about 10x faster; the same iterates to rounding).
+        # The loop below, compiled (the same iterates to rounding).
         kind, target = spec
         q, converged, _ = kernel.solve_ik(
             kind,

@@ -1,12 +1,11 @@
 """Compiled kinematics for the hot loops, through the optional C++ extension.
 
-From Python, each Pinocchio call costs a few microseconds of binding overhead
-around a kernel of about one. The optimiser's distance evaluation ran one
-``computeJointJacobians`` per sample and read every moving joint's placement
-one element at a time (about 170 us for 32 Panda samples, against 15 us in
-one call; ``benchmarks/micro_bench.py``), and inverse kinematics ran about
-1700 Newton steps a plan, a random start about 9 times slower than compiled.
-The extension
+From Python, each Pinocchio call costs more in binding overhead than its
+kernel does. Without the extension the optimiser's distance evaluation runs
+one ``computeJointJacobians`` per sample and reads every moving joint's
+placement one element at a time, and inverse kinematics runs thousands of
+Newton steps a plan, each a few Python calls (``benchmarks/micro_bench.py``
+compares the two paths). The extension
 ``varplan_pin.kinematics._pin_kernels`` (built from ``_pin_kernels.cpp`` at install
 time, linked to the ``pin`` wheel's own ``libpinocchio_default``) runs the
 same Pinocchio algorithms over a batch, or over a whole Newton loop, in one
@@ -61,8 +60,8 @@ def available() -> bool:
 def kernel_for(robot: Robot):
     """The compiled kinematics of ``robot``'s model, or None (see :func:`available`).
 
-    Built once per robot (the model goes in by ``saveToString``, about a
-    millisecond) and kept in ``robot.kernel_cache``. Built again if the
+    Built once per robot (the model goes in by ``saveToString``) and kept in
+    ``robot.kernel_cache``. Built again if the
     model's frame count changed (a frame added after the first use).
 
     Returns:
@@ -79,9 +78,9 @@ def kernel_for(robot: Robot):
         ``EndCondition.kernel_target``); ``stall_iterations`` < 0 never
         gives up early.
     """
-    # The hot path (residuals call this tens of thousands of times a
-    # benchmark run): the switch and the cached kernel; the version check
-    # of available() only when a kernel is built.
+    # The hot path (residuals call this at every evaluation): the switch and
+    # the cached kernel; the version check of available() only when a kernel
+    # is built.
     if _pin_kernels is None or os.environ.get(DISABLE_VARIABLE, "0") not in ("", "0"):
         return None
     cache = robot.kernel_cache

@@ -1,4 +1,4 @@
-"""Initial guesses (Sec. 1): IK end configurations, interpolation, perturbation.
+"""Initial guesses: IK end configurations, interpolation, perturbation.
 
 The paper's guess is "partly random, infeasible allowed", sweeping roughly the
 Cartesian region between the start and goal points. Here: several IK
@@ -21,21 +21,16 @@ from varplan_pin.robots.robot import Robot
 
 # One quick IK round in this many draws its starts uniformly within the joint
 # limits, the others around the other end of the path (when it is known).
-# Measured on 98 MotionBenchMaker pose problems (every 7th, IK from random
-# starts, each solution slid toward the start): the nearest collision-free
-# goal among the first 8 solutions has a median distance of 3.40 rad from the
-# start with starts around it (spread 0.5 rad), against 3.47 rad with uniform
-# starts (3.61 with 4 of them, the planner's search before), and 3.40 rad for
-# the best of 192 solutions per problem. Uniform rounds keep the variety the
-# restarts need: with one round in four, two bookshelf_tall problems found a
-# single collision-free candidate and failed; one in two solves all 699.
+# Starts around the other end find nearer collision-free goals; the uniform
+# rounds keep the variety the restarts need (with fewer of them, some shelf
+# problems find a single collision-free candidate and fail). Chosen on the
+# MotionBenchMaker pose problems; see docs/benchmarks.md.
 NEAR_ROUNDS_EVERY = 2
 SAME_SOLUTION = 1e-2  # [rad] slid solutions closer than this are one candidate
 # The search ends once this many collision-free solutions per wanted
 # candidate were slid (duplicates included): the nearest branches are found by
-# then. Stopping at the first ``wanted_free`` distinct ones instead left
-# the median L2 length of the full pose benchmark at 3.58 rad; 4 and 6 both
-# give 3.57 (the straight line to the best of 192 slid solutions: 3.47).
+# then, and stopping at the first ``wanted_free`` distinct ones gives longer
+# paths. Chosen on the MotionBenchMaker pose problems; see docs/benchmarks.md.
 SLIDES_PER_CANDIDATE = 4
 DISTINCT_PAIR_GAP = 0.25  # [rad] see spread_out
 
@@ -99,9 +94,8 @@ def end_candidates(
     slid = 0  # collision-free solutions slid, duplicates included
     for round_index in range(2 * rounds + len(seeds)):
         # Quick random starts first; patient ones (a second budget of
-        # attempts) only if those found no collision-free solution: measured
-        # on bookshelf_small:89 (pose), where 300 quick starts found 12
-        # colliding solutions and no free one.
+        # attempts) only if those found no collision-free solution: in a
+        # cluttered scene every quick start may end in a colliding solution.
         patient = round_index >= rounds + len(seeds)
         if patient and any(free):
             break
@@ -110,7 +104,7 @@ def end_candidates(
             batch = [q] if ok else []
         else:
             # Most quick starts are drawn around the other end: they converge
-            # more often (about 45 % against 31 %) and onto the branches of
+            # more often and onto the branches of
             # the self-motion manifold nearest to it, which the least-action
             # path wants; the other rounds draw uniformly, for variety
             # (NEAR_ROUNDS_EVERY).
@@ -164,10 +158,8 @@ def ranked_pairs(start: EndCandidates, goal: EndCandidates) -> list[tuple[int, i
     """Index pairs ordered by (both collision-free first, shortest straight line).
 
     The line's length is the Euclidean joint-space distance: the action (the
-    objective) of a straight path is half its square. Against the total joint
-    movement (the L1 distance) used before: on MotionBenchMaker problems 2-11
-    (pose) 3 of 70 plans chose another pair, all three shorter, and the
-    evaluations went 6313 -> 6117.
+    objective) of a straight path is half its square, so the pairs are ranked
+    as the objective would rank their lines.
     """
     pairs = []
     for i, qs in enumerate(start.configurations):
@@ -191,8 +183,7 @@ def spread_out(
     differs from the other's by more than ``min_gap`` [rad] in some joint.
     The planner's restarts cycle through the first pairs: a slide that a
     collision stopped leaves several candidates a few hundredths of a radian
-    apart, and restarting from those repeats the failure of the first
-    (bookshelf_tall:31, pose: three failed attempts on one branch).
+    apart, and restarting from those repeats the failure of the first.
     The order among the distinct pairs, and among the others after them, is
     kept.
     """

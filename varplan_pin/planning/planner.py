@@ -84,7 +84,7 @@ class Planner:
 
     Args:
         robot: The robot.
-        obstacles: Fixed obstacles (:class:`~varplan_pin.geometry.Obstacle`).
+        obstacles: Fixed obstacles (:class:`~varplan_pin.geometry.obstacles.Obstacle`).
         options: Default options of every query.
 
     Example::
@@ -187,9 +187,8 @@ def _one_blas_thread():
 
     The planner's matrices are small (up to a few hundred rows), where
     OpenBLAS's threads only add synchronisation, and several planners in a
-    process pool oversubscribe the cores: measured on the shelves scene, a
-    dense solve of 108 unknowns took ten times longer with two threads while
-    another process was busy.
+    process pool oversubscribe the cores: a small dense solve with threads
+    slows down badly while another process is busy.
     """
     global _BLAS_CONTROLLER
     if _BLAS_CONTROLLER is None:
@@ -243,8 +242,8 @@ def _plan(
     solves: list[SolverOutput] = []  # every solve: warm-up, refinements, restarts
     tried_lines: list[tuple[np.ndarray, float]] = []  # failed line guesses, their budgets
     # A line guess skipped as a repeat (below) is not an attempt: it costs
-    # nothing, and counting it ended bars (seed 0) after 5 of its 9 attempts,
-    # 2 s into a 180 s budget. The index still advances (the next guess
+    # nothing, and counting it would end a plan after a few real attempts,
+    # long before its time limit. The index still advances (the next guess
     # differs); SKIPPED_INDICES bounds the loop.
     attempt_index = -1
     failed_seeds = 0  # seeding RRTs that found nothing (each doubles the next one's samples)
@@ -351,37 +350,33 @@ def _plan(
 MAX_REFINEMENTS = 3
 SKIPPED_INDICES = 3  # attempt indices at most per allowed attempt (see _plan)
 # [rad] A line guess (after its obstacle-free warm-up) this close to an
-# earlier one in every control point is not solved again. Measured on
-# bookshelf_small:32 (pose): three line attempts in a row settled on the same
-# guess and failed identically, 180 evaluations each. A larger budget than
-# the earlier solve's makes it another solve: in config mode every line
-# settles on the same straight line, and cage:1 needs the 800-evaluation one
-# after the 200-evaluation fallback failed (lost in a full run without it).
+# earlier one in every control point is not solved again: perturbed lines
+# often settle on the same guess and would fail identically. A larger budget
+# than the earlier solve's makes it another solve: in config mode every line
+# settles on the same straight line, and some cage problems need the full
+# line budget after the fallback's smaller one failed.
 SAME_GUESS = 1e-3
 # [rad] Edge resolution of the seeds' validity checks. Twice the sampling
 # module's default: a seed only has to be on the right side of the obstacles
 # (the optimiser removes shallow contacts and the certified check has the last
-# word), and the coarser checks halve the seeding time in cages and shelves.
+# word), and coarser checks make seeding faster in cages and shelves.
 SEED_EDGE_STEP = 0.04
-# The first attempt's seeding RRT gets 600 random samples instead of 2000, and
-# the straight line that replaces it when it fails 200 evaluations instead of
-# 800 (later attempts keep the full budgets: cage:64 needs an 800-evaluation
-# line after every RRT failed).
-# In cages the RRT often needs over 2000 samples (0.5-0.7 s) or fails, while
-# the line then solves in a few dozen evaluations with a shorter path; where
-# the line does not, the next attempt seeds again with the full budget.
-# Measured (pose, time limit 60 s): cage 1-30 median 0.75 -> 0.41 s, p95
-# 1.76 -> 0.83 s, L2 4.67 -> 4.50 rad; every family 2-11 mean 0.44 -> 0.37 s,
-# evaluations 9025 -> 7875; 40-47 p95 1.20 -> 0.80 s; config 2-11 mean
-# 0.35 -> 0.29 s. (400 samples and 150 evaluations lost a cage problem.)
+# The first attempt's seeding RRT gets fewer random samples than later ones,
+# and the straight line that replaces it when it fails a smaller evaluation
+# budget (later attempts keep the full budgets: some cage problems need a
+# full-budget line after every RRT failed). In cages the RRT often needs many
+# samples or fails, while the line then solves in a few dozen evaluations
+# with a shorter path; where the line does not, the next attempt seeds again
+# with the full budget. Smaller first budgets lose cage problems. Chosen on
+# the MotionBenchMaker set; see docs/benchmarks.md.
 FIRST_SEED_SAMPLES = 600
 FALLBACK_EVALUATIONS = 200
 LINE_EVALUATIONS = 800  # the other straight-line attempts
 SEED_SAMPLES = 2000  # later attempts
 # Each seeding RRT-Connect that found no path doubles the samples of the next
 # (up to 2000 * 2^5): narrow passages need more, and the time limit is the
-# budget. Before, bars (seed 2) gave up after 1.7 s of its 180 s, every RRT
-# at 2000 samples having failed and every line guess settling on a tried one.
+# budget: with fixed samples a plan in a narrow passage gives up early, every
+# RRT having failed and every line guess settling on a tried one.
 MAX_SEED_DOUBLINGS = 5
 VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
@@ -443,9 +438,8 @@ def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
 def _free_end_missed(problem: Problem, attempt: Attempt) -> bool:
     """Whether a free end of ``attempt``'s (polished) path misses its end condition.
 
-    Measured on table_under_pick:96 (pose): the goal end slid along its
-    self-motion manifold until a joint reached its limit, 8 mm from the goal
-    pose, and four attempts ended there.
+    A free end can slide along its self-motion manifold until a joint reaches
+    its limit, short of its target, and attempt after attempt then ends there.
     """
     p = attempt.control_points
     tolerance = problem.options.end_tolerance

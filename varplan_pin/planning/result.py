@@ -20,8 +20,8 @@ class Metrics(MutableMapping):
     """Measures of a planned path; None where the result has no path.
 
     Also a mapping of the measures it has (``metrics["path_length"]``,
-    ``metrics.get("l2_length")``, ``dict(metrics)``), the form results had
-    before this class, which their JSON keeps.
+    ``metrics.get("l2_length")``, ``dict(metrics)``), the form of a result's
+    JSON.
 
     Attributes:
         path_length: Total joint movement ``sum_j int |q_j'| ds`` [rad].
@@ -137,7 +137,7 @@ class Result:
     scene_file: str = ""
 
     def __post_init__(self) -> None:
-        # A mapping (results written before Metrics existed, dataclasses.replace).
+        # A mapping (a result's JSON form, dataclasses.replace).
         self.metrics = Metrics.from_dict(self.metrics)
 
     @property

@@ -113,7 +113,7 @@ def rrt_connect(
         return out
 
     # lower + span * U(0, 1) is what Generator.uniform computes, draw for draw
-    # (the same samples), at a seventh of its cost with array bounds.
+    # (the same samples), without its overhead for array bounds.
     lower = np.asarray(lower, dtype=float)
     span = np.asarray(upper, dtype=float) - lower
     for _ in range(max_samples):

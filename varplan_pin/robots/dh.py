@@ -108,7 +108,7 @@ def chain_to_urdf(chain: DHChain) -> tuple[str, dict[str, float]]:
 
     Collision geometry names follow Pinocchio's ``<link>_0`` convention.
     """
-    # yourdfpy (and trimesh under it) take about a second to import: on use.
+    # yourdfpy (and trimesh under it) are slow to import: on use.
     import yourdfpy
     from yourdfpy import urdf as U
 

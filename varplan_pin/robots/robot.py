@@ -76,7 +76,7 @@ class Robot:
     #: The scene-file form of this robot (``{"urdf": path, ...}``), if it has one.
     spec: dict | None = field(default=None, compare=False)
     # Convex hulls of the collision meshes by geometry name, built on first
-    # use (Qhull, several milliseconds a plan otherwise) and shared read-only.
+    # use (Qhull, which would otherwise run for every plan) and shared read-only.
     hull_cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
     # The same shapes for the batched distance queries (varplan_pin.geometry.batch_distance).
     batch_shape_cache: dict = field(default_factory=dict, repr=False, compare=False)

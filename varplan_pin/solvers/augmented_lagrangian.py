@@ -14,9 +14,9 @@ with exact gradients, by one of two inner methods:
   handled by freezing variables at an active bound and projecting, with an
   Armijo backtracking line search and Levenberg damping on failure.
 * ``inner="lbfgsb"``: L-BFGS-B, the bound-constrained quasi-Newton method.
-  Measured on the shipped scenes it needs hundreds of iterations per outer
-  step once ``D`` is large (the subproblems are ill-conditioned), so it is
-  kept as an option, not the default.
+  It needs hundreds of iterations per outer step once ``D`` is large (the
+  subproblems are ill-conditioned), so it is kept as an option, not the
+  default.
 
 Then it updates the multipliers ``lambda <- lambda + D h``, ``mu <- max(0, mu +
 D g)`` (both safeguarded, as in ALGENCAN) and multiplies the penalty ``D`` by
@@ -250,9 +250,9 @@ def solve(
             break
         if feasible:
             # Near contacts the iterates can cycle between two sets of witness
-            # features (measured: period 2 in a cage, feasible every other
-            # outer iteration, for 12 iterations): stop at the best feasible
-            # iterate once two feasible ones in a row did not improve on it.
+            # features (in a cage, feasible every other outer iteration): stop
+            # at the best feasible iterate once two feasible ones in a row did
+            # not improve on it.
             best = best_feasible[1]
             if best_feasible[0] is None or objective < best - objective_rtol * max(1.0, abs(best)):
                 best_feasible, no_gain = (x.copy(), objective), 0
@@ -277,9 +277,9 @@ def solve(
             if penalty >= penalty_max:
                 # The largest penalty no longer buys feasibility: a local
                 # minimiser of the infeasibility (e.g. a free end pushed
-                # into an obstacle by its own end condition). Measured on
-                # MotionBenchMaker, such runs idled to max_outer with one
-                # inner step per outer iteration.
+                # into an obstacle by its own end condition). Without this
+                # stop such runs idle to max_outer with one inner step per
+                # outer iteration.
                 at_max += 1
                 if at_max >= 2:
                     status, message = "infeasible", "stuck at an infeasible point"
@@ -362,8 +362,8 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
             reduced = hess.copy() if all_free else hess[np.ix_(free, free)]
             reduced.flat[:: len(reduced) + 1] += damping * scale
             # Cholesky: the model must be positive definite for a descent step.
-            # LAPACK directly: about 24 us for 84 variables against 43 us
-            # through numpy.linalg.cholesky and scipy's cho_solve.
+            # LAPACK directly: at these sizes numpy.linalg.cholesky and
+            # scipy's cho_solve add overhead comparable to the factorisation.
             factor, info = lapack.dpotrf(reduced, lower=1, clean=0)
             if info != 0:
                 damping *= 10.0
@@ -392,12 +392,8 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
                 # Every trial point is evaluated with its derivatives, reused by
                 # the next iteration if accepted: full steps are accepted most
                 # of the time, and a backtracked one (the quadratic fit below)
-                # usually at its first try, where a value-only trial cost a
-                # second evaluation at the accepted point. MotionBenchMaker
-                # problems, evaluations over all solves: pose 2-11 6097 -> 5462,
-                # pose 20-29 4717 -> 4217, config 2-11 5221 -> 4570, medians
-                # 6-13 % lower; pose 40-47 4259 -> 4839 (two problems took a
-                # different course, the median fell 48.5 -> 43).
+                # usually at its first try, so a value-only trial would mostly
+                # cost a second evaluation at the accepted point.
                 evaluated = augmented(candidate, True)
                 trial_value = evaluated[0]
                 if trial_value <= value + 1e-4 * decrease:

@@ -31,11 +31,9 @@ from a length, ``ks_distance`` [m] (default a tenth of the clearance): the
 scaled constraint is ``g ~ -(d - clearance) / reach`` near contact, so
 ``rho = reach / ks_distance``. With ``aggregation="none"`` every pair is
 passed to Ipopt as its own row with the sparse pattern of the B-spline's local
-support. Measured on the planar scene (32 samples x 45 pairs = 1440 rows,
-from the same warm start): aggregated, 188 iterations in 0.7 s; per pair, 224
-to 290 iterations in 12 to 28 s, over 85 % of it inside Ipopt (each row gets a
+support. That is much slower, nearly all of it inside Ipopt: each row gets a
 slack and a multiplier, and the L-BFGS low-rank update multiplies the
-backsolves of the larger KKT system). Hence ``"ks"`` by default.
+backsolves of the larger KKT system. Hence ``"ks"`` by default.
 
 Caching. Ipopt (through CasADi) asks for ``f``, ``grad f``, ``g`` and
 ``jac g`` separately at the same ``x``; one evaluation of the problem (value
@@ -63,9 +61,8 @@ Defaults given to Ipopt (each can be overridden as above):
 * ``limited_memory_initialization=constant`` with ``limited_memory_init_val``
   the action's largest curvature (:func:`lbfgs_seed`);
 * ``tol=1e-3`` (Ipopt's scaled KKT error; the AL backend's ``dual_tol`` is
-  ``1e-3`` too: L-BFGS spends most of its iterations on the last digits,
-  measured: the objective was within 0.3 % at iteration 150 of 736 on the
-  planar scene with ``tol=1e-6``), ``constr_viol_tol=1e-7`` on the scaled
+  ``1e-3`` too: with a tighter ``tol`` L-BFGS spends most of its iterations
+  on the last digits of the objective), ``constr_viol_tol=1e-7`` on the scaled
   constraints (the AL's ``eq_tol``);
 * ``max_iter=1000``, a deterministic budget (the planner's attempts are
   bounded by iterations, the deadline being only the safety net);
@@ -367,11 +364,11 @@ def lbfgs_seed(problem: Problem) -> float:
 
     The largest eigenvalue of the action's Hessian ``H (x) W`` (exact and
     constant: the action is quadratic). Ipopt's default seed ``s^T y / s^T s``
-    starts from ``B0 = I``, about thirty times too flat for twelve control
-    points: its first steps moved joints by radians, deep into obstacles, and
-    runs ended in worse local minima or at the time limit (measured on the
-    shipped scenes). The slope penalty's Gauss-Newton curvature is left out:
-    with it ``sigma`` tripled and the runs were slower.
+    starts from ``B0 = I``, far too flat for the default number of control
+    points: its first steps move joints by radians, deep into obstacles, and
+    runs end in worse local minima or at the time limit. The slope penalty's
+    Gauss-Newton curvature is left out: it makes ``sigma`` larger and the runs
+    slower.
     """
     top = float(np.linalg.eigvalsh(problem.hessian_action)[-1])
     return max(top * float(np.max(problem.joint_weights)), 1e-8)

@@ -1,6 +1,7 @@
-"""The planning problem as a solver-independent nonlinear program (SPEC 1-4).
+"""The planning problem as a solver-independent nonlinear program.
 
-Decision vector ``x = [p_0; ...; p_n]`` (control configurations, row-major
+The transcription of Shukla et al. 2013 described in docs/method.md. Decision
+vector ``x = [p_0; ...; p_n]`` (control configurations, row-major
 ``(n+1, N)``). The program is::
 
     minimise    f(x) = A(x) + lambda * Phi_s(x)
@@ -46,9 +47,9 @@ from varplan_pin.robots.robot import Robot
 
 MEMO_SIZE = 2  # points remembered per kind of evaluation
 # [rad] End motion over which the residual second derivatives of an end are
-# reused (a Newton model term only). 28 MotionBenchMaker problems (pose, 4 per
-# family, one process): solver time per evaluation 2.37 -> 2.26 ms with the same
-# evaluations (2417 -> 2409); 3e-2 took 2961 evaluations.
+# reused (a Newton model term only): reuse saves time per evaluation without
+# costing evaluations, while a larger radius costs more of them. Chosen on the
+# MotionBenchMaker set; see docs/benchmarks.md.
 CURVATURE_REUSE = 1e-2
 SLOPE_EPS = 2e-2  # [rad] smoothing of |r| in the slope deviation (quasi-Newton friendly)
 
@@ -142,8 +143,7 @@ class SparseConstraintJacobian:
 def _quadrature(num_control_points: int, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Gauss-Legendre derivative basis, weights and action matrix of a spline size (read-only).
 
-    The same for every problem of a size; building them took about 0.6 ms a
-    problem, and a plan builds several (line profiler).
+    The same for every problem of a size, and a plan builds several problems.
     """
     nodes, weights = gauss_legendre_nodes(num_control_points, order)
     basis_d1 = basis_matrix(nodes, num_control_points, order, 1)
@@ -228,8 +228,8 @@ class Problem:
         # Per pair as well (signed-distance measure): at a pose end the links
         # rigid with the tool have a fixed placement, so their constraints
         # there are constants too (a grasp pose puts the fingers closer to the
-        # object than any clearance; measured on table_under_pick:96, four
-        # attempts ended "infeasible" 8 mm off the goal pose because of it).
+        # object than any clearance, and attempts would end "infeasible" just
+        # off the goal pose because of it).
         self.pair_clearance = self.sample_clearance[:, None]
         if with_obstacles and options.measure != "paper":
             rigid = self._pairs_rigid_with_tool(world)
@@ -251,8 +251,8 @@ class Problem:
             len(self.sample_params) if with_obstacles else 0
         )
         self.length_scale = robot.reach
-        # Evaluations actually computed (repeated queries at the last point are
-        # answered from a one-entry memo and not counted).
+        # Evaluations actually computed (repeated queries at a remembered point
+        # are answered from the memo and not counted).
         self.counters = {"objective": 0, "equalities": 0, "inequalities": 0}
         self._memo: dict[str, list] = {}
         # End residual second derivatives by end, see _residual_hessians.
@@ -317,8 +317,8 @@ class Problem:
         the obstacle distances dominate the cost. Two points are kept. The
         returned arrays are shared: callers must not modify them.
         """
-        # Points are compared by their bytes: a few times faster than
-        # np.array_equal, which cost about 2 ms a benchmark plan.
+        # Points are compared by their bytes: cheaper than np.array_equal, and
+        # the memo is asked at every evaluation.
         key = np.asarray(x, dtype=float).tobytes()
         for point, have, value in self._memo.get(kind, ()):
             if have >= need and point == key:

@@ -76,8 +76,8 @@ class HullChecker:
             scratch space (not thread-safe).
         broad_phase: Check through Pinocchio's broad phase (an AABB tree, one
             C++ call; :meth:`CollisionWorld.hull_collisions`) instead of every
-            pair's narrow phase in turn. The same answers, several times
-            faster: the checker our own seeds use.
+            pair's narrow phase in turn. The same answers, faster: the
+            checker our own seeds use.
     """
 
     def __init__(self, world: CollisionWorld, broad_phase: bool = False):
