@@ -7,11 +7,54 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 from pathlib import Path
 
 from varplan_pin.core.errors import VarplanError
+
+
+def _writable_file(path: str | None, option: str) -> Path | None:
+    """``path`` as a file that can be written, checked before any work is done.
+
+    Its folder is created; an existing folder at ``path`` or a folder that
+    cannot be written is an input error naming ``option``.
+    """
+    from varplan_pin.core.errors import InputError
+
+    if path is None:
+        return None
+    out = Path(path)
+    if out.is_dir():
+        raise InputError(f"{str(out)!r} is a folder; give a file name", field=option)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(
+            f"cannot create the folder of {str(out)!r} ({exc.strerror})", field=option
+        ) from None
+    if not os.access(out.parent, os.W_OK) or (out.exists() and not os.access(out, os.W_OK)):
+        raise InputError(f"{str(out)!r} is not writable", field=option)
+    return out
+
+
+def _writable_folder(path: str | None, option: str) -> Path | None:
+    """``path`` as a folder that can be written (created if missing)."""
+    from varplan_pin.core.errors import InputError
+
+    if path is None:
+        return None
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{str(out)!r} is a file; give a folder", field=option)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"cannot create {str(out)!r} ({exc.strerror})", field=option) from None
+    if not os.access(out, os.W_OK):
+        raise InputError(f"{str(out)!r} is not writable", field=option)
+    return out
 
 
 def _summary(result) -> str:
@@ -86,6 +129,10 @@ def _cmd_plan(args: argparse.Namespace) -> int:
 
     if (args.scene is None) == (args.mbm is None):
         raise InputError("give either a scene file or --mbm FAMILY:INDEX", field="plan")
+    # Every output is checked before planning: a plan is not lost to a bad path.
+    out = _writable_file(args.out, "--out")
+    _writable_file(args.html, "--html")
+    _writable_folder(args.figures, "--figures")
     if args.mbm is not None:
         from varplan_pin.bench import mbm
 
@@ -95,9 +142,7 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     overrides = {"seed": args.seed, "time_limit": args.time_limit, "solver": args.solver}
     result = plan(scene, **overrides)
     print(_summary(result))
-    if args.out:
-        out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
+    if out is not None:
         result.to_json(out)
         print(f"wrote      {out}")
     if args.timing and result.found:
@@ -122,8 +167,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     problems = list(mbm.iter_problems(families, args.per_family))
     peers = [peer for peer in (args.peers or "").split(",") if peer]
     goals = ["pose", "config"] if args.goal == "both" else [args.goal]
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    out = _writable_file(args.out, "--out")
+    _writable_file(args.summary, "--summary")
     out.write_text("")
     session = dask_executor(args.dask, workers=args.workers) if args.dask else None
     records: list[dict] = []
@@ -203,6 +248,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         from varplan_pin.core.errors import InputError
 
         raise InputError(f"unknown method(s) {sorted(unknown)}; available: {list(compare.METHODS)}")
+    _writable_folder(args.out, "--out")
     from tqdm import tqdm
 
     total = len(args.scenes) * args.seeds * len(methods or compare.METHODS)
@@ -245,6 +291,8 @@ def _cmd_time(args: argparse.Namespace) -> int:
     from varplan_pin.scene.saved_results import parse_limits_option, retime_saved_result
 
     scene = args.scene or _scene_of(args.result)
+    _writable_file(args.out, "--out")
+    _writable_file(args.plot, "--plot")
     code, summary = retime_saved_result(
         args.result,
         scene,

@@ -15,6 +15,9 @@ class VarplanError(Exception):
 class InputError(VarplanError, ValueError):
     """Bad input: a file, field or value that cannot be used.
 
+    The message is one line (whitespace, newlines included, is collapsed), at
+    most :data:`MAX_MESSAGE` characters: the CLI prints it as it is.
+
     Args:
         message: What is wrong and what is expected.
         source: The file (or object) the value came from, if any.
@@ -29,7 +32,13 @@ class InputError(VarplanError, ValueError):
             where += f"{source}: "
         if field:
             where += f"{field}: "
-        super().__init__(where + message)
+        text = " ".join(f"{where}{message}".split())
+        if len(text) > MAX_MESSAGE:
+            text = text[: MAX_MESSAGE - 3] + "..."
+        super().__init__(text)
+
+
+MAX_MESSAGE = 600  # characters of an InputError message
 
 
 class SolverNotFound(VarplanError, ValueError):

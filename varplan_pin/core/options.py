@@ -9,8 +9,24 @@ from typing import Any
 import numpy as np
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import unknown_message
 
 MEASURES = ("signed_distance", "paper")
+# Caps on the sizes that set memory and time before the time limit can act
+# (the transcription's matrices grow with control points x samples x pairs).
+# At the caps a plan of the benchmark Panda stays well under 2 GB; the paper
+# uses 12 control points and tens of samples.
+INTEGER_RANGES = {
+    "num_control_points": (2, 100),
+    "order": (2, 10),
+    "collision_samples": (2, 1000),
+    "max_restarts": (0, 1000),
+    "seed": (0, 2**63 - 1),
+    "ik_candidates": (1, 64),
+    "refinement_evaluations": (1, 10**6),
+}
+MIN_CHECK_STEP = 1e-4  # [rad] finest verification step (each step is one exact check)
+MAX_TIME_LIMIT = 86400.0  # [s]
 INITIAL_GUESSES = ("straight", "auto")
 
 
@@ -86,17 +102,14 @@ class PlannerOptions:
         def bad(name: str, value: Any, expected: str) -> InputError:
             return InputError(f"{value!r} is invalid; expected {expected}", source, prefix + name)
 
-        ints = {
-            "num_control_points": 2,
-            "order": 2,
-            "collision_samples": 2,
-            "max_restarts": 0,
-            "seed": 0,
-        }
-        for name, low in ints.items():
+        for name, (low, high) in INTEGER_RANGES.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-                raise bad(name, value, f"an integer >= {low}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | np.integer)
+                or not low <= value <= high
+            ):
+                raise bad(name, value, f"an integer in [{low}, {high}]")
         if self.num_control_points < self.order:
             raise bad("num_control_points", self.num_control_points, f">= order ({self.order})")
         positive = (
@@ -116,6 +129,10 @@ class PlannerOptions:
                 or not (np.isfinite(value) and value > 0)
             ):
                 raise bad(name, value, "a finite number > 0")
+        if self.check_step < MIN_CHECK_STEP:
+            raise bad("check_step", self.check_step, f"a step of at least {MIN_CHECK_STEP} rad")
+        if self.time_limit > MAX_TIME_LIMIT:
+            raise bad("time_limit", self.time_limit, f"at most {MAX_TIME_LIMIT:g} s")
         value = self.slope_weight
         if (
             isinstance(value, bool)
@@ -157,11 +174,9 @@ class PlannerOptions:
         if not isinstance(data, dict):
             raise InputError(f"expected a mapping, got {data!r}", source, "planner")
         names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - names
+        unknown = sorted(set(data) - names, key=str)
         if unknown:
-            raise InputError(
-                f"unknown option(s) {sorted(unknown)}; allowed: {sorted(names)}", source, "planner"
-            )
+            raise InputError(unknown_message(unknown, names), source, "planner")
         values = dict(data)
         if values.get("joint_weights") is not None:
             if not isinstance(values["joint_weights"], list):

@@ -33,19 +33,27 @@ import yaml
 
 from varplan_pin import data
 from varplan_pin.core.errors import InputError
-from varplan_pin.core.fields import FieldReader, placement_from_data
+from varplan_pin.core.fields import (
+    MAX_COORDINATE,
+    FieldReader,
+    placement_from_data,
+    read_text_file,
+)
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import EndCondition, end_from_data
 from varplan_pin.geometry.obstacles import SHAPES, Obstacle
 from varplan_pin.robots.robot import Robot
 from varplan_pin.robots.sources import robot_from_data
 from varplan_pin.scene.scene import Scene
+from varplan_pin.solvers import BACKENDS
 
 
 def _obstacle(r: FieldReader, data: Any, index: int, base: Path) -> Obstacle:
     where = f"obstacles[{index}]"
     if not isinstance(data, dict):
         raise r.error(where, f"expected a mapping, got {data!r}")
+    if isinstance(data.get("name"), str) and data["name"]:
+        r = FieldReader(r.source, f"obstacle {data['name']!r}: ")  # errors name it too
     kind = data.get("type")
     if not isinstance(kind, str) or kind not in SHAPES:
         raise r.error(f"{where}.type", f"expected one of {sorted(SHAPES)}, got {kind!r}")
@@ -54,16 +62,18 @@ def _obstacle(r: FieldReader, data: Any, index: int, base: Path) -> Obstacle:
         allowed.add("scale")
     r.mapping(data, where, allowed, set(SHAPES[kind]))
     params: dict[str, Any] = {}
+    big = MAX_COORDINATE
     if kind == "box":
-        params["size"] = r.vector(data["size"], f"{where}.size", 3, positive=True).tolist()
+        params["size"] = r.vector(data["size"], f"{where}.size", 3, True, big).tolist()
     if kind in ("sphere", "cylinder", "capsule"):
-        params["radius"] = r.number(data["radius"], f"{where}.radius", positive=True)
+        params["radius"] = r.number(data["radius"], f"{where}.radius", True, big)
     if kind in ("cylinder", "capsule"):
-        params["length"] = r.number(data["length"], f"{where}.length", positive=True)
+        params["length"] = r.number(data["length"], f"{where}.length", True, big)
     if kind == "mesh":
         path = r.path(data["file"], f"{where}.file", base)
         params["file"] = str(path)
-        params["scale"] = r.vector(data.get("scale", [1, 1, 1]), f"{where}.scale", 3, True).tolist()
+        scale = r.vector(data.get("scale", [1, 1, 1]), f"{where}.scale", 3, True, big)
+        params["scale"] = scale.tolist()
     name = data.get("name", f"obstacle{index}")
     if not isinstance(name, str) or not name:
         raise r.error(f"{where}.name", f"expected a non-empty string, got {name!r}")
@@ -76,7 +86,11 @@ def _obstacle(r: FieldReader, data: Any, index: int, base: Path) -> Obstacle:
             if geometry.num_tris == 0:
                 raise ValueError("no triangles")
         except Exception as exc:  # Coal raises bare exceptions on unreadable meshes
-            raise r.error(f"{where}.file", f"cannot load mesh {params['file']!r} ({exc})") from None
+            first = next((line.strip() for line in str(exc).splitlines() if line.strip()), "")
+            raise r.error(
+                f"{where}.file",
+                f"cannot load mesh {params['file']!r} ({first or type(exc).__name__})",
+            ) from None
     return obstacle
 
 
@@ -105,6 +119,12 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
         raise r.error("obstacles", f"duplicate obstacle name(s) {duplicates}")
     task = r.mapping(data["task"], "task", {"start", "goal"}, {"start", "goal"})
     options = PlannerOptions.from_dict(data.get("planner", {}) or {}, source)
+    backend = BACKENDS.get(options.solver)
+    if backend is None:
+        raise r.error(
+            "planner.solver", f"unknown solver {options.solver!r}; registered: {sorted(BACKENDS)}"
+        )
+    backend.check_options(options.solver_options, source, "planner.solver_options")
     if options.joint_weights is not None and len(options.joint_weights) != robot.num_joints:
         raise r.error(
             "planner.joint_weights",
@@ -163,10 +183,9 @@ def load_scene(path: str | Path) -> Scene:
     if isinstance(path, str) and path.startswith(PACKAGED_PREFIX):
         path = packaged_scene_path(path[len(PACKAGED_PREFIX) :])
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise InputError(f"cannot read scene ({exc.strerror})", source=str(path)) from None
+    if path.is_dir():
+        raise InputError("is a folder, not a scene file", source=str(path))
+    text = read_text_file(path, "scene")
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
