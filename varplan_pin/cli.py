@@ -346,8 +346,15 @@ def _cmd_solvers(args: argparse.Namespace) -> int:
     return 0
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """Usage errors in one line (as every input error), exit code 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog="varplan", description="Direct variational path planner (Shukla et al. 2013)."
     )
     sub = parser.add_subparsers(dest="command", required=True)

@@ -155,7 +155,7 @@ def test_goal_inside_an_obstacle_is_reported_as_such():
     scene.obstacles.append(Obstacle("cage", "sphere", {"radius": 2.0}, pin.SE3(np.eye(3), goal)))
     result = plan(scene)
     assert not result.found
-    assert "only by colliding configurations" in result.reason
+    assert "goal point [30.0, 10.0, 0.0] is inside obstacle 'cage'" in result.reason
 
 
 @pytest.mark.parametrize("solver", ["al", "ipopt"])

@@ -11,7 +11,7 @@ import pytest
 from conftest import PLANAR_SCENE
 
 from varplan_pin.core.bspline import BSplinePath, open_uniform_knots
-from varplan_pin.core.errors import SolverNotFound
+from varplan_pin.core.errors import InputError, SolverNotFound
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, Position
 from varplan_pin.geometry.verification import monotonic_optimum, path_length
@@ -256,7 +256,7 @@ def test_ipopt_options_are_passed_through(planar3):
     assert out.iterations == 3
     with pytest.raises(TypeError, match="inner"):
         solve(problem, x0, inner="newton")
-    with pytest.raises(RuntimeError):  # Ipopt itself rejects a bad name
+    with pytest.raises(InputError, match="no_such_option"):  # Ipopt rejects it: one line
         solve(problem, x0, **{"ipopt.no_such_option": 1})
     out = solve(problem, x0, max_outer=8)  # the planner's AL warm-start option
     assert out.converged and out.extra["ignored_options"] == ["max_outer"]

@@ -73,6 +73,21 @@ class Obstacle:
         data["rpy"] = pin.rpy.matrixToRpy(self.placement.rotation).tolist()
         return data
 
+    def contains(self, point: np.ndarray) -> bool:
+        """Whether ``point`` [m] (world frame) lies strictly inside this shape.
+
+        Meshes are not closed solids for Coal: a point is inside a mesh only
+        if it is on its surface.
+        """
+        probe = coal.Sphere(1e-9)
+        request = coal.DistanceRequest()
+        request.enable_signed_distance = True
+        result = coal.DistanceResult()
+        at = coal.Transform3s(np.eye(3), np.asarray(point, dtype=float).reshape(3))
+        placement = coal.Transform3s(self.placement.rotation, self.placement.translation)
+        coal.distance(self.geometry(), placement, probe, at, request, result)
+        return bool(result.min_distance < 0.0)
+
     # ------------------------------------------------------------ constructors
     @classmethod
     def box(cls, name: str, size, placement: pin.SE3 | None = None) -> Obstacle:

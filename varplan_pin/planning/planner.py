@@ -230,8 +230,8 @@ def _plan(
     goals = end_candidates(robot, world, problem.goal, rng, near=near_start, wanted_free=wanted)
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
-    failure = _unreachable(robot, problem.start, starts, "start") or _unreachable(
-        robot, problem.goal, goals, "goal"
+    failure = _unreachable(planner, problem.start, starts, "start") or _unreachable(
+        planner, problem.goal, goals, "goal"
     )
     if failure:
         return _failed(label, options, robot, failure, timing, t0)
@@ -512,20 +512,44 @@ def _initial_guess(
     return perturbed(line, rng, scale, robot.lower, robot.upper), False, sample_first
 
 
-def _unreachable(robot, end: EndCondition, candidates: EndCandidates, label: str) -> str:
+def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates, label: str) -> str:
+    """Why ``end`` cannot be planned to, naming the obstacle or pair; "" if it can."""
+    robot = planner.robot
     if candidates.configurations:
-        if not any(candidates.collision_free):
-            if end.fixed_configuration is not None:
-                return f"{label} configuration is in collision"
-            return (
-                f"{label} is reached only by colliding configurations: none of "
-                f"{len(candidates.configurations)} IK solutions is collision-free"
-            )
-        return ""
+        if any(candidates.collision_free):
+            return ""
+        if end.fixed_configuration is None:
+            point = end.target_position(robot)
+            inside = [o.name for o in planner.obstacles if o.contains(point)]
+            if inside:
+                return (
+                    f"{label} point {np.round(point, 6).tolist()} is inside obstacle {inside[0]!r}"
+                )
+        blocking = _most_colliding_pair(planner.world, candidates.configurations)
+        if end.fixed_configuration is not None:
+            return f"{label} configuration is in collision: {blocking}"
+        return (
+            f"{label} is reached only by colliding configurations: none of "
+            f"{len(candidates.configurations)} IK solutions is collision-free ({blocking})"
+        )
     return (
         f"{label} is out of reach: the closest tool position found is "
         f"{candidates.best_error:.4g} m from the target {end.target_position(robot).tolist()}"
     )
+
+
+def _most_colliding_pair(world: CollisionWorld, configurations: list[np.ndarray]) -> str:
+    """The pair in collision in most of ``configurations``, as text."""
+    counts: dict[tuple[str, str], int] = {}
+    for q in configurations:
+        for pair in world.colliding_pairs(q):
+            key = (pair.name_a, pair.name_b)
+            counts[key] = counts.get(key, 0) + 1
+    if not counts:
+        return "no pair collides on the exact geometry"
+    (a, b), n = max(counts.items(), key=lambda item: item[1])
+    where = f"{n} of {len(configurations)}" if len(configurations) > 1 else "it"
+    return f"{a!r} collides with {b!r} in {where}"
 
 
 def _verify(

@@ -12,6 +12,7 @@ import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import read_text_file
 from varplan_pin.core.jsonable import to_jsonable
 
 
@@ -168,18 +169,35 @@ class Result:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Result:
+        """A result from its JSON form; non-finite or misshapen arrays are input errors."""
         values = dict(data)
-        for key in ("control_points", "s", "samples"):
-            values[key] = np.asarray(values[key], dtype=float)
+        for key, ndim in (("control_points", 2), ("s", 1), ("samples", 2)):
+            array = np.asarray(values[key], dtype=float)
+            if array.size == 0:
+                array = array.reshape((0,) * ndim)
+            if array.ndim != ndim:
+                raise InputError(f"expected a {ndim}-D array, got shape {array.shape}", field=key)
+            bad = np.argwhere(~np.isfinite(array))
+            if bad.size:
+                index = tuple(int(i) for i in bad[0])
+                raise InputError(f"non-finite value {array[index]} at {list(index)}", field=key)
+            values[key] = array
+        points = values["control_points"]
+        if points.size and points.shape[1] != len(values["joint_names"]):
+            raise InputError(
+                f"{points.shape[1]} columns for {len(values['joint_names'])} joints",
+                field="control_points",
+            )
         return cls(**values)
 
     @classmethod
     def from_json(cls, path: str | Path) -> Result:
         """Read a result written by :meth:`to_json`."""
+        text = read_text_file(path, "result")
         try:
-            data = json.loads(Path(path).read_text())
+            data = json.loads(text)
             return cls.from_dict(data)
-        except OSError as exc:
-            raise InputError(f"cannot read result ({exc.strerror})", source=str(path)) from None
-        except (ValueError, TypeError, KeyError) as exc:
+        except InputError as exc:
+            raise InputError(str(exc), source=str(path)) from None
+        except (ValueError, TypeError, KeyError, AttributeError) as exc:
             raise InputError(f"not a varplan result JSON ({exc})", source=str(path)) from None

@@ -82,6 +82,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from varplan_pin.core.errors import InputError
 from varplan_pin.solvers.solution import SolverOutput
 
 if TYPE_CHECKING:
@@ -506,7 +507,13 @@ def solve(
     nlpsol_opts = {"ipopt": ipopt_opts, "print_time": verbose, "error_on_fail": False}
     nlpsol_opts.update(user_nlpsol)
 
-    solver = ca.nlpsol("varplan_ipopt", "ipopt", nlp, nlpsol_opts)
+    try:
+        solver = ca.nlpsol("varplan_ipopt", "ipopt", nlp, nlpsol_opts)
+    except RuntimeError as exc:  # an option Ipopt or CasADi refuses: its own words, one line
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        raise InputError(
+            f"ipopt refused the options: {lines[-1] if lines else exc}", field="solver_options"
+        ) from None
     sol = solver(
         x0=x_start,
         lbx=lo,
