@@ -23,9 +23,6 @@ task:
   start: {position: [1.95, -0.6, 1.3]}
   goal: {position: [1.95, 0.6, 2.5]}
 planner:
-  # Attempts are bounded by evaluation counts (deterministic); the wall-clock
-  # limit is a safety net set well above the ~20-40 s these plans take here.
-  time_limit: 180
   num_control_points: 12
   collision_samples: 32
   clearance: 0.02

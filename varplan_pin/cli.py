@@ -187,7 +187,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     try:
         for goal in goals:
-            records += run(goal, args.solver, args.time_limit)
+            records += run(goal, args.solver, args.time_limit or bench.DEFAULT_TIME_LIMIT)
         for peer in peers:
             # Peers plan to the goal configuration whatever the goal mode:
             # one run, listed under every mode for the comparison.
@@ -390,7 +390,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     b.add_argument("--dask", default=None, metavar="ADDRESS", help="local or tcp://HOST:PORT")
     b.add_argument("--seed", type=int, default=0)
-    b.add_argument("--time-limit", type=float, default=10.0, help="our budget per problem [s]")
+    b.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        help="our wall-clock safety net per problem [s] (default: the library's)",
+    )
     b.add_argument("--peer-time-limit", type=float, default=5.0, help="peer budget [s]")
     b.add_argument("--out", default="out/bench_mbm.jsonl", help="JSON lines output")
     b.add_argument("--summary", default=None, help="also write the summary table here")

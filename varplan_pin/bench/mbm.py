@@ -45,8 +45,10 @@ GOAL_FRAME = "panda_hand"
 GOAL_MODES = ("pose", "config")
 # Options for the benchmark, the same for every problem (documented in the
 # README): a feasible RRT seed when the straight line collides, a clearance
-# tapered at the ends (grasp poses lie close to objects), a 10 s budget, and
-# the certified check with joint steps of at most 0.05 rad.
+# tapered at the ends (grasp poses lie close to objects), and the certified
+# check with joint steps of at most 0.05 rad. The time limit is the library's
+# default, as for every scene (docs/errors.md: budgets are counts, the clock a
+# safety net).
 # Pairs farther than 3 cm (three clearances) are not queried: the obstacle
 # constraints are almost linear in the distance and inactive beyond a few
 # millimetres unless their multiplier grew, and a pair that comes within
@@ -57,7 +59,6 @@ GOAL_MODES = ("pose", "config")
 MBM_OPTIONS = PlannerOptions(
     initial_guess="auto",
     clearance_taper=0.15,
-    time_limit=10.0,
     check_step=0.05,
     activation_distance=0.03,
 )

@@ -32,6 +32,7 @@ from varplan_pin.bench.mbm import MBMProblem, problem_scene
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.jsonable import to_jsonable
+from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Pose
 from varplan_pin.geometry.verification import FINE_SAMPLES, l2_length, path_length, verify_path
 from varplan_pin.geometry.world import CollisionWorld
@@ -39,7 +40,7 @@ from varplan_pin.robots.robot import Robot
 from varplan_pin.scene import plan
 
 OUR_METHODS = ("al", "ipopt")
-DEFAULT_TIME_LIMIT = 10.0  # [s]
+DEFAULT_TIME_LIMIT = PlannerOptions().time_limit  # [s] the library default
 ALL_FAMILIES = "all"
 
 # Every record has exactly these keys (error records too).

@@ -344,7 +344,17 @@ def _plan(
     if not attempts:
         return _failed(label, options, robot, "time limit reached before any attempt", timing, t0)
     best = next((a for a in attempts if a.ok), attempts[-1])
-    return _result(label, options, problem, world, best, attempts, solves, timing, t0)
+    # Budgets are counts; the clock only stops a plan that overran them all.
+    # Say so when it did: such an answer depends on the machine's speed.
+    clock_stopped = time.perf_counter() > deadline or any(o.status == "time_limit" for o in solves)
+    if clock_stopped and not best.ok:
+        best.reason = (
+            f"time limit of {options.time_limit:g} s reached after {len(attempts)} "
+            f"attempt(s); last: {best.reason}"
+        )
+    return _result(
+        label, options, problem, world, best, attempts, solves, timing, t0, clock_stopped
+    )
 
 
 MAX_REFINEMENTS = 3
@@ -613,7 +623,9 @@ def _failed(label, options, robot, reason, timing, t0) -> Result:
     )
 
 
-def _result(label, options, problem, world, best: Attempt, attempts, solves, timing, t0) -> Result:
+def _result(
+    label, options, problem, world, best: Attempt, attempts, solves, timing, t0, clock_stopped
+) -> Result:
     name, source = label
     robot = problem.robot
     p = best.control_points
@@ -652,6 +664,9 @@ def _result(label, options, problem, world, best: Attempt, attempts, solves, tim
         # Which distance path served the optimiser (varplan_pin.geometry.batch_distance).
         "distance_queries": world.distance_queries,
         "attempt_reasons": [a.reason for a in attempts],
+        # Whether the wall clock ended any part of the plan (then the answer
+        # may differ on a faster or slower machine).
+        "time_limit_reached": bool(clock_stopped),
     }
     timing["total_s"] = time.perf_counter() - t0
     return Result(
