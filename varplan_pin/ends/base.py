@@ -122,6 +122,15 @@ class EndCondition(ABC):
         return None
 
     @property
+    def fixes_tool_point(self) -> bool:
+        """Whether every solution puts the tool point at :meth:`target_position`.
+
+        Then a target inside an obstacle makes the end impossible, and the
+        planner's reason names that obstacle.
+        """
+        return self.fixes_tool_placement
+
+    @property
     def fixes_tool_placement(self) -> bool:
         """Whether every solution puts the tool frame at the same placement.
 

@@ -41,6 +41,10 @@ class Position(EndCondition):
     def target_position(self, robot: Robot) -> np.ndarray:
         return self.target
 
+    @property
+    def fixes_tool_point(self) -> bool:
+        return True
+
     def residual_scale(self, length_scale: float) -> np.ndarray:
         return np.full(3, 1.0 / length_scale)
 

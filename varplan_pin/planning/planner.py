@@ -528,7 +528,7 @@ def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates,
     if candidates.configurations:
         if any(candidates.collision_free):
             return ""
-        if end.fixed_configuration is None:
+        if end.fixed_configuration is None and end.fixes_tool_point:
             point = end.target_position(robot)
             inside = [o.name for o in planner.obstacles if o.contains(point)]
             if inside:
