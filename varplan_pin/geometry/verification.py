@@ -110,6 +110,16 @@ class Verification:
     colliding_s: np.ndarray
     complete: bool = True
 
+    @property
+    def violated_s(self) -> np.ndarray:
+        """Parameters where a path condition fails; the planner refines there.
+
+        The conditions checked along the path are collisions; a path
+        constraint adds its own violations here, and the planner's
+        refinement follows them the same way.
+        """
+        return self.colliding_s
+
 
 TIGHTEN_LIMIT = 256  # configurations re-checked, at most, for the reported minimum
 

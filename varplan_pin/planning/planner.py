@@ -310,7 +310,7 @@ def _plan(
             t_verify = time.perf_counter()
             attempt = _verify(attempt_problem, world, output, options, deadline)
             verify_time += time.perf_counter() - t_verify
-            colliding = attempt.verification.colliding_s
+            colliding = attempt.verification.violated_s
             if attempt.ok or time.perf_counter() > attempt_deadline:
                 break
             blocked = _free_end_blocked(attempt_problem, output) or _free_end_missed(
@@ -391,18 +391,18 @@ MAX_SEED_DOUBLINGS = 5
 VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
 
-def _refined(problem: Problem, colliding_s: np.ndarray) -> Problem:
-    """``problem`` with extra collision samples over each colliding stretch of ``s``.
+def _refined(problem: Problem, violated_s: np.ndarray) -> Problem:
+    """``problem`` with extra samples over each stretch of ``s`` where a path condition failed.
 
     The ends and middle of each stretch become samples (configurations
-    found in collision get a constraint), and each stretch between the
+    found in violation get a constraint), and each stretch between the
     existing samples around it gets samples four times denser than there.
     Local spacings, so that a second refinement of the same stretch adds new
     samples instead of repeating the first one's.
     """
     params = problem.sample_params
     extra = []
-    s_sorted = np.sort(colliding_s)
+    s_sorted = np.sort(violated_s)
     spacing = float(np.max(np.diff(params)))
     breaks = np.flatnonzero(np.diff(s_sorted) > spacing) + 1
     for stretch in np.split(s_sorted, breaks):
