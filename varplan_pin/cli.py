@@ -202,7 +202,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     print(table)
     print(f"wrote      {out}")
     if args.summary:
-        Path(args.summary).write_text(table + "\n")
+        from varplan_pin.bench.provenance import header
+
+        Path(args.summary).write_text(header(workers=args.workers) + "\n" + table + "\n")
         print(f"wrote      {args.summary}")
     return 0
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from varplan_pin.bench.provenance import header
 from varplan_pin.planning.method_ii import plan_method_ii
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import load_scene, plan
@@ -178,5 +179,5 @@ def write(rows: list[Row], out_dir: str | Path) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / "compare.json", out / "compare.md"
     js.write_text(json.dumps([r.__dict__ for r in rows], indent=1))
-    md.write_text(markdown(rows) + "\n")
+    md.write_text(header() + "\n" + markdown(rows) + "\n")
     return js, md
