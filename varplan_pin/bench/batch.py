@@ -54,7 +54,7 @@ def process_pool(workers: int | None = None) -> cf.ProcessPoolExecutor:
     ``spawn``; never ``fork``. Forking the caller would copy whatever threads
     it runs (a Dask client, pytest-xdist, BLAS pools) in an undefined state,
     and Python 3.12+ warns about it. The fork server preloads
-    :mod:`varplan_pin.bench` (Pinocchio, Coal, CasADi) once, so each worker
+    :mod:`varplan_pin.bench.preload` (Pinocchio, Coal, SciPy) once, so each worker
     starts quickly instead of re-importing them. As with ``spawn``,
     a script that calls this must guard its entry point with
     ``if __name__ == "__main__":``.
@@ -67,7 +67,7 @@ def process_pool(workers: int | None = None) -> cf.ProcessPoolExecutor:
         os.environ.setdefault(name, "1")
     if "forkserver" in multiprocessing.get_all_start_methods():
         context = multiprocessing.get_context("forkserver")
-        context.set_forkserver_preload(["varplan_pin.bench"])
+        context.set_forkserver_preload(["varplan_pin.bench.preload"])
     else:
         context = multiprocessing.get_context("spawn")
     return cf.ProcessPoolExecutor(max_workers=workers or available_cpus(), mp_context=context)
