@@ -136,28 +136,39 @@ def rrt_connect(
 class _Tree:
     """An RRT tree: its nodes in a growing array (for the nearest-node query,
     which would otherwise rebuild an array at every extension) and their
-    parents (-1 at the root)."""
+    parents (-1 at the root).
+
+    The nodes are stored joint by joint (one row per joint): the nearest-node
+    query then takes the maximum over a few long rows, element by element,
+    instead of over many short ones; the same numbers, a few times faster.
+    """
 
     def __init__(self, root: np.ndarray):
-        self._nodes = np.empty((16, root.size))
-        self._nodes[0] = root
+        self._columns = np.empty((root.size, 16))
+        self._columns[:, 0] = root
+        self._scratch = np.empty_like(self._columns)
         self.parents = [-1]
 
     def __len__(self) -> int:
         return len(self.parents)
 
     def node(self, index: int) -> np.ndarray:
-        return self._nodes[index].copy()
+        return self._columns[:, index].copy()
 
     def add(self, q: np.ndarray, parent: int) -> None:
-        if len(self) == len(self._nodes):
-            self._nodes = np.concatenate([self._nodes, np.empty_like(self._nodes)])
-        self._nodes[len(self)] = q
+        if len(self) == self._columns.shape[1]:
+            self._columns = np.concatenate([self._columns, np.empty_like(self._columns)], axis=1)
+            self._scratch = np.empty_like(self._columns)
+        self._columns[:, len(self)] = q
         self.parents.append(parent)
 
     def nearest(self, q: np.ndarray) -> int:
-        """Index of the node nearest to ``q`` (infinity norm)."""
-        return int(np.argmin(np.abs(self._nodes[: len(self)] - q).max(axis=1)))
+        """Index of the node nearest to ``q`` (infinity norm; the first of ties)."""
+        n = len(self)
+        gaps = self._scratch[:, :n]
+        np.subtract(self._columns[:, :n], q[:, None], out=gaps)
+        np.abs(gaps, out=gaps)
+        return int(np.argmin(np.maximum.reduce(gaps, axis=0)))
 
 
 def shortcut(
