@@ -8,15 +8,38 @@ they never ask which kind of condition it is.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from varplan_pin.kinematics.kernel import kernel_for
 
 if TYPE_CHECKING:
-    from varplan_pin.ends import EndCondition
     from varplan_pin.robots.robot import Robot
+
+
+class IKTarget(Protocol):
+    """What IK needs of a condition (an :class:`~varplan_pin.ends.EndCondition`).
+
+    Spelled out here so that this layer, below the end conditions, does not
+    import them.
+    """
+
+    @property
+    def size(self) -> int: ...
+
+    @property
+    def fixed_configuration(self) -> np.ndarray | None: ...
+
+    @property
+    def kernel_target(self) -> tuple[int, np.ndarray] | None: ...
+
+    def residual(self, robot: Robot, q: np.ndarray) -> np.ndarray: ...
+
+    def residual_and_jacobian(
+        self, robot: Robot, q: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]: ...
+
 
 STALL_ITERATIONS = 10  # give up after this many steps without a 10 % gain
 # Newton steps at most from a random start: a start that has not converged by
@@ -42,7 +65,7 @@ def _spd_solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 
 def solve_ik(
     robot: Robot,
-    end: EndCondition,
+    end: IKTarget,
     q0: np.ndarray,
     *,
     tolerance: float = 1e-9,
@@ -111,7 +134,7 @@ def solve_ik(
 
 def closest_solution(
     robot: Robot,
-    end: EndCondition,
+    end: IKTarget,
     q: np.ndarray,
     reference: np.ndarray,
     *,
@@ -201,7 +224,7 @@ def closest_solution(
 
 def ik_solutions(
     robot: Robot,
-    end: EndCondition,
+    end: IKTarget,
     rng: np.random.Generator,
     count: int,
     attempts: int | None = None,

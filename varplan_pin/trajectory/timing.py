@@ -47,15 +47,30 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError, VarplanError
 
-if TYPE_CHECKING:
-    from varplan_pin.planning.result import Result
+
+class PlannedPath(Protocol):
+    """What timing needs of a planner's result (a :class:`~varplan_pin.planning.Result`).
+
+    Spelled out here so that this layer, below the planner, does not import it.
+    """
+
+    found: bool
+    reason: str
+    scene: str
+    order: int
+    joint_names: list[str]
+    control_points: np.ndarray
+
+    @property
+    def path(self) -> BSplinePath: ...
+
 
 METHODS = ("scale", "toppra")
 DEFAULT_ACCELERATION_FACTOR = 2.0
@@ -254,7 +269,7 @@ class Trajectory:
 
 # ------------------------------------------------------------------ public
 def time_parameterize(
-    result_or_path: Result | BSplinePath,
+    result_or_path: PlannedPath | BSplinePath,
     robot: Any = None,
     max_velocity: float | np.ndarray | None = None,
     max_acceleration: float | np.ndarray | None = None,
@@ -325,7 +340,7 @@ def time_parameterize(
     return Trajectory(path, scaling, list(names), vmax, amax, method, info)
 
 
-def trajectory(result: Result, robot: Any = None, **kwargs) -> Trajectory:
+def trajectory(result: PlannedPath, robot: Any = None, **kwargs) -> Trajectory:
     """``Result.trajectory(robot, ...)``: :func:`time_parameterize` of a result."""
     if not _is_result(result):
         raise InputError(f"expected a Result, got {type(result).__name__}", None, "result")
