@@ -2,10 +2,12 @@
 
 The queries are the starts and goals of the family's other MotionBenchMaker
 problems that are collision-free in the chosen problem's scene (goal as the
-hand pose in pose mode). Each query is planned both ways, alternately, with
-the same seed; the answers must be identical (a planner's answers do not
-depend on the queries before), and the script prints the median time per
-query of each way and their ratio. Name the machine beside the figures.
+hand pose in pose mode), each start paired with its own problem's goal and
+then with the next problems' goals until there are ``--queries`` of them.
+Each query is planned both ways, alternately, with the same seed; the
+answers must be identical (a planner's answers do not depend on the queries
+before), and the script prints the median time per query of each way and
+their ratio. Name the machine beside the figures.
 
     python benchmarks/repeated_queries.py --problem box:1 --queries 100
 """
@@ -29,17 +31,23 @@ def queries(spec: str, goal_mode: str, count: int):
     scene = problem_scene(problem, goal_mode)
     planner = scene.planner()
     robot, world = scene.robot, planner.world
-    out = []
+    starts, goals = [], []
     for other in iter_problems([problem.family]):
         if other.index == problem.index:
             continue
         q0, q1 = np.array(other.start), np.array(other.goal)
-        if world.in_collision(q0) or world.in_collision(q1):
-            continue
-        goal = Pose(robot.tool_placement(q1)) if goal_mode == "pose" else Configuration(q1)
-        out.append((Configuration(q0), goal))
-        if len(out) == count:
-            break
+        if not world.in_collision(q0):
+            starts.append(Configuration(q0))
+        if not world.in_collision(q1):
+            goals.append(
+                Pose(robot.tool_placement(q1)) if goal_mode == "pose" else Configuration(q1)
+            )
+    # Each start with its own problem's goal first, then with the next ones'.
+    out = []
+    for offset in range(len(goals)):
+        for k, start in enumerate(starts):
+            if len(out) < count:
+                out.append((start, goals[(k + offset) % len(goals)]))
     return scene, out
 
 
