@@ -112,9 +112,8 @@ def _views(scene, result, args: argparse.Namespace) -> None:
 def _cmd_show(args: argparse.Namespace) -> int:
     from varplan_pin.core.errors import InputError
     from varplan_pin.planning.result import Result
-    from varplan_pin.scene import load_scene
 
-    scene = load_scene(args.scene)
+    scene = _scene(args.scene or _scene_of(args.result))
     result = Result.from_json(args.result)
     if result.control_points.size == 0:
         raise InputError(f"no path to show ({result.reason})", source=args.result)
@@ -141,6 +140,8 @@ def _cmd_plan(args: argparse.Namespace) -> int:
         scene = load_scene(args.scene)
     overrides = {"seed": args.seed, "time_limit": args.time_limit, "solver": args.solver}
     result = plan(scene, **overrides)
+    if args.mbm is not None:  # so that verify, export and show find its scene
+        result.scene_file = f"{MBM_PREFIX}{args.mbm}:{args.goal}"
     print(_summary(result))
     if out is not None:
         result.to_json(out)
@@ -278,6 +279,30 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+MBM_PREFIX = "mbm:"
+
+
+def _scene(spec):
+    """The scene named by ``spec``: a file, ``paper:NAME``, or
+    ``mbm:FAMILY:INDEX:GOAL`` (a MotionBenchMaker problem, as ``plan --mbm``
+    records it in its results)."""
+    from varplan_pin.scene import load_scene
+
+    if isinstance(spec, str) and spec.startswith(MBM_PREFIX):
+        from varplan_pin.bench import mbm
+        from varplan_pin.core.errors import InputError
+
+        family_index, _, goal = spec[len(MBM_PREFIX) :].rpartition(":")
+        if goal not in mbm.GOAL_MODES or not family_index:
+            raise InputError(
+                f"expected mbm:FAMILY:INDEX:GOAL with GOAL one of {list(mbm.GOAL_MODES)}, "
+                f"got {spec!r}",
+                field="scene",
+            )
+        return mbm.problem_scene(mbm.parse_spec(family_index), goal)
+    return load_scene(spec)
+
+
 def _scene_of(result_path: str) -> str:
     """The scene file a saved result was planned for."""
     from varplan_pin.core.errors import InputError
@@ -292,7 +317,7 @@ def _scene_of(result_path: str) -> str:
 def _cmd_time(args: argparse.Namespace) -> int:
     from varplan_pin.scene.saved_results import parse_limits_option, retime_saved_result
 
-    scene = args.scene or _scene_of(args.result)
+    scene = _scene(args.scene or _scene_of(args.result))
     _writable_file(args.out, "--out")
     _writable_file(args.plot, "--plot")
     code, summary = retime_saved_result(
@@ -314,7 +339,7 @@ def _cmd_time(args: argparse.Namespace) -> int:
 def _cmd_verify(args: argparse.Namespace) -> int:
     from varplan_pin.scene.saved_results import load_result_for_scene, reverify
 
-    result, scene = load_result_for_scene(args.result, args.scene or _scene_of(args.result))
+    result, scene = load_result_for_scene(args.result, _scene(args.scene or _scene_of(args.result)))
     ok, reason = reverify(result, scene)
     print(f"{'ok' if ok else 'FAILED'}: {reason}")
     return 0 if ok else 1
@@ -379,7 +404,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plan)
     v = sub.add_parser("show", help="view a result JSON: HTML page, figures or live meshcat")
     v.add_argument("result", help="result JSON written by `plan --out`")
-    v.add_argument("--scene", required=True, help="the scene YAML the result was planned for")
+    v.add_argument(
+        "--scene", default=None, help="the scene (default: the one the result was planned in)"
+    )
     _add_view_flags(v, "live meshcat viewer (the default without --html/--figures)")
     v.set_defaults(func=_cmd_show)
     b = sub.add_parser("bench", help="run a benchmark suite: JSON lines and a summary table")

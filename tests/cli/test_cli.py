@@ -83,3 +83,13 @@ def test_export_and_verify_a_saved_result(tmp_path):
     proc = run("export", str(result), "--out", str(out), "--max-velocity", "0")
     assert proc.returncode == 2
     assert "max_velocity[0]" in proc.stderr
+
+
+def test_an_mbm_result_verifies_and_exports_without_naming_its_scene(tmp_path):
+    out = tmp_path / "mbm.json"
+    assert run("plan", "--mbm", "box:1", "--out", str(out)).returncode == 0
+    assert json.loads(out.read_text())["scene_file"] == "mbm:box:1:pose"
+    proc = run("verify", str(out))
+    assert proc.returncode == 0 and proc.stdout.startswith("ok"), proc.stdout + proc.stderr
+    proc = run("export", str(out), "--out", str(tmp_path / "mbm.csv"))
+    assert proc.returncode == 0, proc.stderr

@@ -118,7 +118,9 @@ class Result:
         timing: ``total_s`` and its parts [s].
         seed: Seed used.
         options: The planner options used.
-        scene_file: The scene file planned in (absolute path), if any.
+        scene_file: The scene planned in: its file (absolute path), or
+            ``mbm:FAMILY:INDEX:GOAL`` for a MotionBenchMaker problem; empty
+            for a scene built in Python.
     """
 
     found: bool
