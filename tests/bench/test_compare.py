@@ -52,7 +52,8 @@ def test_markdown_and_files(tmp_path):
     assert "| shelves | I-al | 1/1 |" in text
     assert "4.53 / 59.91 / 64.45" in text
     js, md = write(rows, tmp_path)
-    assert js.exists() and md.read_text().startswith("| scene |")
+    page = md.read_text()
+    assert js.exists() and page.startswith("_Written by `") and "| scene |" in page
 
 
 def test_method_ii_keeps_its_ik_ends_fixed_and_is_verified():
