@@ -6,7 +6,6 @@ Exit codes: 0 a verified path was found, 1 no path was found, 2 bad input.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import sys
@@ -367,9 +366,15 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 
 
 def _cmd_solvers(args: argparse.Namespace) -> int:
-    from varplan_pin.solvers import available_solvers
+    from varplan_pin.solvers import BACKENDS, available_backends, unavailable_backends
 
-    print(json.dumps(available_solvers))
+    for name in available_backends():
+        print(f"{name:26s} {BACKENDS[name].description}")
+    missing = unavailable_backends()
+    if missing:
+        print("\nnot usable here:")
+        for name, why in sorted(missing.items()):
+            print(f"{name:26s} {why}")
     return 0
 
 

@@ -1,7 +1,10 @@
 """Solver backends, registered by name with a declaration of what each takes.
 
 - ``al``: the paper's augmented Lagrangian method (always available);
-- ``ipopt``: Ipopt through CasADi (``pip install casadi``).
+- ``ipopt``: Ipopt through CasADi (``pip install casadi``);
+- ``casadi:<plugin>``: CasADi's other ``nlpsol`` plugins that solve the same
+  NLP (:data:`CASADI_PLUGINS`); :func:`unavailable_backends` lists the ones
+  that cannot, with the reason.
 
 A backend module defines ``solve(problem, x0, deadline, **options) ->
 SolverOutput``; registering it is one :class:`Backend` and a call to
@@ -85,6 +88,60 @@ register_backend(
 )
 
 
+# CasADi's other nlpsol plugins, through the same transcription as Ipopt
+# (varplan_pin.solvers.casadi_nlpsol). Their names are fixed here so that
+# listing them imports no CasADi; whether the installed CasADi has each one
+# is checked when they are listed or selected.
+CASADI_PLUGINS = ("bonmin", "sqpmethod", "feasiblesqpmethod")
+
+
+def _has_plugin(plugin: str) -> Callable[[], bool]:
+    def present() -> bool:
+        from varplan_pin.solvers.casadi_nlpsol import plugin_present
+
+        return plugin_present(plugin)
+
+    return present
+
+
+for _plugin in CASADI_PLUGINS:
+    register_backend(
+        Backend(
+            name=f"casadi:{_plugin}",
+            module="varplan_pin.solvers.casadi_nlpsol",
+            description=f"CasADi's {_plugin} plugin on the Ipopt backend's NLP, "
+            "Hessian by quasi-Newton updates",
+            requires=("casadi",),
+            install_hint="pip install casadi",
+            options={
+                "plugin_options": OptionSpec("mapping"),
+                "nlpsol_options": OptionSpec("mapping"),
+                "verbose": OptionSpec("bool"),
+                "aggregation": OptionSpec("str", choices=("ks", "none")),
+                "ks_distance": OptionSpec("float", positive=True, nullable=True),
+            },
+            fixed_options={"plugin": _plugin},
+            present=_has_plugin(_plugin),
+        )
+    )
+
+
+def unavailable_backends() -> dict[str, str]:
+    """Backends that cannot be selected here, with the reason (install hint or why)."""
+    out = {
+        name: backend.install_hint or "its requirements are not installed"
+        for name, backend in BACKENDS.items()
+        if not backend.available
+    }
+    from importlib.util import find_spec
+
+    if find_spec("casadi") is not None:
+        from varplan_pin.solvers.casadi_nlpsol import NOT_USABLE
+
+        out.update({f"casadi:{plugin}": why for plugin, why in NOT_USABLE.items()})
+    return out
+
+
 def available_backends() -> list[str]:
     """Names of the registered backends whose requirements are installed."""
     return sorted(name for name, b in BACKENDS.items() if b.available)
@@ -100,6 +157,9 @@ def get_backend(name: str) -> Backend:
         raise SolverNotFound(
             f"solver {name!r} is not installed ({backend.install_hint}); available: {present}"
         )
+    why = unavailable_backends().get(name)
+    if why:
+        raise SolverNotFound(f"solver {name!r} is not usable here ({why}); available: {present}")
     raise SolverNotFound(f"unknown solver {name!r}; available: {present}")
 
 
@@ -122,6 +182,7 @@ __all__ = [
     "OptionSpec",
     "SolverOutput",
     "available_backends",
+    "unavailable_backends",
     "get_backend",
     "get_solver",
     "register_backend",

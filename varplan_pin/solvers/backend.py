@@ -105,6 +105,8 @@ class Backend:
         warm_up_options: Defaults of the obstacle-free warm-up solve.
         warm_starts: Whether ``module`` defines ``warm_start_options``.
         fixed_options: Options this backend is always given (e.g. a CasADi plugin name).
+        present: Optional check, run when listing, that what it needs beyond
+            ``requires`` is there (e.g. that CasADi has the plugin).
     """
 
     name: str
@@ -118,11 +120,14 @@ class Backend:
     warm_up_options: Mapping[str, Any] = field(default_factory=dict)
     warm_starts: bool = False
     fixed_options: Mapping[str, Any] = field(default_factory=dict)
+    present: Callable[[], bool] | None = None
 
     @property
     def available(self) -> bool:
-        """Whether everything it requires is installed."""
-        return all(importlib.util.find_spec(name) is not None for name in self.requires)
+        """Whether everything it requires is installed (and ``present()`` holds)."""
+        if not all(importlib.util.find_spec(name) is not None for name in self.requires):
+            return False
+        return self.present is None or bool(self.present())
 
     def load(self) -> ModuleType:
         return importlib.import_module(self.module)
