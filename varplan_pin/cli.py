@@ -166,6 +166,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     families = args.families.split(",") if args.families else None
     problems = list(mbm.iter_problems(families, args.per_family))
     peers = [peer for peer in (args.peers or "").split(",") if peer]
+    from varplan_pin.solvers import get_backend
+
+    solvers = [name.strip() for name in args.solver.split(",") if name.strip()]
+    for name in solvers:
+        get_backend(name)  # SolverNotFound (exit 2) before any problem runs
     goals = ["pose", "config"] if args.goal == "both" else [args.goal]
     out = _writable_file(args.out, "--out")
     _writable_file(args.summary, "--summary")
@@ -187,7 +192,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     try:
         for goal in goals:
-            records += run(goal, args.solver, args.time_limit or bench.DEFAULT_TIME_LIMIT)
+            for solver in solvers:
+                records += run(goal, solver, args.time_limit or bench.DEFAULT_TIME_LIMIT)
         for peer in peers:
             # Peers plan to the goal configuration whatever the goal mode:
             # one run, listed under every mode for the comparison.
@@ -418,7 +424,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("suite", choices=["mbm"], help="mbm: MotionBenchMaker Panda (699 problems)")
     b.add_argument("--families", default=None, help="comma-separated families (default all)")
     b.add_argument("--per-family", type=int, default=None, help="first N problems per family")
-    b.add_argument("--solver", default="al", help="our backend: al (default) or ipopt")
+    b.add_argument(
+        "--solver",
+        default="al",
+        help="our backends, comma-separated (e.g. al,ipopt,casadi:bonmin; see `varplan solvers`)",
+    )
     b.add_argument("--goal", choices=["pose", "config", "both"], default="pose")
     b.add_argument("--peers", default=None, help="comma-separated peers to run too, e.g. ompl")
     b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")

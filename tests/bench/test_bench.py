@@ -281,3 +281,29 @@ def test_read_records_names_the_bad_line(tmp_path):
         read_records(path)
     with pytest.raises(InputError, match="cannot read"):
         read_records(tmp_path / "missing.jsonl")
+
+
+def test_several_backends_in_one_run_are_compared_with_the_first(tmp_path):
+    import contextlib
+    import io
+
+    from varplan_pin.cli import main
+
+    out, summary = tmp_path / "b.jsonl", tmp_path / "b.md"
+    argv = ["bench", "mbm", "--families", "box", "--per-family", "1", "--workers", "1"]
+    argv += ["--solver", "al,ipopt", "--out", str(out), "--summary", str(summary)]
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(argv) == 0
+    methods = {json.loads(line)["method"] for line in out.read_text().splitlines()}
+    assert methods == {"al", "ipopt"}
+    page = summary.read_text()
+    assert page.startswith("_Written by `") and "al vs ipopt: median time ipopt/al = " in page
+
+
+def test_an_unknown_backend_in_the_list_stops_before_any_problem(tmp_path):
+    from varplan_pin.cli import main
+
+    out = tmp_path / "b.jsonl"
+    argv = ["bench", "mbm", "--families", "box", "--per-family", "1", "--solver", "al,nope"]
+    assert main([*argv, "--out", str(out)]) == 2
+    assert not out.exists() or out.read_text() == ""

@@ -238,8 +238,13 @@ def mbm_robot() -> Robot:
     )
 
 
+#: Options tuned on the benchmark, by backend (a backend without an entry
+#: gets its own defaults).
+BACKEND_OPTIONS: dict[str, dict] = {"al": AL_OPTIONS}
+
+
 def _default_options(solver: str) -> PlannerOptions:
-    extra = dict(AL_OPTIONS) if solver == "al" else {}
+    extra = dict(BACKEND_OPTIONS.get(solver, {}))
     return MBM_OPTIONS.replace(solver=solver, solver_options=extra)
 
 

@@ -6,6 +6,7 @@ process pool's fork server imports this module once, and every worker starts
 with these already loaded.
 """
 
+import casadi  # noqa: F401  (the ipopt and casadi:* backends)
 import scipy.interpolate  # noqa: F401  (B-spline bases)
 import scipy.linalg  # noqa: F401  (IK's LAPACK calls)
 import scipy.optimize  # noqa: F401  (the augmented Lagrangian's L-BFGS-B option)

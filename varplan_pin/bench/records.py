@@ -38,8 +38,14 @@ from varplan_pin.geometry.verification import FINE_SAMPLES, l2_length, path_leng
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.robots.robot import Robot
 from varplan_pin.scene import plan
+from varplan_pin.solvers import BACKENDS
 
-OUR_METHODS = ("al", "ipopt")
+
+def is_ours(method: str) -> bool:
+    """Whether ``method`` is one of our solver backends (else a peer planner)."""
+    return method in BACKENDS
+
+
 DEFAULT_TIME_LIMIT = PlannerOptions().time_limit  # [s] the library default
 ALL_FAMILIES = "all"
 
@@ -175,8 +181,8 @@ def run_problem(
         samples of a spline, exact on a polyline. They are given for every
         path returned, verified or not.
     """
-    scene = problem_scene(problem, goal, solver=method if method in OUR_METHODS else "al")
-    if method in OUR_METHODS:
+    scene = problem_scene(problem, goal, solver=method if is_ours(method) else "al")
+    if is_ours(method):
         return _run_ours(problem, scene, goal, method, seed, time_limit)
     return _run_peer(problem, scene, goal, method, seed, time_limit)
 
@@ -331,10 +337,10 @@ def format_summary(summary: dict) -> str:
     One row per family and method (``all`` last): verified successes (rate
     and count), median / mean / 95th-percentile time [s] (failures included),
     median / mean total joint movement and L2 length [rad] of the verified
-    paths. When one of our methods and a peer are both present, a line per
-    pair compares them over all families: ``peer median time / ours`` (how
-    many times faster we are), the verified success rates and median L2
-    lengths.
+    paths. Then a line per pair compares them over all families: every other
+    backend of ours against the first one, and each of ours against each peer:
+    ``other median time / first`` (how many times faster the first is), the
+    verified success rates and median L2 lengths.
     """
     goals: list[str] = []
     for by_goal in summary.values():
@@ -381,20 +387,22 @@ def format_summary(summary: dict) -> str:
                 )
         table = "\n".join("| " + " | ".join(row) + " |" for row in rows)
         lines = [f"### goal: {goal}", "", table, ""]
-        ours = [m for m in methods if m in OUR_METHODS]
-        peers = [m for m in methods if m not in OUR_METHODS]
-        for o in ours:
-            for peer in peers:
-                a, b = summary[o][goal][ALL_FAMILIES], summary[peer][goal][ALL_FAMILIES]
-                ta, tb = a["time_median"], b["time_median"]
-                speed = f"{tb / ta:.2f}x" if ta and tb is not None else "-"
-                la, lb = a["l2_length_median"], b["l2_length_median"]
-                length = f"{la / lb:.2f}" if la is not None and lb else "-"
-                lines.append(
-                    f"{o} vs {peer}: median time {peer}/{o} = {speed}; verified "
-                    f"{_fmt(a['verified_rate'], '.1%')} vs {_fmt(b['verified_rate'], '.1%')}; "
-                    f"median L2 {o}/{peer} = {length}"
-                )
+        ours = [m for m in methods if is_ours(m)]
+        peers = [m for m in methods if not is_ours(m)]
+        # Every other backend against the first, then every backend against each peer.
+        pairs = [(ours[0], other) for other in ours[1:]] if ours else []
+        pairs += [(o, peer) for o in ours for peer in peers]
+        for o, peer in pairs:
+            a, b = summary[o][goal][ALL_FAMILIES], summary[peer][goal][ALL_FAMILIES]
+            ta, tb = a["time_median"], b["time_median"]
+            speed = f"{tb / ta:.2f}x" if ta and tb is not None else "-"
+            la, lb = a["l2_length_median"], b["l2_length_median"]
+            length = f"{la / lb:.2f}" if la is not None and lb else "-"
+            lines.append(
+                f"{o} vs {peer}: median time {peer}/{o} = {speed}; verified "
+                f"{_fmt(a['verified_rate'], '.1%')} vs {_fmt(b['verified_rate'], '.1%')}; "
+                f"median L2 {o}/{peer} = {length}"
+            )
         parts.append("\n".join(lines).rstrip() + "\n")
     return "\n".join(parts)
 
