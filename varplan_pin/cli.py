@@ -248,6 +248,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
+    if args.same_start:
+        return _cmd_compare_solvers(args)
     from varplan_pin.bench import compare
 
     methods = args.methods.split(",") if args.methods else None
@@ -317,6 +319,34 @@ def _scene_of(result_path: str) -> str:
     if not source:
         raise InputError("the result names no scene file; pass --scene", source=result_path)
     return source
+
+
+def _cmd_compare_solvers(args: argparse.Namespace) -> int:
+    from varplan_pin.bench import same_start
+
+    _writable_folder(args.out, "--out")
+    backends = args.solvers.split(",") if args.solvers else None
+
+    def progress(row) -> None:
+        print(
+            f"{row.scene} {row.backend} seed {row.seed}: found {row.found}, {row.status}, "
+            f"{row.iterations} iterations, {row.time_s:.2f} s"
+            + (f" ({row.reason})" if row.reason else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+
+    rows = same_start.run(
+        args.scenes,
+        seeds=args.seeds,
+        backends=backends,
+        time_limit=args.time_limit,
+        progress=progress,
+    )
+    js, md = same_start.write(rows, args.out)
+    print(same_start.markdown(rows))
+    print(f"wrote {js} and {md}")
+    return 0
 
 
 def _cmd_time(args: argparse.Namespace) -> int:
@@ -454,6 +484,22 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--methods", default=None, help="comma-separated subset of I-al,I-ipopt,II")
     c.add_argument("--out", default="out/compare", help="folder for compare.json / compare.md")
     c.add_argument("--no-figures", action="store_true", help="skip the Method I vs II figures")
+    c.add_argument(
+        "--same-start",
+        action="store_true",
+        help="compare NLP solvers: every backend, one solve from the same guess, no restarts",
+    )
+    c.add_argument(
+        "--solvers",
+        default=None,
+        help="with --same-start: comma-separated backends (default al,ipopt,casadi:bonmin)",
+    )
+    c.add_argument(
+        "--time-limit",
+        type=float,
+        default=60.0,
+        help="with --same-start: wall-clock safety net of each solve [s] (default 60)",
+    )
     c.set_defaults(func=_cmd_compare)
     tm = sub.add_parser(
         "export", help="re-verify a saved result, time it within joint limits and export it"
