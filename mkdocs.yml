@@ -50,6 +50,7 @@ nav:
       - "MotionBenchMaker results (generated)": bench_mbm.md
       - "MotionBenchMaker, two OMPL checkers (generated)": bench_mbm_checkers.md
       - "Method I against Method II (generated)": compare.md
+      - "NLP solvers from the same start (generated)": same_start.md
   - Errors and guarantees: errors.md
   - Known limits: limits.md
   - Extending: extending.md

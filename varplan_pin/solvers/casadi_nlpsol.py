@@ -180,8 +180,23 @@ def solve(
             f"{plugin} refused the options: {lines[-1] if lines else exc}",
             field="solver_options",
         ) from None
-    with contextlib.nullcontext() if verbose else _c_stdout_silenced():
-        sol = solver(x0=x_start, lbx=lo, ubx=hi, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+    try:
+        with contextlib.nullcontext() if verbose else _c_stdout_silenced():
+            sol = solver(
+                x0=x_start, lbx=lo, ubx=hi, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg)
+            )
+    except RuntimeError as exc:  # the plugin failed inside: a failed solve, not a crash
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        return SolverOutput(
+            x=x_start,
+            converged=False,
+            status="failed",
+            message=f"{plugin} failed: {lines[-1] if lines else exc}",
+            function_evaluations=evaluator.evaluations,
+            primal_residual=evaluator.primal_residual(x_start),
+            wall_time=time.perf_counter() - t0,
+            extra={"plugin": plugin, "callback_calls": dict(evaluator.calls)},
+        )
     stats = solver.stats()
     x_final = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo, hi)
     converged = bool(stats.get("success", False))
