@@ -268,6 +268,13 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     def progress(row) -> None:
         bar.set_postfix_str(f"{row.scene} {row.method} seed {row.seed}")
         bar.update()
+        if bar.disable:  # no terminal (a log, CI): a line per run instead of the bar
+            print(
+                f"{row.scene} {row.method} seed {row.seed}: found {row.found}, "
+                f"{row.time_s:.2f} s, {row.evaluations} evaluations",
+                file=sys.stderr,
+                flush=True,
+            )
 
     kept: dict = {}
     rows = compare.run(args.scenes, seeds=args.seeds, methods=methods, progress=progress, keep=kept)
