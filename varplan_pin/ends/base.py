@@ -142,18 +142,12 @@ class EndCondition(ABC):
     # ------------------------------------------------------- inverse kinematics
     def solve_ik(self, robot: Robot, q0: np.ndarray, **options: Any) -> tuple[np.ndarray, bool]:
         """One solution from ``q0``: :func:`varplan_pin.kinematics.ik.solve_ik`."""
-        fixed = self.fixed_configuration
-        if fixed is not None:
-            return fixed.copy(), True
         return ik.solve_ik(robot, self, q0, **options)
 
     def ik_solutions(
         self, robot: Robot, rng: np.random.Generator, count: int, **options: Any
     ) -> list[np.ndarray]:
         """Up to ``count`` distinct solutions: :func:`varplan_pin.kinematics.ik.ik_solutions`."""
-        fixed = self.fixed_configuration
-        if fixed is not None:
-            return [fixed.copy()]
         return ik.ik_solutions(robot, self, rng, count, **options)
 
     def closest_solution(
@@ -161,8 +155,6 @@ class EndCondition(ABC):
     ) -> np.ndarray:
         """The solution ``q`` slid toward ``reference``:
         :func:`varplan_pin.kinematics.ik.closest_solution`."""
-        if self.fixed_configuration is not None:
-            return np.asarray(q, dtype=float).copy()
         return ik.closest_solution(robot, self, q, reference, **options)
 
     # ------------------------------------------------------------- data form

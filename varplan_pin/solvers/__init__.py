@@ -33,6 +33,13 @@ _float = OptionSpec("float")
 _positive = OptionSpec("float", positive=True)
 _count = OptionSpec("int", positive=True)
 _multipliers = OptionSpec("vector", nullable=True)
+# The options of every backend built on the CasADi NLP of ipopt_.build.
+_CASADI_NLP_OPTIONS = {
+    "nlpsol_options": OptionSpec("mapping"),
+    "verbose": OptionSpec("bool"),
+    "aggregation": OptionSpec("str", choices=("ks", "none")),
+    "ks_distance": OptionSpec("float", positive=True, nullable=True),
+}
 
 register_backend(
     Backend(
@@ -77,10 +84,7 @@ register_backend(
         install_hint="pip install casadi",
         options={
             "ipopt_options": OptionSpec("mapping"),
-            "nlpsol_options": OptionSpec("mapping"),
-            "verbose": OptionSpec("bool"),
-            "aggregation": OptionSpec("str", choices=("ks", "none")),
-            "ks_distance": OptionSpec("float", positive=True, nullable=True),
+            **_CASADI_NLP_OPTIONS,
             "max_outer": OptionSpec("int", doc="accepted for other backends' sake, ignored"),
         },
         option_prefixes=("ipopt.",),
@@ -113,13 +117,7 @@ for _plugin in CASADI_PLUGINS:
             "Hessian by quasi-Newton updates",
             requires=("casadi",),
             install_hint="pip install casadi",
-            options={
-                "plugin_options": OptionSpec("mapping"),
-                "nlpsol_options": OptionSpec("mapping"),
-                "verbose": OptionSpec("bool"),
-                "aggregation": OptionSpec("str", choices=("ks", "none")),
-                "ks_distance": OptionSpec("float", positive=True, nullable=True),
-            },
+            options={"plugin_options": OptionSpec("mapping"), **_CASADI_NLP_OPTIONS},
             fixed_options={"plugin": _plugin},
             present=_has_plugin(_plugin),
         )

@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from varplan_pin.core.errors import InputError
-from varplan_pin.solvers.ipopt_ import build, lbfgs_seed
+from varplan_pin.solvers.ipopt_ import build, lbfgs_seed, nlp_solver, program
 from varplan_pin.solvers.solution import SolverOutput
 
 if TYPE_CHECKING:
@@ -148,15 +148,7 @@ def solve(
             primal_residual=evaluator.primal_residual(x_start),
             wall_time=time.perf_counter() - t0,
         )
-    x = ca.MX.sym("x", problem.num_variables)
-    constraints = [functions["h"](x)]
-    lbg = [np.zeros(problem.num_equalities)]
-    ubg = [np.zeros(problem.num_equalities)]
-    if "g" in functions:
-        constraints.append(functions["g"](x))
-        lbg.append(np.full(evaluator.num_g, -np.inf))
-        ubg.append(np.zeros(evaluator.num_g))
-    nlp = {"x": x, "f": functions["f"](x), "g": ca.vertcat(*constraints)}
+    nlp, lbg, ubg = program(problem, evaluator, functions)
     options = {
         key: (dict(value) if isinstance(value, dict) else value)
         for key, value in PLUGINS[plugin].items()
@@ -172,19 +164,10 @@ def solve(
             options[key] = value
     options.update({"print_time": bool(verbose), "error_on_fail": False})
     options.update(nlpsol_options or {})
-    try:
-        solver = ca.nlpsol(f"varplan_{plugin}", plugin, nlp, options)
-    except RuntimeError as exc:  # an option the plugin refuses: its own words, one line
-        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-        raise InputError(
-            f"{plugin} refused the options: {lines[-1] if lines else exc}",
-            field="solver_options",
-        ) from None
+    solver = nlp_solver(plugin, nlp, options)
     try:
         with contextlib.nullcontext() if verbose else _c_stdout_silenced():
-            sol = solver(
-                x0=x_start, lbx=lo, ubx=hi, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg)
-            )
+            sol = solver(x0=x_start, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
     except RuntimeError as exc:  # the plugin failed inside: a failed solve, not a crash
         lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
         return SolverOutput(

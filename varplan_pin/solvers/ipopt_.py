@@ -407,6 +407,38 @@ def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]
     return backend, ipopt, nlpsol, ignored
 
 
+def program(
+    problem: Problem, evaluator: _Evaluator, functions: dict[str, _Function]
+) -> tuple[dict, np.ndarray, np.ndarray]:
+    """The CasADi NLP ``{x, f, g}`` of :func:`build`'s Callbacks and the bounds of ``g``.
+
+    ``g`` stacks the end equalities (bounds 0, 0) and, when the problem has
+    obstacles, the (aggregated) obstacle constraints (bounds -inf, 0).
+    """
+    x = ca.MX.sym("x", problem.num_variables)
+    constraints = [functions["h"](x)]
+    lbg = [np.zeros(problem.num_equalities)]
+    ubg = [np.zeros(problem.num_equalities)]
+    if "g" in functions:
+        constraints.append(functions["g"](x))
+        lbg.append(np.full(evaluator.num_g, -np.inf))
+        ubg.append(np.zeros(evaluator.num_g))
+    nlp = {"x": x, "f": functions["f"](x), "g": ca.vertcat(*constraints)}
+    return nlp, np.concatenate(lbg), np.concatenate(ubg)
+
+
+def nlp_solver(plugin: str, nlp: dict, options: dict) -> ca.Function:
+    """``casadi.nlpsol`` of ``plugin``; an option it refuses is an InputError in one line."""
+    try:
+        return ca.nlpsol(f"varplan_{plugin}", plugin, nlp, options)
+    except RuntimeError as exc:  # the plugin's or CasADi's own words, last line
+        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        raise InputError(
+            f"{plugin} refused the options: {lines[-1] if lines else exc}",
+            field="solver_options",
+        ) from None
+
+
 def build(
     problem: Problem,
     aggregation: str = "ks",
@@ -487,15 +519,7 @@ def solve(
             extra={"ignored_options": ignored},
         )
 
-    x = ca.MX.sym("x", problem.num_variables)
-    constraints = [functions["h"](x)]
-    lbg = [np.zeros(problem.num_equalities)]
-    ubg = [np.zeros(problem.num_equalities)]
-    if "g" in functions:
-        constraints.append(functions["g"](x))
-        lbg.append(np.full(evaluator.num_g, -np.inf))
-        ubg.append(np.zeros(evaluator.num_g))
-    nlp = {"x": x, "f": functions["f"](x), "g": ca.vertcat(*constraints)}
+    nlp, lbg, ubg = program(problem, evaluator, functions)
 
     ipopt_opts = dict(DEFAULT_IPOPT)
     ipopt_opts["limited_memory_init_val"] = lbfgs_seed(problem)
@@ -507,20 +531,8 @@ def solve(
     nlpsol_opts = {"ipopt": ipopt_opts, "print_time": verbose, "error_on_fail": False}
     nlpsol_opts.update(user_nlpsol)
 
-    try:
-        solver = ca.nlpsol("varplan_ipopt", "ipopt", nlp, nlpsol_opts)
-    except RuntimeError as exc:  # an option Ipopt or CasADi refuses: its own words, one line
-        lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
-        raise InputError(
-            f"ipopt refused the options: {lines[-1] if lines else exc}", field="solver_options"
-        ) from None
-    sol = solver(
-        x0=x_start,
-        lbx=lo,
-        ubx=hi,
-        lbg=np.concatenate(lbg),
-        ubg=np.concatenate(ubg),
-    )
+    solver = nlp_solver("ipopt", nlp, nlpsol_opts)
+    sol = solver(x0=x_start, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
     stats = solver.stats()
     # Ipopt honours the bounds up to its bound_relax_factor; the planner checks
     # joint limits exactly, so the answer is put back inside them.
