@@ -1,4 +1,4 @@
-"""Build of the optional C++ extensions ``varplan_pin._coal_batch`` and ``._pin_kernels``.
+"""Build of the optional C++ extensions ``_coal_batch``, ``_pin_kernels`` and ``_rrt``.
 
 Everything else is declared in ``pyproject.toml``.
 
@@ -9,8 +9,10 @@ Everything else is declared in ``pyproject.toml``.
   (see ``varplan_pin/kinematics/_pin_kernels*.cpp``); it compiles against the
   headers of the ``pin`` wheel (with ``cmeel-boost``) and links its
   ``libpinocchio_default``.
+- ``_rrt`` runs the seeding RRT-Connect's trees and loop (see
+  ``varplan_pin/planning/_rrt.cpp``); it needs pybind11 only.
 
-Both are optional and independent: if one cannot be built, the install still
+All are optional and independent: if one cannot be built, the install still
 succeeds and the package uses its Python path for that part (same answers,
 slower).
 
@@ -66,8 +68,18 @@ def _extensions() -> list[Extension]:
         import pybind11
     except ImportError:
         return []
+    # Needs pybind11 only. -ffp-contract=off: no fused multiply-adds, so that
+    # the arithmetic rounds as numpy's (the Python fallback's) does.
+    rrt = Extension(
+        "varplan_pin.planning._rrt",
+        ["varplan_pin/planning/_rrt.cpp"],
+        include_dirs=[pybind11.get_include()],
+        extra_compile_args=[*COMPILE_ARGS, "-ffp-contract=off"],
+        language="c++",
+        optional=True,
+    )
     if prefix is None:
-        return []
+        return [rrt]
     include_dirs = [
         pybind11.get_include(),
         str(prefix / "include"),
@@ -86,7 +98,8 @@ def _extensions() -> list[Extension]:
             extra_compile_args=COMPILE_ARGS,
             language="c++",
             optional=True,
-        )
+        ),
+        rrt,
     ]
     if (prefix / "include" / "pinocchio").is_dir():
         extensions.append(

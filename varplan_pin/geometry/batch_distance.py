@@ -18,24 +18,23 @@ here (meshes, height fields, octrees), or when the environment variable
 
 from __future__ import annotations
 
-import os
 import warnings
 
 import coal  # loads libcoal.so, which the extension links against
 import numpy as np
 import pinocchio as pin
 
+from varplan_pin.core.extensions import DISABLE_VARIABLE, pure_python  # noqa: F401 (re-exported)
+
 try:
     from varplan_pin.geometry import _coal_batch
 except ImportError:  # not built (no compiler at install time)
     _coal_batch = None
 
-DISABLE_VARIABLE = "VARPLAN_PURE_PYTHON"
-
 
 def available() -> bool:
     """True if the extension is built for the installed Coal and not disabled."""
-    if _coal_batch is None or os.environ.get(DISABLE_VARIABLE, "0") not in ("", "0"):
+    if _coal_batch is None or pure_python():
         return False
     if _coal_batch.COAL_VERSION != coal.__version__:
         warnings.warn(

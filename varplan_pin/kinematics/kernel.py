@@ -22,11 +22,11 @@ same switch as :mod:`varplan_pin.geometry.batch_distance`).
 
 from __future__ import annotations
 
-import os
 import warnings
 
 import pinocchio as pin  # loads libpinocchio_default.so, which the extension links against
 
+from varplan_pin.core.extensions import DISABLE_VARIABLE, pure_python  # noqa: F401 (re-exported)
 from varplan_pin.robots.robot import Robot
 
 try:
@@ -34,14 +34,13 @@ try:
 except ImportError:  # not built (no compiler, or no Pinocchio headers, at install time)
     _pin_kernels = None
 
-DISABLE_VARIABLE = "VARPLAN_PURE_PYTHON"
 _warned = False
 
 
 def available() -> bool:
     """True if the extension is built for the installed Pinocchio and not disabled."""
     global _warned
-    if _pin_kernels is None or os.environ.get(DISABLE_VARIABLE, "0") not in ("", "0"):
+    if _pin_kernels is None or pure_python():
         return False
     if _pin_kernels.PINOCCHIO_VERSION != pin.__version__:
         if not _warned:
@@ -81,7 +80,7 @@ def kernel_for(robot: Robot):
     # The hot path (residuals call this at every evaluation): the switch and
     # the cached kernel; the version check of available() only when a kernel
     # is built.
-    if _pin_kernels is None or os.environ.get(DISABLE_VARIABLE, "0") not in ("", "0"):
+    if _pin_kernels is None or pure_python():
         return None
     cache = robot.kernel_cache
     kernel = cache.get("kinematics")

@@ -14,7 +14,13 @@ import time
 import numpy as np
 
 from varplan_pin.core.bspline import basis_matrix
+from varplan_pin.core.extensions import pure_python
 from varplan_pin.geometry.world import CollisionWorld
+
+try:
+    from varplan_pin.planning import _rrt
+except ImportError:  # not built (no compiler at install time)
+    _rrt = None
 
 EDGE_STEP = 0.02  # [rad] default resolution of edge checks
 
@@ -70,29 +76,90 @@ def rrt_connect(
 ) -> list[np.ndarray] | None:
     """A collision-free joint-space polyline from ``q_start`` to ``q_goal``, or None.
 
+    The search runs in the compiled extension ``varplan_pin.planning._rrt``
+    when it is built (and ``VARPLAN_PURE_PYTHON`` is not set), else in Python;
+    both take the same steps on the same samples and return the same path.
+    ``rng`` advances by the samples used, as if each had been drawn in turn.
+
     Args:
         max_extension: Largest step of one extension (infinity norm) [rad].
         edge_step: Resolution of edge checks [rad].
         max_samples: Give up after this many random samples (deterministic).
         time_limit: Give up after this many seconds (safety net).
     """
+    q_start = np.asarray(q_start, dtype=float)
+    q_goal = np.asarray(q_goal, dtype=float)
     if world.in_collision(q_start) or world.in_collision(q_goal):
         return None
     if edge_free(world, q_start, q_goal, edge_step):
         return [q_start, q_goal]
-    deadline = time.perf_counter() + time_limit
-    trees = [_Tree(q_start), _Tree(q_goal)]
+    samples = _draw_samples(rng, lower, upper, max_samples)
+    search = _rrt_connect_python if _rrt is None or pure_python() else _rrt.rrt_connect
+    path, used, _ = search(
+        q_start, q_goal, samples, max_extension, edge_step, world.first_in_collision, time_limit
+    )
+    _advance(rng, samples, used)
+    return None if path is None else list(np.asarray(path))
 
-    def steer(a, b):
-        d = b - a
-        n = np.max(np.abs(d))
-        return b if n <= max_extension else a + d * (max_extension / n)
+
+def _draw_samples(
+    rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray, count: int
+) -> np.ndarray:
+    """``count`` uniform samples in the box, (count, N); ``rng`` is restored after.
+
+    ``lower + span * U(0, 1)`` is what ``Generator.uniform`` computes, draw
+    for draw; the rows are the draws of ``count`` successive
+    ``rng.random(N)`` calls.
+    """
+    lower = np.asarray(lower, dtype=float)
+    span = np.asarray(upper, dtype=float) - lower
+    state = rng.bit_generator.state
+    draws = rng.random((max(0, int(count)), lower.size))
+    rng.bit_generator.state = state
+    return lower + span * draws
+
+
+def _advance(rng: np.random.Generator, samples: np.ndarray, used: int) -> None:
+    """Moves ``rng`` past the first ``used`` rows of ``samples``."""
+    generator = rng.bit_generator
+    if hasattr(generator, "advance"):  # PCG64 and friends: one 64-bit draw a double
+        generator.advance(int(used) * samples.shape[1])
+    else:
+        rng.random((int(used), samples.shape[1]))
+
+
+def _rrt_connect_python(
+    q_start: np.ndarray,
+    q_goal: np.ndarray,
+    samples: np.ndarray,
+    max_extension: float,
+    edge_step: float,
+    first_in_collision,
+    time_limit: float,
+) -> tuple[np.ndarray | None, int, int]:
+    """RRT-Connect over the rows of ``samples``: (path or None, samples used, edge checks).
+
+    The fallback of the extension ``_rrt.rrt_connect``, step for step.
+    """
+    deadline = time.perf_counter() + time_limit
+    start_tree = _Tree(q_start)
+    trees = [start_tree, _Tree(q_goal)]
+    checks = 0
+
+    def free(a, b):
+        nonlocal checks
+        checks += 1
+        steps = int(np.ceil(np.max(np.abs(b - a)) / edge_step))
+        t = _bisection_order(steps)
+        return first_in_collision(a + t[:, None] * (b - a)) < 0
 
     def extend(tree, q):
         i = tree.nearest(q)
         near = tree.node(i)
-        new = steer(near, q)
-        if edge_free(world, near, new, edge_step):
+        d = q - near
+        n = np.max(np.abs(d))
+        new = q if n <= max_extension else near + d * (max_extension / n)
+        if free(near, new):
             tree.add(new, i)
             # np.allclose(new, q), without its overhead.
             close = new is q or bool(np.all(np.abs(new - q) <= 1e-8 + 1e-5 * np.abs(q)))
@@ -112,25 +179,20 @@ def rrt_connect(
             i = tree.parents[i]
         return out
 
-    # lower + span * U(0, 1) is what Generator.uniform computes, draw for draw
-    # (the same samples), without its overhead for array bounds.
-    lower = np.asarray(lower, dtype=float)
-    span = np.asarray(upper, dtype=float) - lower
-    for _ in range(max_samples):
+    used = 0
+    for k in range(len(samples)):
         if time.perf_counter() > deadline:
             break
-        target = lower + span * rng.random(lower.size)
+        used = k + 1
         a, b = trees
-        if extend(a, target) != "trapped":
+        if extend(a, samples[k]) != "trapped":
             if connect(b, a.node(len(a) - 1)) == "reached":
-                path_a = branch(a, len(a) - 1)[::-1]
-                path_b = branch(b, len(b) - 1)
-                path = path_a + path_b[1:]
-                if not np.allclose(path[0], q_start):
+                path = branch(a, len(a) - 1)[::-1] + branch(b, len(b) - 1)[1:]
+                if a is not start_tree:
                     path = path[::-1]
-                return path
+                return np.array(path), used, checks
         trees.reverse()
-    return None
+    return None, used, checks
 
 
 class _Tree:
