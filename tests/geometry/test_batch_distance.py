@@ -296,3 +296,29 @@ def test_first_hull_collision_equals_the_broad_phase(spec):
         expected = np.flatnonzero(flags[begin:])
         assert world._first_hull_hit(qs, begin) == begin + int(expected[0])
     assert world._batch.first_collision(joints[~flags]) == -1
+
+
+@needs_extension
+@pytest.mark.parametrize("spec", ["cage:4", "bookshelf_small:5"])
+def test_exact_first_collision_equals_the_mesh_broad_phase(spec):
+    """Hulls confirmed on their meshes in C++ agree with Pinocchio's broad phase on the meshes."""
+    from varplan_pin.kinematics import kernel as kinematics_kernel
+
+    if not kinematics_kernel.available():
+        pytest.skip("varplan_pin.kinematics._pin_kernels is not built")
+    scene = problem_scene(parse_spec(spec), goal="pose")
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    qs = random_configurations(scene.robot, 13, 2000)
+    broad = world.broad_phase
+    exact = np.array([broad._exact_flag(q) for q in qs])  # Pinocchio, meshes as meshes
+    hulls = world.hull_collisions(qs)
+    # Enough hull false alarms for the exact check to matter.
+    assert np.sum(hulls & ~exact) >= 5 and 0.1 < exact.mean() < 0.9
+    joints = world._kernel.joint_placements(qs, world._moving_list)
+    single = np.array(
+        [world._batch.first_collision(joints[i : i + 1], True) == 0 for i in range(2000)]
+    )
+    np.testing.assert_array_equal(single, exact)
+    for begin in (0, 17, 150):
+        expected = np.flatnonzero(exact[begin:])
+        assert world.first_in_collision(qs[begin:]) == int(expected[0])

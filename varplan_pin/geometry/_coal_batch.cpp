@@ -14,6 +14,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <coal/BVH/BVH_model.h>
 #include <coal/collision.h>
 #include <coal/collision_data.h>
 #include <coal/config.hh>
@@ -70,7 +71,37 @@ class BatchDistance {
   int add_shape_of(const BatchDistance& other, int index) {
     if (index < 0 || index >= (int)other.shapes_.size())
       throw std::out_of_range("shape index out of range");
-    return add(other.shapes_[index]);
+    const int added = add(other.shapes_[index]);
+    exact_[added] = other.exact_[index];
+    return added;
+  }
+
+  // The exact geometry of shape `index` when it is a triangle mesh whose
+  // convex hull the shape is: vertices (V, 3) and triangles (T, 3), in the
+  // shape's frame. `first_collision(..., exact=true)` confirms the hulls'
+  // collisions on it.
+  void set_exact_mesh(int index, Array vertices, IndexArray triangles) {
+    if (index < 0 || index >= (int)shapes_.size()) throw std::out_of_range("shape index out of range");
+    auto v = vertices.unchecked<2>();
+    auto t = triangles.unchecked<2>();
+    if (v.shape(1) != 3 || t.shape(1) != 3)
+      throw std::invalid_argument("vertices and triangles must have shape (V, 3) and (T, 3)");
+    std::vector<coal::Vec3s> points;
+    for (py::ssize_t i = 0; i < v.shape(0); ++i) points.emplace_back(v(i, 0), v(i, 1), v(i, 2));
+    std::vector<coal::Triangle> faces;
+    for (py::ssize_t i = 0; i < t.shape(0); ++i) {
+      for (int c = 0; c < 3; ++c)
+        if (t(i, c) < 0 || t(i, c) >= v.shape(0)) throw std::out_of_range("triangle index out of range");
+      faces.emplace_back((coal::Triangle::index_type)t(i, 0), (coal::Triangle::index_type)t(i, 1),
+                         (coal::Triangle::index_type)t(i, 2));
+    }
+    auto mesh = std::make_shared<coal::BVHModel<coal::OBBRSS>>();
+    mesh->beginModel();
+    mesh->addSubModel(points, faces);
+    mesh->endModel();
+    mesh->computeLocalAABB();
+    exact_[index] = mesh;
+    exact_functors_.clear();
   }
 
   // Declares pair k = (a, b) of shape indices; pairs are numbered in order.
@@ -265,14 +296,24 @@ class BatchDistance {
   // Index of the first sample, in order, at which some pair collides on
   // these shapes, or -1: joint placements (S, M, 4, 4). Pairs whose spheres
   // or oriented boxes are apart are not queried; the others get Coal's
-  // boolean collision test (as Pinocchio's computeCollisions runs it).
-  int first_collision(Array joints) {
+  // boolean collision test (as Pinocchio's computeCollisions runs it). With
+  // `exact`, a collision of hulls that have exact meshes (set_exact_mesh)
+  // counts only if the meshes collide too: the exact-geometry answer (the
+  // hulls contain their meshes, so pairs whose hulls are apart are apart).
+  int first_collision(Array joints, bool exact) {
     const auto J = joint_view(joints);
     const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
     py::gil_scoped_release release;
     if (collision_functors_.empty()) {
       for (const auto& [a, b] : pairs_)
         collision_functors_.emplace_back(shapes_[a].get(), shapes_[b].get());
+    }
+    if (exact && exact_functors_.empty()) {
+      for (const auto& [a, b] : pairs_) {
+        const coal::CollisionGeometry* ea = exact_[a] ? exact_[a].get() : shapes_[a].get();
+        const coal::CollisionGeometry* eb = exact_[b] ? exact_[b].get() : shapes_[b].get();
+        exact_functors_.emplace_back(ea, eb);
+      }
     }
     Scratch scratch(shapes_.size());
     auto& [world, centre, placed] = scratch;
@@ -287,7 +328,10 @@ class BatchDistance {
         place(J, s, b, world, placed);
         if (box_gap(world[a], a, world[b], b) > 0.0) continue;
         result.clear();
-        if (collision_functors_[k](world[a], world[b], request, result) > 0) return (int)s;
+        if (collision_functors_[k](world[a], world[b], request, result) == 0) continue;
+        if (!exact || (!exact_[a] && !exact_[b])) return (int)s;
+        result.clear();
+        if (exact_functors_[k](world[a], world[b], request, result) > 0) return (int)s;
       }
     }
     return -1;
@@ -365,6 +409,7 @@ class BatchDistance {
     box_centre_.push_back(0.5 * (box.min_ + box.max_));
     box_half_.push_back(0.5 * (box.max_ - box.min_));
     shapes_.push_back(std::move(shape));
+    exact_.push_back(nullptr);
     return (int)shapes_.size() - 1;
   }
 
@@ -434,6 +479,8 @@ class BatchDistance {
   std::vector<std::shared_ptr<coal::CollisionGeometry>> shapes_;
   std::vector<coal::ComputeDistance> functors_;
   std::vector<coal::ComputeCollision> collision_functors_;  // built on first use
+  std::vector<std::shared_ptr<coal::CollisionGeometry>> exact_;  // meshes of hulls, or null
+  std::vector<coal::ComputeCollision> exact_functors_;  // exact shapes' tests, built on first use
   std::vector<std::pair<int, int>> pairs_;
   std::vector<coal::Vec3s> box_centre_, box_half_;  // local AABB of each shape
   bool box_culling_ = true;  // box_gap after the spheres (off: spheres only)
@@ -457,7 +504,9 @@ PYBIND11_MODULE(_coal_batch, m) {
       .def("set_culling", &BatchDistance::set_culling)
       .def("evaluate", &BatchDistance::evaluate)
       .def("clearance", &BatchDistance::clearance)
-      .def("first_collision", &BatchDistance::first_collision)
+      .def("first_collision", &BatchDistance::first_collision, py::arg("joints"),
+           py::arg("exact") = false)
+      .def("set_exact_mesh", &BatchDistance::set_exact_mesh)
       .def_property("box_culling", &BatchDistance::box_culling, &BatchDistance::set_box_culling)
       .def_property_readonly("num_shapes", &BatchDistance::num_shapes)
       .def_property_readonly("num_pairs", &BatchDistance::num_pairs);

@@ -66,6 +66,16 @@ def _add_shape(batch, shape: coal.CollisionGeometry) -> bool:
     return True
 
 
+def _mesh_arrays(mesh: coal.BVHModelBase) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) [m] and triangles (T, 3) of a Coal mesh."""
+    vertices = np.asarray(mesh.vertices(), dtype=float).reshape(-1, 3)
+    triangles = np.empty((mesh.num_tris, 3), dtype=np.int64)
+    for i in range(mesh.num_tris):
+        t = mesh.tri_indices(i)
+        triangles[i] = (t[0], t[1], t[2])
+    return vertices, triangles
+
+
 def batch_for(
     geometry_model: pin.GeometryModel,
     pairs: np.ndarray,
@@ -73,6 +83,7 @@ def batch_for(
     epa_tolerance: float,
     shape_cache: dict | None = None,
     cached_count: int = 0,
+    exact_model: pin.GeometryModel | None = None,
 ):
     """A batch distance object for ``geometry_model``'s shapes and ``pairs``, or None.
 
@@ -88,6 +99,10 @@ def batch_for(
             run per hull). Obstacles are never cached: each
             scene brings its own.
         cached_count: How many leading geometries ``shape_cache`` serves.
+        exact_model: The exact geometries of ``geometry_model``'s (same
+            numbering), whose triangle meshes stand behind the convex hulls
+            of ``geometry_model``: ``first_collision(joints, exact=True)``
+            confirms hull collisions on them.
 
     Returns:
         An object whose ``distances(placements, sample, pair)`` takes the
@@ -110,6 +125,10 @@ def batch_for(
             continue
         if not _add_shape(batch, geom.geometry):
             return None
+        exact = None if exact_model is None else exact_model.geometryObjects[index].geometry
+        if isinstance(exact, coal.BVHModelBase) and exact is not geom.geometry:
+            vertices, triangles = _mesh_arrays(exact)
+            batch.set_exact_mesh(batch.num_shapes - 1, vertices, triangles)
         if cacheable:
             shape_cache[key] = (geom.geometry, batch, batch.num_shapes - 1)
     for a, b in np.asarray(pairs, dtype=int).reshape(-1, 2):

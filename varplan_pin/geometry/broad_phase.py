@@ -64,20 +64,24 @@ class BroadPhase:
         pool = self.hull_pool()
         return np.asarray(pin.computeCollisionsInParallel(1, pool, block, True, stop_at_first))
 
-    def first_hull_hit(self, qs: np.ndarray, begin: int) -> int:
+    def first_hull_hit(self, qs: np.ndarray, begin: int, exact: bool = False) -> int:
         """Index in ``qs`` of the first configuration of ``qs[begin:]`` whose hulls collide, or -1.
 
         Through the extensions when both are built: kinematics of the batch
         in one call, then sphere and oriented-box culling and Coal's boolean
         test of the remaining pairs, stopping at the first collision. The
         same answers as the broad phase (tests compare them), and faster on
-        the RRT's short edges (``benchmarks/micro_bench.py``).
+        the RRT's short edges (``benchmarks/micro_bench.py``). With
+        ``exact``, a hull collision counts only when the meshes inside
+        collide too (the extensions only): the exact-geometry answer.
         """
         batch, kernel = self.geometry.batch, self.geometry.kernel
         if batch is not None and kernel is not None:
             joints = kernel.joint_placements(qs[begin:], self.geometry.moving_list)
-            hit = batch.first_collision(joints)
+            hit = batch.first_collision(joints, exact)
             return -1 if hit < 0 else begin + hit
+        if exact:
+            raise ValueError("the exact check of first_hull_hit needs the extensions")
         hits = np.flatnonzero(self._hull_flags(qs[begin:], stop_at_first=True))
         return begin + int(hits[0]) if hits.size else -1
 
@@ -147,6 +151,10 @@ class BroadPhase:
         once, chunks growing geometrically from ``chunk``.
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        if self._usable() and self.geometry.batch is not None and self.geometry.kernel is not None:
+            # Hulls, then the meshes of the pairs whose hulls collide, in one
+            # C++ call.
+            return self.first_hull_hit(qs, 0, exact=True)
         if self._usable():
             # Hull collisions in C++ first; a flagged configuration is only a
             # candidate (hulls are larger than meshes): confirm it on the

@@ -264,6 +264,7 @@ class CollisionModel:
             EPA_TOLERANCE,
             shape_cache=robot.batch_shape_cache,
             cached_count=self.num_robot_geometries,
+            exact_model=self.exact_model,
         )
         if self.batch is not None:
             slot = np.full(len(self.parent_joint), -1)
