@@ -29,13 +29,16 @@ import numpy as np
 
 
 def run(spec: str, mode: str, overrides: dict) -> dict:
-    from varplan_pin.bench.mbm import AL_OPTIONS, parse_spec, problem_scene
+    from varplan_pin.bench.mbm import parse_spec, problem_scene
     from varplan_pin.scene import plan
 
+    scene = problem_scene(parse_spec(spec), goal=mode)
     overrides = dict(overrides)
     if "solver_options" in overrides:
-        overrides["solver_options"] = {**AL_OPTIONS, **overrides["solver_options"]}
-    scene = problem_scene(parse_spec(spec), goal=mode)
+        overrides["solver_options"] = {
+            **scene.options.solver_options,
+            **overrides["solver_options"],
+        }
     t0 = time.perf_counter()
     result = plan(scene, **overrides)
     return {

@@ -54,6 +54,7 @@ def main() -> int:
     args = parser.parse_args()
     if (args.base is None) == (args.base_tree is None):
         parser.error("give a git ref or --base-tree")
+    args.out = args.out.resolve()  # the runs' working folder is a temporary one
     args.out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         base = args.base_tree

@@ -82,9 +82,9 @@ def test_reported_metrics_match_the_path(planned):
     # Total joint movement is at least its monotonic optimum.
     assert result.metrics["path_length"] >= result.metrics["optimal_length"] - 1e-9
     assert result.metrics["start_error"] < 1e-3 and result.metrics["goal_error"] < 1e-3
-    # The samples are the checked configurations, consecutive ones within 0.01 rad.
+    # The samples are the checked configurations, consecutive ones within check_step.
     steps = np.abs(np.diff(result.samples, axis=0))
-    assert steps.max() <= 0.01 + 1e-12
+    assert steps.max() <= result.options["check_step"] + 1e-12
 
 
 def test_result_json_round_trip(planned, tmp_path):
@@ -315,7 +315,10 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
     monkeypatch.setattr(
         planner, "_verify", lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False)
     )
-    result = plan(scene, seed=0, max_restarts=6)
+    # Straight lines only, all with one budget ("auto" gives the line that
+    # stands in for a failed first seed a smaller one, and a larger budget
+    # makes a repeated guess another solve).
+    result = plan(scene, seed=0, max_restarts=6, initial_guess="straight")
     assert not result.found
     # One warm-up per attempt index. A skipped line is not an attempt: the plan
     # goes on until 7 attempts were made, here until the bound on the indices.

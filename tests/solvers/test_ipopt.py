@@ -24,6 +24,16 @@ from varplan_pin.solvers.solution import SolverOutput
 from varplan_pin.transcription.problem import Problem
 
 BACKENDS = ("al", "ipopt")
+
+
+def precise_solver(name: str):
+    """Backend ``name`` with its module's own (tight) defaults, not the planner's."""
+    backend = get_backend(name)
+    return lambda problem, x0, **kw: backend.load().solve(
+        problem, x0, None, **backend.fixed_options, **kw
+    )
+
+
 DEEP = -0.1  # [m] EPA penetration depth is not smooth deeper than this (see test_problem)
 
 
@@ -167,7 +177,7 @@ def test_fixed_ends_without_obstacles_give_the_straight_line(planar3, backend):
     )
     rng = np.random.default_rng(0)
     x0 = np.linspace(Q_START, Q_GOAL, 6) + rng.normal(0.0, 0.3, (6, 3))
-    out = get_solver(backend)(problem, x0.ravel())
+    out = precise_solver(backend)(problem, x0.ravel())
     assert isinstance(out, SolverOutput)
     assert out.converged and out.status == "converged", out.message
     assert out.primal_residual <= 1e-7
@@ -208,7 +218,7 @@ def test_free_ends_related_by_a_base_rotation(two_link, theta):
     x0 = np.linspace(*ends, 6).ravel()
     answers = {}
     for backend in BACKENDS:
-        out = get_solver(backend)(problem, x0)
+        out = precise_solver(backend)(problem, x0)
         assert out.converged, (backend, out.message)
         p = problem.control_points(out.x)
         qs = dense(p)

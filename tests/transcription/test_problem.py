@@ -231,7 +231,7 @@ def test_equality_jacobian_matches_finite_differences(problem, x_bent):
 # ---------------------------------------------------------- inequalities
 def sample_distances(problem, x):
     values, _ = problem.world.distances(
-        problem.samples(x), problem.options.activation_distance, gradient=False
+        problem.samples(x), problem.options.activation, gradient=False
     )
     return values.ravel()
 
@@ -299,7 +299,10 @@ def test_inequalities_in_penetration_follow_the_linear_penalty(problem, x_free):
         x = p.ravel()
         g, jac = problem.inequalities(x)
         d = sample_distances(problem, x)
-        inside = (d < problem.options.clearance) & (d > DEEP)
+        # The clearance of each sample (it tapers towards the ends).
+        shape = (len(problem.sample_params), problem.world.num_pairs)
+        clearance = np.broadcast_to(problem.pair_clearance, shape).ravel()
+        inside = (d < clearance) & (d > DEEP)
         if not inside.any():
             continue
         v = np.zeros_like(x)

@@ -43,55 +43,9 @@ PROBLEMS_FILE = data.scene_file("mbm_panda_problems.json.gz")
 ROBOT_FOLDER = data.robot_file("mbm_panda")
 GOAL_FRAME = "panda_hand"
 GOAL_MODES = ("pose", "config")
-# Options for the benchmark, the same for every problem (documented in the
-# README): a feasible RRT seed when the straight line collides, a clearance
-# tapered at the ends (grasp poses lie close to objects), and the certified
-# check with joint steps of at most 0.05 rad. The time limit is the library's
-# default, as for every scene (docs/errors.md: budgets are counts, the clock a
-# safety net).
-# Pairs farther than 3 cm (three clearances) are not queried: the obstacle
-# constraints are almost linear in the distance and inactive beyond a few
-# millimetres unless their multiplier grew, and a pair that comes within
-# 3 cm at a trial point is queried there. Against the default 0.1 m it
-# leaves the evaluations and paths as they are and saves time; a smaller
-# distance begins to change the course (compare with
-# `python benchmarks/ab_bench.py pose '{"activation_distance": 0.1}' '{}'`).
-MBM_OPTIONS = PlannerOptions(
-    initial_guess="auto",
-    clearance_taper=0.15,
-    check_step=0.05,
-    activation_distance=0.03,
-)
-# The augmented Lagrangian's options for the benchmark, each chosen on
-# MotionBenchMaker subsets for fewer evaluations with the same paths, and
-# checked on the full set (``benchmarks/ab_bench.py`` compares two option
-# sets; see docs/benchmarks.md):
-# - Primal tolerances 1e-4 (scaled units: 0.1 mm of end error or 0.1 mm into
-#   the 1 cm margin). The ends are polished by Newton steps afterwards;
-#   tighter tolerances (the defaults are 1e-7 and 1e-6) only grind at the
-#   noise floor of the distances. A looser eq_tol loses problems whose
-#   attempts all stop farther off the goal pose than the end polish closes.
-# - Initial penalty 3e3: fewer evaluations than 1e4, with slightly shorter
-#   paths; 1e3 has a longer tail.
-# - Penalty at most 1e5 and "objective stationary" at 0.1 % per outer
-#   iteration: with distances the Lagrangian is only piecewise smooth, and
-#   larger penalties and tighter stationarity only run the inner solver to
-#   its iteration limit (in table_under_pick especially).
-# - The first inner solve stops at a projected gradient of 1e-2 (its
-#   multipliers are still zero, so precision there is wasted).
-# - Inner solves also end when 4 iterations gained under 0.03 % of the
-#   augmented Lagrangian (``inner_rtol``): after a step into an obstacle the
-#   trust radius collapses and regrows by doubling, and a first inner solve
-#   can spend most of its iterations on its last percent.
-AL_OPTIONS = {
-    "inner_rtol": 3e-4,
-    "eq_tol": 1e-4,
-    "ineq_tol": 1e-4,
-    "penalty_init": 3000,
-    "penalty_max": 1e5,
-    "objective_rtol": 1e-3,
-    "first_inner_gtol": 1e-2,
-}
+# The benchmark plans with the library's defaults, as a user's scene that
+# sets no planner options does (docs/benchmarks.md, "One set of defaults").
+MBM_OPTIONS = PlannerOptions()
 
 
 @dataclass(frozen=True)
@@ -238,14 +192,8 @@ def mbm_robot() -> Robot:
     )
 
 
-#: Options tuned on the benchmark, by backend (a backend without an entry
-#: gets its own defaults).
-BACKEND_OPTIONS: dict[str, dict] = {"al": AL_OPTIONS}
-
-
 def _default_options(solver: str) -> PlannerOptions:
-    extra = dict(BACKEND_OPTIONS.get(solver, {}))
-    return MBM_OPTIONS.replace(solver=solver, solver_options=extra)
+    return MBM_OPTIONS.replace(solver=solver)
 
 
 def problem_scene(
@@ -260,8 +208,7 @@ def problem_scene(
         problem: The benchmark problem.
         goal: ``"pose"`` (the ``panda_hand`` pose at the goal configuration)
             or ``"config"`` (the goal configuration itself).
-        options: Planner options (by default :data:`MBM_OPTIONS` with
-            ``solver``, and :data:`AL_OPTIONS` for the ``al`` backend).
+        options: Planner options (by default the library's, with ``solver``).
         solver: Backend of the default options.
     """
     if goal not in GOAL_MODES:

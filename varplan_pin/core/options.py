@@ -28,6 +28,12 @@ INTEGER_RANGES = {
 MIN_CHECK_STEP = 1e-4  # [rad] finest verification step (each step is one exact check)
 MAX_TIME_LIMIT = 86400.0  # [s]
 INITIAL_GUESSES = ("straight", "auto")
+# Pairs farther than three clearances are not queried by default: the
+# constraints are almost linear in the distance and inactive beyond a few
+# millimetres unless their multiplier grew, and a pair that comes that close
+# at a trial point is queried there (measured on MotionBenchMaker against
+# 0.1 m: the same evaluations and paths, less time; docs/benchmarks.md).
+ACTIVATION_CLEARANCES = 3.0
 
 
 @dataclass(frozen=True)
@@ -49,6 +55,8 @@ class PlannerOptions:
             (signed-distance measure); the verified path only needs > 0.
         activation_distance: Pairs farther than this [m] are not evaluated
             exactly (their constraint is inactive); must exceed ``clearance``.
+            None (the default): :data:`ACTIVATION_CLEARANCES` clearances
+            (see :attr:`activation`).
         penalty_c1: ``c1`` of the penalty ``P(d) = -c1 (1 - exp(-d / c2))``.
         penalty_c2: ``c2`` of the penalty [m for signed distance].
         solver: Backend name (see :func:`varplan_pin.solvers.available_solvers`).
@@ -58,10 +66,10 @@ class PlannerOptions:
         seed: Seed of every random choice (initial guesses, IK restarts).
         end_tolerance: End-effector error accepted at both ends [m].
         check_step: Largest joint step between verified configurations [rad].
-        initial_guess: First guess: ``"straight"`` (the paper: the joint-space
-            line between the best IK pair, optimised through obstacles) or
-            ``"auto"`` (that line only if it is collision-free, otherwise a
-            feasible RRT-Connect path first; for cluttered 3-D scenes).
+        initial_guess: First guess: ``"auto"`` (the default: the joint-space
+            line between the best IK pair if it is collision-free, otherwise
+            a feasible RRT-Connect path first) or ``"straight"`` (the paper:
+            that line, optimised through obstacles).
         clearance_taper: If > 0, the clearance falls linearly to a fifth over
             this much of ``s`` at each end (end configurations may be closer to
             obstacles than ``clearance``: grasp poses, given start states).
@@ -78,7 +86,7 @@ class PlannerOptions:
     joint_weights: tuple[float, ...] | None = None
     measure: str = "signed_distance"
     clearance: float = 0.01
-    activation_distance: float = 0.1
+    activation_distance: float | None = None
     penalty_c1: float = 100.0
     penalty_c2: float = 5.0
     solver: str = "al"
@@ -87,9 +95,9 @@ class PlannerOptions:
     max_restarts: int = 8
     seed: int = 0
     end_tolerance: float = 1e-3
-    check_step: float = 0.01
-    initial_guess: str = "straight"
-    clearance_taper: float = 0.0
+    check_step: float = 0.05
+    initial_guess: str = "auto"
+    clearance_taper: float = 0.15
     ik_candidates: int = 4
     refinement_evaluations: int = 400
 
@@ -114,7 +122,7 @@ class PlannerOptions:
             raise bad("num_control_points", self.num_control_points, f">= order ({self.order})")
         positive = (
             "clearance",
-            "activation_distance",
+            *(("activation_distance",) if self.activation_distance is not None else ()),
             "penalty_c1",
             "penalty_c2",
             "time_limit",
@@ -140,7 +148,7 @@ class PlannerOptions:
             or not (np.isfinite(value) and value >= 0)
         ):
             raise bad("slope_weight", value, "a finite number >= 0")
-        if self.activation_distance <= self.clearance:
+        if self.activation_distance is not None and self.activation_distance <= self.clearance:
             raise bad(
                 "activation_distance", self.activation_distance, f"> clearance ({self.clearance})"
             )
@@ -164,6 +172,14 @@ class PlannerOptions:
             w = np.asarray(items, dtype=float)
             if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w <= 0):
                 raise bad("joint_weights", self.joint_weights, "a list of finite numbers > 0")
+
+    @property
+    def activation(self) -> float:
+        """The activation distance in effect [m]: :attr:`activation_distance`,
+        or :data:`ACTIVATION_CLEARANCES` times :attr:`clearance` when unset."""
+        if self.activation_distance is not None:
+            return float(self.activation_distance)
+        return ACTIVATION_CLEARANCES * float(self.clearance)
 
     def replace(self, **changes: Any) -> PlannerOptions:
         return dataclasses.replace(self, **changes)

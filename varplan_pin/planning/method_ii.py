@@ -16,6 +16,12 @@ variational planner, whose ends are fixed by a separate IK routine):
    (:meth:`varplan_pin.planning.Planner.plan`), with both ends fixed
    (:class:`~varplan_pin.ends.Configuration`) and no slope-deviation penalty
    (``slope_weight = 0``).
+
+Its budget is declared in counts (:data:`METHOD_II_BUDGET`): 200 random IK
+starts per end, one RRT-Connect of :data:`RRT_SAMPLES` samples, and one
+attempt from that seed (``max_restarts = 0``) with the planner's refinements
+and evaluation budgets. A run that fails does so within these counts, not
+at the scene's time limit (the clock stays the safety net).
 """
 
 from __future__ import annotations
@@ -32,6 +38,11 @@ from varplan_pin.planning.result import Result
 from varplan_pin.planning.sampling import fit_control_points, rrt_connect, shortcut
 from varplan_pin.robots.robot import Robot
 
+IK_STARTS = 200  # random IK starts per end after the neutral one
+RRT_SAMPLES = 2000  # random samples of the one seeding RRT-Connect
+#: Planner options every Method II run overrides (its declared budget).
+METHOD_II_BUDGET = {"slope_weight": 0.0, "max_restarts": 0}
+
 
 def fixed_end_configuration(
     robot: Robot,
@@ -44,7 +55,7 @@ def fixed_end_configuration(
     q, ok = end.solve_ik(robot, q_from)
     if ok and not world.in_collision(q):
         return q
-    for _ in range(200):
+    for _ in range(IK_STARTS):
         q, ok = end.solve_ik(robot, robot.random_configuration(rng))
         if ok and not world.in_collision(q):
             return q
@@ -81,7 +92,16 @@ def plan_method_ii(
     )
     guess = None
     if q_start is not None and q_goal is not None:
-        path = rrt_connect(world, q_start, q_goal, robot.lower, robot.upper, rng, time_limit=30.0)
+        path = rrt_connect(
+            world,
+            q_start,
+            q_goal,
+            robot.lower,
+            robot.upper,
+            rng,
+            max_samples=RRT_SAMPLES,
+            time_limit=options.time_limit,
+        )
         if path is not None:
             path = shortcut(world, path, rng)
             guess = np.clip(
@@ -90,17 +110,15 @@ def plan_method_ii(
                 robot.upper,
             )
     label = {"name": name, "source": source}
+    budget = {**METHOD_II_BUDGET, **overrides}
     if q_start is None or q_goal is None:
         # Let the planner report the failure in its usual form.
-        return planner.plan(
-            start, goal, seed=seed, slope_weight=0.0, max_restarts=0, **label, **overrides
-        )
+        return planner.plan(start, goal, seed=seed, **label, **budget)
     return planner.plan(
         Configuration(q_start),
         Configuration(q_goal),
         initial_control_points=guess,
         seed=seed,
-        slope_weight=0.0,
         **label,
-        **overrides,
+        **budget,
     )

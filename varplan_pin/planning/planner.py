@@ -358,6 +358,10 @@ def _plan(
 
 
 MAX_REFINEMENTS = 3
+# Largest obstacle-constraint value (penalty units) at a free end that counts
+# as clear: the augmented Lagrangian's default ``ineq_tol`` (its option
+# overrides it).
+FREE_END_TOLERANCE = 1e-4
 SKIPPED_INDICES = 3  # attempt indices at most per allowed attempt (see _plan)
 # [rad] A line guess (after its obstacle-free warm-up) this close to an
 # earlier one in every control point is not solved again: perturbed lines
@@ -438,7 +442,7 @@ def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
         return False
     g, _ = problem.inequalities(output.x, gradient=False)
     g = g.reshape(len(problem.sample_params), -1)
-    tolerance = problem.options.solver_options.get("ineq_tol", 1e-6)
+    tolerance = problem.options.solver_options.get("ineq_tol", FREE_END_TOLERANCE)
     return any(
         end.fixed_configuration is None and float(np.max(g[row])) > tolerance
         for end, row in ((problem.start, 0), (problem.goal, -1))

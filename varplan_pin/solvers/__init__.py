@@ -41,6 +41,36 @@ _CASADI_NLP_OPTIONS = {
     "ks_distance": OptionSpec("float", positive=True, nullable=True),
 }
 
+#: The options the planner runs the augmented Lagrangian method with (unless its
+#: ``solver_options`` set them), chosen on MotionBenchMaker subsets for
+#: fewer evaluations with the same paths, checked on the full set and on the
+#: paper's scenes (docs/benchmarks.md, "One set of defaults"):
+#:
+#: - Primal tolerances 1e-4 (scaled units: 0.1 mm of end error or 0.1 mm
+#:   into a 1 cm margin). The planner polishes the ends by Newton steps
+#:   afterwards; tighter tolerances only grind at the noise floor of the
+#:   distances, and a looser ``eq_tol`` loses problems whose attempts stop
+#:   farther off a goal pose than the polish closes.
+#: - ``penalty_init`` 3e3: fewer evaluations than 1e4 with slightly shorter
+#:   paths; 1e3 has a longer tail.
+#: - ``penalty_max`` 1e5 and ``objective_rtol`` 1e-3: with distances the
+#:   Lagrangian is only piecewise smooth, and larger penalties or tighter
+#:   stationarity only run the inner solver to its iteration limit.
+#: - ``first_inner_gtol`` 1e-2: the first inner solve has zero multipliers,
+#:   so precision there is wasted.
+#: - ``inner_rtol`` 3e-4: after a step into an obstacle the trust radius
+#:   collapses and regrows by doubling, and a first inner solve can spend
+#:   most of its iterations on its last percent.
+AL_PLANNER_DEFAULTS = {
+    "inner_rtol": 3e-4,
+    "eq_tol": 1e-4,
+    "ineq_tol": 1e-4,
+    "penalty_init": 3000.0,
+    "penalty_max": 1e5,
+    "objective_rtol": 1e-3,
+    "first_inner_gtol": 1e-2,
+}
+
 register_backend(
     Backend(
         name="al",
@@ -73,6 +103,7 @@ register_backend(
         # iterations are enough.
         warm_up_options={"max_outer": 8},
         warm_starts=True,
+        planner_defaults=AL_PLANNER_DEFAULTS,
     )
 )
 register_backend(

@@ -80,6 +80,10 @@ def solve(
 ) -> SolverOutput:
     """Minimise ``problem`` from ``x0`` by the augmented Lagrangian method.
 
+    These defaults solve tightly (the method as a general solver); the
+    planner gives its own (``planner_defaults`` of the ``al`` backend's
+    declaration in :mod:`varplan_pin.solvers`).
+
     Args:
         problem: The transcription.
         x0: Initial control points (row-major); clipped to the bounds.
@@ -447,9 +451,8 @@ def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput
     The old samples keep their multipliers (they are the same constraints),
     the new ones start at zero: a refined re-solve then only has to settle
     the new samples instead of rebuilding every multiplier over the first
-    outer iterations. The penalty resumes where it ended unless the options
-    set ``penalty_init`` (the caller applies these as defaults; the
-    MotionBenchMaker options do set it).
+    outer iterations. The penalty starts again at ``penalty_init``, as in
+    the runs the defaults were measured with (docs/benchmarks.md).
     """
     extra = output.extra
     columns = previous.num_inequality_columns
@@ -460,5 +463,4 @@ def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput
     return {
         "equality_multipliers": extra["equality_multipliers"],
         "inequality_multipliers": mu.ravel(),
-        "penalty_init": extra["final_penalty"],
     }

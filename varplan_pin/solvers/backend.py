@@ -105,6 +105,9 @@ class Backend:
         warm_up_options: Defaults of the obstacle-free warm-up solve.
         warm_starts: Whether ``module`` defines ``warm_start_options``.
         fixed_options: Options this backend is always given (e.g. a CasADi plugin name).
+        planner_defaults: Options the planner gives it unless the caller sets
+            them: the values the planner's defaults were measured with (the
+            module's own defaults stay those of a general solver).
         present: Optional check, run when listing, that what it needs beyond
             ``requires`` is there (e.g. that CasADi has the plugin).
     """
@@ -120,6 +123,7 @@ class Backend:
     warm_up_options: Mapping[str, Any] = field(default_factory=dict)
     warm_starts: bool = False
     fixed_options: Mapping[str, Any] = field(default_factory=dict)
+    planner_defaults: Mapping[str, Any] = field(default_factory=dict)
     present: Callable[[], bool] | None = None
 
     @property
@@ -135,8 +139,10 @@ class Backend:
     def solve(
         self, problem: Problem, x0: np.ndarray, deadline: float | None = None, **options: Any
     ) -> SolverOutput:
-        """Run the backend on ``problem`` from ``x0`` (options passed through)."""
-        return self.load().solve(problem, x0, deadline, **self.fixed_options, **options)
+        """Run the backend on ``problem`` from ``x0`` (options passed through,
+        over :attr:`planner_defaults`)."""
+        given = {**self.planner_defaults, **options}
+        return self.load().solve(problem, x0, deadline, **self.fixed_options, **given)
 
     def check_options(
         self, options: Mapping[str, Any], source: str | None = None, field: str = "solver_options"

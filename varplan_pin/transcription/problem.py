@@ -476,7 +476,7 @@ class Problem:
                 lower = self.world.propagated_bounds(self._last_bounds[1], self._last_bounds[0], qs)
             bounds = np.empty((len(qs), self.world.num_pairs))
             dist, hits = self.world.distance_hits(
-                qs, o.activation_distance, gradient, lower_bounds=lower, bounds_out=bounds
+                qs, o.activation, gradient, lower_bounds=lower, bounds_out=bounds
             )
             self._last_bounds = (qs, bounds)
             return self._distance_constraints(dist, hits, gradient, x)
@@ -501,7 +501,7 @@ class Problem:
         scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
         inactive, clearance = self._inactive_penalty(dist.shape)
         g = inactive.copy()
-        act_s, act_k = np.nonzero(dist < o.activation_distance)
+        act_s, act_k = np.nonzero(dist < o.activation)
         value, slope = penalty(
             dist[act_s, act_k] - clearance[act_s, act_k], o.penalty_c1, o.penalty_c2
         )
@@ -524,6 +524,6 @@ class Problem:
         if self._inactive is None or self._inactive[0].shape != shape:
             o = self.options
             clearance = np.ascontiguousarray(np.broadcast_to(self.pair_clearance, shape))
-            margin = o.activation_distance - clearance
+            margin = o.activation - clearance
             self._inactive = (penalty(margin, o.penalty_c1, o.penalty_c2)[0], clearance)
         return self._inactive
