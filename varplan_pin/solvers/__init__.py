@@ -85,6 +85,11 @@ register_backend(
         options={
             "ipopt_options": OptionSpec("mapping"),
             **_CASADI_NLP_OPTIONS,
+            "hessian": OptionSpec(
+                "str",
+                choices=("model", "lbfgs"),
+                doc="the problem's model Hessian (default) or Ipopt's L-BFGS",
+            ),
             "max_outer": OptionSpec("int", doc="accepted for other backends' sake, ignored"),
         },
         option_prefixes=("ipopt.",),

@@ -109,14 +109,19 @@ STATUS = {
 }
 
 DEFAULT_IPOPT = {
-    "hessian_approximation": "limited-memory",
-    # B0 = sigma I in every L-BFGS update, sigma from the objective (see lbfgs_seed).
-    "limited_memory_initialization": "constant",
+    "mu_strategy": "adaptive",
     "tol": 1e-3,
     "constr_viol_tol": 1e-7,
     "max_iter": 1000,
     "print_level": 0,
     "sb": "yes",
+}
+
+# With ``hessian="lbfgs"``: B0 = sigma I in every L-BFGS update, sigma from
+# the objective (see lbfgs_seed).
+LBFGS_IPOPT = {
+    "hessian_approximation": "limited-memory",
+    "limited_memory_initialization": "constant",
 }
 
 # Options of other backends that callers pass generically (see module docstring).
@@ -166,7 +171,7 @@ class _Evaluator:
         self.rho = rho
         self.cache: OrderedDict[bytes, _Point] = OrderedDict()
         self.evaluations = 0
-        self.calls = {"f": 0, "grad_f": 0, "h": 0, "jac_h": 0, "g": 0, "jac_g": 0}
+        self.calls = {"f": 0, "grad_f": 0, "h": 0, "jac_h": 0, "g": 0, "jac_g": 0, "hess": 0}
         nx, n = problem.num_variables, problem.num_joints
 
         # Equalities: the start rows depend on p_0 only, the goal rows on p_n.
@@ -241,6 +246,31 @@ class _Evaluator:
         # Row (s, c), column (i, n): B[s, i] * dg_sc/dq_n, in triplet order.
         triplets = self.support_basis[:, None, :, None] * point_grads[:, :, None, :]
         return _Point(float(f), grad, h, h_values, g_raw, g, triplets.ravel()[self.g_perm])
+
+    def aggregate_curvature(self, x: np.ndarray, lam: np.ndarray) -> np.ndarray:
+        """``sum_s lam_s`` times the known part of ``Hess G_s``: the softmax covariance."""
+        problem = self.problem
+        nx, n = problem.num_variables, problem.num_joints
+        out = np.zeros((nx, nx))
+        active = np.flatnonzero(lam > 0)
+        if not active.size:
+            return out
+        g_raw, jg = problem.inequalities(x, gradient=True)
+        values = g_raw.reshape(self.support.shape[0], -1)[active]
+        a = jg.point_grads[active]  # (A, C, N)
+        worst = values.max(axis=1)
+        w = np.exp(self.rho * (values - worst[:, None]))
+        w /= w.sum(axis=1)[:, None]
+        mean = np.einsum("sc,scn->sn", w, a)
+        cov = np.einsum("sc,scn,scm->snm", w, a, a) - mean[:, :, None] * mean[:, None, :]
+        cov *= (self.rho * lam[active])[:, None, None]
+        b = self.support_basis[active]  # (A, w)
+        blocks = np.einsum("si,sj,snm->sinjm", b, b, cov)
+        width = self.width
+        for k, s in enumerate(active):
+            lo = self.first[s] * n
+            out[lo : lo + width * n, lo : lo + width * n] += blocks[k].reshape(width * n, width * n)
+        return out
 
     def primal_residual(self, x: np.ndarray) -> float:
         """Largest violation of the problem's own (not aggregated) constraints."""
@@ -359,6 +389,63 @@ class _Function(ca.Callback):
         return self.jacobian_callback
 
 
+class _Hessian(ca.Callback):
+    """The model Hessian of the Lagrangian, upper triangle (CasADi's ``hess_lag``).
+
+    Inputs ``x``, ``p`` (empty), ``lam_f``, ``lam_g``; output
+    ``lam_f * objective_hessian(x) + equality_curvature(x, lam_g[:ne])``: the
+    action exactly, the slope penalty by its majoriser, the end conditions by
+    differences of their exact Jacobians (the AL backend's Newton model). The
+    obstacle rows contribute no curvature of their own; their first-order
+    part enters through Ipopt's barrier terms.
+    """
+
+    def __init__(self, name: str, evaluator: _Evaluator):
+        ca.Callback.__init__(self)
+        self.evaluator = evaluator
+        problem = evaluator.problem
+        self.nx, self.ng = problem.num_variables, evaluator.num_g + problem.num_equalities
+        self.ne = problem.num_equalities
+        n = problem.num_joints
+        m = self.nx // n
+        # Same joint (action and slope penalty) or both in an end block.
+        joint = np.tile(np.arange(n), m)
+        point = np.repeat(np.arange(m), n)
+        same = joint[:, None] == joint[None, :]
+        first, last = point == 0, point == m - 1
+        ends = (first[:, None] & first[None, :]) | (last[:, None] & last[None, :])
+        band = np.abs(point[:, None] - point[None, :]) < evaluator.width
+        pattern = np.triu(same | ends | band)
+        self.rows, self.cols = np.nonzero(pattern)
+        self.sparsity, self.perm = _pattern(self.rows, self.cols, (self.nx, self.nx))
+        self.construct(name, {})
+
+    def get_n_in(self) -> int:
+        return 4
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense((self.nx, 0, 1, self.ng)[i], 1)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self.sparsity
+
+    def eval(self, arg):
+        x = _vector(arg[0])
+        lam_f = float(_vector(arg[2])[0])
+        lam_h = _vector(arg[3])[: self.ne]
+        problem = self.evaluator.problem
+        self.evaluator.calls["hess"] += 1
+        hess = lam_f * problem.objective_hessian(x)
+        if np.any(lam_h):
+            hess = hess + problem.equality_curvature(x, lam_h)
+        if self.evaluator.aggregate:
+            hess = hess + self.evaluator.aggregate_curvature(x, _vector(arg[3])[self.ne :])
+        return [ca.DM(self.sparsity, hess[self.rows, self.cols][self.perm])]
+
+
 # --------------------------------------------------------------------- solve
 def lbfgs_seed(problem: Problem) -> float:
     """Scale ``sigma`` of the L-BFGS seed matrix ``B0 = sigma I`` [1/rad^2 units of f].
@@ -377,7 +464,7 @@ def lbfgs_seed(problem: Problem) -> float:
 
 def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]]:
     """``(backend, ipopt, nlpsol, ignored)`` from :func:`solve`'s keyword arguments."""
-    own = {"verbose", "aggregation", "ks_distance"}
+    own = {"verbose", "aggregation", "ks_distance", "hessian"}
     backend: dict[str, Any] = {}
     ipopt: dict[str, Any] = {}
     nlpsol: dict[str, Any] = {}
@@ -522,7 +609,8 @@ def solve(
     nlp, lbg, ubg = program(problem, evaluator, functions)
 
     ipopt_opts = dict(DEFAULT_IPOPT)
-    ipopt_opts["limited_memory_init_val"] = lbfgs_seed(problem)
+    if backend.get("hessian", "model") == "lbfgs":
+        ipopt_opts.update(LBFGS_IPOPT, limited_memory_init_val=lbfgs_seed(problem))
     if verbose:
         ipopt_opts.update(print_level=5, sb="no")
     if np.isfinite(remaining):
@@ -531,6 +619,11 @@ def solve(
     nlpsol_opts = {"ipopt": ipopt_opts, "print_time": verbose, "error_on_fail": False}
     nlpsol_opts.update(user_nlpsol)
 
+    hessian = backend.get("hessian", "model")
+    if hessian == "model":
+        model = _Hessian("hess_lag", evaluator)
+        ipopt_opts.setdefault("hessian_approximation", "exact")
+        nlpsol_opts.setdefault("hess_lag", model)
     solver = nlp_solver("ipopt", nlp, nlpsol_opts)
     sol = solver(x0=x_start, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
     stats = solver.stats()
