@@ -295,3 +295,134 @@ def test_plan_with_ipopt_finds_a_verified_path(planar):
     assert max(result.metrics["start_error"], result.metrics["goal_error"]) <= 1e-3
     # Near the monotonic optimum of its own ends, like the AL backend's plan.
     assert result.metrics["path_length"] <= 1.2 * result.metrics["optimal_length"]
+
+
+# ------------------------------------------------------------ model Hessian
+def _hessian_at(evaluator, x, lam_f, lam_g):
+    from varplan_pin.solvers.ipopt_ import _Hessian
+
+    hess = _Hessian("hess_test", evaluator)
+    out = hess(x, ca.DM(0, 1), lam_f, lam_g)
+    upper = np.asarray(ca.DM(out).full())
+    assert np.allclose(np.tril(upper, -1), 0.0)  # Ipopt's upper triangle only
+    return upper + np.triu(upper, 1).T
+
+
+def test_model_hessian_is_the_newton_model_plus_the_aggregate_covariance(planar, x_near):
+    _, problem = planar
+    evaluator, _ = build(problem)
+    ng = problem.num_equalities + evaluator.num_g
+    # Without multipliers: the objective's model, scaled by Ipopt's factor.
+    full = _hessian_at(evaluator, x_near, 2.5, np.zeros(ng))
+    np.testing.assert_allclose(full, 2.5 * problem.objective_hessian(x_near), rtol=1e-12)
+    # End multipliers add the end curvature, obstacle multipliers a PSD term.
+    lam = np.zeros(ng)
+    lam[: problem.num_equalities] = 0.3
+    lam[problem.num_equalities :] = 1.0
+    with_ends = problem.objective_hessian(x_near) + problem.equality_curvature(
+        x_near, lam[: problem.num_equalities]
+    )
+    extra = _hessian_at(evaluator, x_near, 1.0, lam) - with_ends
+    assert np.abs(extra).max() > 1e-6  # competing pairs: not vacuous
+    assert np.linalg.eigvalsh(extra).min() >= -1e-8 * np.abs(extra).max()
+
+
+def test_aggregate_curvature_matches_differences_of_the_softmax_weights(planar, x_near):
+    """``rho`` times the covariance is the derivative of the softmax-weighted gradient
+    with the pair gradients held fixed."""
+    _, problem = planar
+    evaluator, _ = build(problem)
+    lam = np.zeros(evaluator.num_g)
+    g_raw, jg = problem.inequalities(x_near, gradient=True)
+    values = g_raw.reshape(evaluator.num_g, -1)
+    s = int(np.argmax((values > values.max(axis=1, keepdims=True) - 3 / evaluator.rho).sum(1)))
+    lam[s] = 1.0
+    model = evaluator.aggregate_curvature(x_near, lam)
+    a = jg.point_grads[s]  # (C, N), held fixed
+    b = problem.sample_basis[s]
+    n = problem.num_joints
+
+    def weighted_gradient(x):
+        q = problem.samples(x)[s]
+        v = values[s] + a @ (q - problem.samples(x_near)[s])  # pairs linearised
+        w = np.exp(evaluator.rho * (v - v.max()))
+        w /= w.sum()
+        return np.kron(b, w @ a)
+
+    step = 1e-7
+    fd = np.zeros_like(model)
+    for i in range(problem.num_variables):
+        e = np.zeros(problem.num_variables)
+        e[i] = step
+        fd[:, i] = (weighted_gradient(x_near + e) - weighted_gradient(x_near - e)) / (2 * step)
+    assert np.count_nonzero(np.abs(model) > 1e-3 * np.abs(model).max()) > n  # not vacuous
+    np.testing.assert_allclose(model, fd, rtol=1e-4, atol=1e-5 * np.abs(model).max())
+
+
+def test_model_hessian_settles_the_free_problem_in_a_few_iterations(planar):
+    scene, _ = planar
+    planner = scene.planner()
+    free = planner.problem(scene.start, scene.goal, with_obstacles=False)
+    x0 = np.tile(np.full(free.num_joints, 0.3), free.num_control_points)  # a curled arm
+    model = solve(free, x0)
+    lbfgs = solve(free, x0, hessian="lbfgs")
+    assert model.converged and lbfgs.converged
+    assert 5 * model.iterations < lbfgs.iterations
+    assert model.extra["callback_calls"]["hess"] >= model.iterations
+
+
+# ------------------------------------------------------------ budgets and warm starts
+def test_ipopt_declares_an_iteration_budget_and_warm_starts():
+    backend = get_backend("ipopt")
+    assert backend.evaluation_budget == "ipopt.max_iter"
+    assert backend.warm_starts
+    backend.check_options({"hessian": "lbfgs", "lam_g0": [0.0], "ipopt.max_iter": 5})
+    with pytest.raises(InputError):
+        backend.check_options({"hessian": "bfgs"})
+
+
+def test_iteration_budget_stops_a_solve(planar, x_near):
+    _, problem = planar
+    out = get_backend("ipopt").solve(problem, x_near, **{"ipopt.max_iter": 3})
+    assert out.iterations == 3 and out.status == "max_iterations"
+
+
+def test_warm_start_keeps_the_old_samples_multipliers(planar):
+    _, problem = planar
+    backend = get_backend("ipopt")
+    ne, num_s = problem.num_equalities, len(problem.sample_params)
+    rng = np.random.default_rng(0)
+    previous = SolverOutput(
+        x=np.zeros(problem.num_variables),
+        converged=True,
+        status="converged",
+        extra={"lam_g": rng.uniform(0.1, 1.0, ne + num_s), "lam_x": np.ones(3)},
+    )
+    params = problem.sample_params
+    extra_s = 0.5 * (params[3:6] + params[4:7])
+    refined = problem.replaced(sample_params=np.concatenate([params, extra_s]))
+    warm = backend.warm_start(problem, refined, previous)
+    assert warm["ipopt.warm_start_init_point"] == "yes"
+    lam = warm["lam_g0"]
+    assert lam.size == ne + len(refined.sample_params)
+    np.testing.assert_array_equal(lam[:ne], previous.extra["lam_g"][:ne])
+    rows = np.searchsorted(refined.sample_params, params)
+    np.testing.assert_array_equal(lam[ne:][rows], previous.extra["lam_g"][ne:])
+    new = np.setdiff1d(np.arange(len(refined.sample_params)), rows)
+    assert new.size == extra_s.size and np.all(lam[ne:][new] == 0.0)
+    np.testing.assert_array_equal(warm["lam_x0"], np.ones(3))
+
+
+def test_solve_records_the_multipliers_a_warm_start_needs(planar, x_near):
+    _, problem = planar
+    out = get_backend("ipopt").solve(problem, x_near, **{"ipopt.max_iter": 20})
+    assert out.extra["lam_g"].shape == (problem.num_equalities + len(problem.sample_params),)
+    assert out.extra["lam_x"].shape == (problem.num_variables,)
+    resumed = get_backend("ipopt").solve(
+        problem,
+        out.x,
+        lam_g0=out.extra["lam_g"],
+        lam_x0=out.extra["lam_x"],
+        **{"ipopt.max_iter": 1, "ipopt.warm_start_init_point": "yes"},
+    )
+    assert resumed.iterations == 1

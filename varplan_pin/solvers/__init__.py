@@ -91,8 +91,14 @@ register_backend(
                 doc="the problem's model Hessian (default) or Ipopt's L-BFGS",
             ),
             "max_outer": OptionSpec("int", doc="accepted for other backends' sake, ignored"),
+            "lam_g0": _multipliers,
+            "lam_x0": _multipliers,
         },
         option_prefixes=("ipopt.",),
+        # Iterations, each one or a few problem evaluations (the Hessian is
+        # the problem's model, not a quasi-Newton estimate built from them).
+        evaluation_budget="ipopt.max_iter",
+        warm_starts=True,
     )
 )
 

@@ -11,9 +11,19 @@ Forward kinematics and Coal distances have no symbolic form in CasADi (the
 returns, from ``get_jacobian``, another Callback that evaluates the problem's
 own exact Jacobian (CasADi >= 3.6 Jacobian API: inputs are the nominal inputs
 and the nominal outputs, the output is the Jacobian block). Finite differences
-are disabled; the Hessian of the Lagrangian is Ipopt's limited-memory
-(L-BFGS) approximation, as the transcription offers no exact second
-derivatives of the kinematics or distances.
+are disabled.
+
+Hessian. By default (``hessian="model"``) Ipopt gets the Newton model of the
+AL backend as its Hessian of the Lagrangian (:class:`_Hessian`): the action
+exactly, the slope penalty by its majoriser, the end conditions' curvature
+from differences of their exact Jacobians, and the known part of the KS
+aggregate's curvature, ``rho`` times the softmax covariance of the pair
+gradients (positive semidefinite; the distances' own curvature is unknown).
+With ``hessian="lbfgs"`` Ipopt builds its limited-memory estimate instead:
+on the planar paper scene its obstacle-free warm-up alone took 200-400
+iterations (against 5-10 with the model) and the obstacle solves 200-1000.
+Without the covariance term the model lets Ipopt take radian-long steps
+through the obstacles and attempts run to their iteration limit.
 
 Obstacle constraints. The transcription has one constraint per collision
 sample and collision pair (``S * C``, thousands). By default
@@ -48,7 +58,9 @@ Options. Keyword arguments of :func:`solve` are:
   ``solver_options``): one Ipopt option each, passed untouched; they win over
   ``ipopt_options`` and both win over this backend's defaults;
 * ``nlpsol_options``: a mapping of CasADi ``nlpsol`` options (not Ipopt's);
-* this backend's own ``verbose``, ``aggregation``, ``ks_distance``.
+* this backend's own ``verbose``, ``aggregation``, ``ks_distance``,
+  ``hessian`` (``"model"`` or ``"lbfgs"``), and ``lam_g0``, ``lam_x0``
+  (initial multipliers, as :func:`warm_start_options` gives them).
 
 Any other keyword is an error, except ``max_outer`` (an augmented-Lagrangian
 option that the planner passes to every backend for its warm start), which is
@@ -56,16 +68,23 @@ accepted and ignored, and recorded in ``extra["ignored_options"]``.
 
 Defaults given to Ipopt (each can be overridden as above):
 
-* ``hessian_approximation=limited-memory``: the transcription has no second
-  derivatives of the kinematics or the distances;
-* ``limited_memory_initialization=constant`` with ``limited_memory_init_val``
-  the action's largest curvature (:func:`lbfgs_seed`);
+* ``hessian_approximation=exact`` with the model Hessian (or
+  ``limited-memory`` with ``limited_memory_initialization=constant`` and
+  ``limited_memory_init_val`` the action's largest curvature,
+  :func:`lbfgs_seed`, with ``hessian="lbfgs"``);
+* ``mu_strategy=adaptive``: with the monotone update the barrier parameter
+  falls by one factor per subproblem and most iterations are spent in the
+  first subproblems (planar paper scene: 36 iterations in all instead of
+  75-1200);
 * ``tol=1e-3`` (Ipopt's scaled KKT error; the AL backend's ``dual_tol`` is
   ``1e-3`` too: with a tighter ``tol`` L-BFGS spends most of its iterations
   on the last digits of the objective), ``constr_viol_tol=1e-7`` on the scaled
   constraints (the AL's ``eq_tol``);
 * ``max_iter=1000``, a deterministic budget (the planner's attempts are
-  bounded by iterations, the deadline being only the safety net);
+  bounded by iterations, the deadline being only the safety net); the
+  backend declares ``ipopt.max_iter`` as its evaluation budget, so the
+  planner's smaller budgets for straight-line guesses and refinements apply
+  to it as to the AL backend's ``max_evaluations``;
 * ``max_wall_time`` from the deadline;
 * silence (``print_level=0``, no banner, no timing) unless ``verbose=True``.
 """
@@ -127,6 +146,8 @@ LBFGS_IPOPT = {
 # Options of other backends that callers pass generically (see module docstring).
 IGNORED = ("max_outer",)
 CACHE_SIZE = 4
+# Push off the bounds of a warm start on a refined problem (see warm_start_options).
+WARM_PUSH = 1e-6
 
 
 # ---------------------------------------------------------------- evaluation
@@ -464,7 +485,7 @@ def lbfgs_seed(problem: Problem) -> float:
 
 def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]]:
     """``(backend, ipopt, nlpsol, ignored)`` from :func:`solve`'s keyword arguments."""
-    own = {"verbose", "aggregation", "ks_distance", "hessian"}
+    own = {"verbose", "aggregation", "ks_distance", "hessian", "lam_g0", "lam_x0"}
     backend: dict[str, Any] = {}
     ipopt: dict[str, Any] = {}
     nlpsol: dict[str, Any] = {}
@@ -625,7 +646,11 @@ def solve(
         ipopt_opts.setdefault("hessian_approximation", "exact")
         nlpsol_opts.setdefault("hess_lag", model)
     solver = nlp_solver("ipopt", nlp, nlpsol_opts)
-    sol = solver(x0=x_start, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
+    start = {"x0": x_start, "lbx": lo, "ubx": hi, "lbg": lbg, "ubg": ubg}
+    for key in ("lam_g0", "lam_x0"):
+        if backend.get(key) is not None:
+            start[key] = np.asarray(backend[key], dtype=float)
+    sol = solver(**start)
     stats = solver.stats()
     # Ipopt honours the bounds up to its bound_relax_factor; the planner checks
     # joint limits exactly, so the answer is put back inside them.
@@ -643,6 +668,8 @@ def solve(
         for key in ("obj", "inf_pr", "inf_du", "mu", "alpha_pr")
         if key in iterations
     }
+    extra["lam_g"] = _vector(sol["lam_g"])
+    extra["lam_x"] = _vector(sol["lam_x"])
     extra["callback_calls"] = dict(evaluator.calls)
     extra["ignored_options"] = ignored
     extra["aggregation"] = "ks" if evaluator.aggregate else "none"
@@ -661,3 +688,34 @@ def solve(
         wall_time=time.perf_counter() - t0,
         extra=extra,
     )
+
+
+def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+    """Options resuming ``output`` (a solve of ``previous``) on ``refined`` (more samples).
+
+    Ipopt starts from the previous multipliers (``warm_start_init_point``):
+    the old samples' (aggregated) obstacle rows keep theirs, the new samples
+    start at zero, the end rows and the bounds keep theirs. The warm start's
+    push off the bounds is small (:data:`WARM_PUSH`), so that the re-solve
+    starts at the previous answer. (The adaptive barrier update sets the
+    barrier parameter from the complementarity there; ``mu_init`` changes
+    nothing.)
+    """
+    extra = output.extra
+    lam_g = np.asarray(extra.get("lam_g", ()), dtype=float)
+    if lam_g.size == 0:
+        return {}
+    ne = previous.num_equalities
+    num_old = len(previous.sample_params)
+    columns = (lam_g.size - ne) // num_old if num_old and lam_g.size > ne else 0
+    rows = np.searchsorted(refined.sample_params, previous.sample_params)
+    mu = np.zeros((len(refined.sample_params), columns))
+    if columns:
+        mu[rows] = lam_g[ne:].reshape(num_old, columns)
+    return {
+        "lam_g0": np.concatenate([lam_g[:ne], mu.ravel()]),
+        "lam_x0": np.asarray(extra["lam_x"], dtype=float),
+        "ipopt.warm_start_init_point": "yes",
+        "ipopt.warm_start_bound_push": WARM_PUSH,
+        "ipopt.warm_start_mult_bound_push": WARM_PUSH,
+    }
