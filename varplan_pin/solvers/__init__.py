@@ -116,9 +116,20 @@ register_backend(
         options={
             "ipopt_options": OptionSpec("mapping"),
             **_CASADI_NLP_OPTIONS,
+            "hessian": OptionSpec(
+                "str",
+                choices=("model", "lbfgs"),
+                doc="the problem's model Hessian (default) or Ipopt's L-BFGS",
+            ),
             "max_outer": OptionSpec("int", doc="accepted for other backends' sake, ignored"),
+            "lam_g0": _multipliers,
+            "lam_x0": _multipliers,
         },
         option_prefixes=("ipopt.",),
+        # Iterations, each one or a few problem evaluations (the Hessian is
+        # the problem's model, not a quasi-Newton estimate built from them).
+        evaluation_budget="ipopt.max_iter",
+        warm_starts=True,
     )
 )
 
