@@ -26,10 +26,6 @@ task:
   start: {position: [1.2, -0.5, 2.5]}
   goal: {position: [6.0, -5.0, 2.5]}
 planner:
-  # Attempts are bounded by counts; the clock is a safety net. The slowest
-  # seed here, slowed down five times, would pass the 60 s default (the rule
-  # in docs/errors.md), so this scene keeps a longer one.
-  time_limit: 180
   num_control_points: 12
   collision_samples: 32
   clearance: 0.02
