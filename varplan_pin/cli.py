@@ -162,6 +162,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from varplan_pin.bench import mbm
     from varplan_pin.bench import records as bench
     from varplan_pin.bench.batch import dask_executor, plan_many
+    from varplan_pin.core.errors import InputError
 
     families = args.families.split(",") if args.families else None
     problems = list(mbm.iter_problems(families, args.per_family))
@@ -171,7 +172,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     solvers = [name.strip() for name in args.solver.split(",") if name.strip()]
     for name in solvers:
         get_backend(name)  # SolverNotFound (exit 2) before any problem runs
-    goals = ["pose", "config"] if args.goal == "both" else [args.goal]
+    goals = ["pose", "config"] if args.goal == "both" else args.goal.split(",")
+    for goal in goals:
+        if goal not in mbm.GOAL_MODES:
+            raise InputError(
+                f"unknown goal mode {goal!r}; expected both or a comma-separated list of "
+                f"{', '.join(mbm.GOAL_MODES)}",
+                field="--goal",
+            )
     out = _writable_file(args.out, "--out")
     _writable_file(args.summary, "--summary")
     out.write_text("")
@@ -466,7 +474,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="al",
         help="our backends, comma-separated (e.g. al,ipopt,casadi:bonmin; see `varplan solvers`)",
     )
-    b.add_argument("--goal", choices=["pose", "config", "both"], default="pose")
+    b.add_argument(
+        "--goal",
+        default="pose",
+        help="goal modes: both (pose and config) or a comma-separated list of "
+        "pose, config, pose_set, pose_free_z",
+    )
     b.add_argument("--peers", default=None, help="comma-separated peers to run too, e.g. ompl")
     b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
     b.add_argument("--dask", default=None, metavar="ADDRESS", help="local or tcp://HOST:PORT")

@@ -11,7 +11,11 @@ SRDF, collision meshes; fingers fixed, 7 DoF) is in ``robots/mbm_panda/``.
 * Every problem has a fixed start configuration and one goal configuration.
   With ``goal="pose"`` the goal is the ``panda_hand`` pose at the goal
   configuration (the planner picks the goal configuration itself); with
-  ``goal="config"`` it is the goal configuration.
+  ``goal="config"`` it is the goal configuration. Two task-space variants of
+  the pose mode: ``pose_set``, the goal pose or its rotation by pi about the
+  hand's z axis (the Panda gripper is symmetric), and ``pose_free_z``, the
+  goal position with the hand's z axis along the goal's and the rotation
+  about it free.
 * Obstacles are boxes (full side lengths) and cylinders (axis along local z,
   centred) in the ``panda_link0`` frame, which is the world frame here.
 
@@ -34,7 +38,7 @@ import pinocchio as pin
 from varplan_pin import data
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.options import PlannerOptions
-from varplan_pin.ends import Configuration, Pose
+from varplan_pin.ends import Configuration, GoalSet, Pose, Region
 from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.robots.robot import Robot
 from varplan_pin.scene import Scene
@@ -42,7 +46,7 @@ from varplan_pin.scene import Scene
 PROBLEMS_FILE = data.scene_file("mbm_panda_problems.json.gz")
 ROBOT_FOLDER = data.robot_file("mbm_panda")
 GOAL_FRAME = "panda_hand"
-GOAL_MODES = ("pose", "config")
+GOAL_MODES = ("pose", "config", "pose_set", "pose_free_z")
 # The benchmark plans with the library's defaults, as a user's scene that
 # sets no planner options does (docs/benchmarks.md, "One set of defaults").
 MBM_OPTIONS = PlannerOptions()
@@ -206,8 +210,9 @@ def problem_scene(
 
     Args:
         problem: The benchmark problem.
-        goal: ``"pose"`` (the ``panda_hand`` pose at the goal configuration)
-            or ``"config"`` (the goal configuration itself).
+        goal: ``"pose"`` (the ``panda_hand`` pose at the goal configuration),
+            ``"config"`` (the goal configuration itself), ``"pose_set"`` or
+            ``"pose_free_z"`` (see the module doc).
         options: Planner options (by default the library's, with ``solver``).
         solver: Backend of the default options.
     """
@@ -215,8 +220,14 @@ def problem_scene(
         raise InputError(f"goal mode must be one of {list(GOAL_MODES)}, got {goal!r}", field="goal")
     robot = mbm_robot()
     q_goal = np.array(problem.goal)
+    target = robot.tool_placement(q_goal)
     if goal == "pose":
-        goal_end = Pose(robot.tool_placement(q_goal))
+        goal_end = Pose(target)
+    elif goal == "pose_set":
+        flipped = target * pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, np.pi), np.zeros(3))
+        goal_end = GoalSet((Pose(target), Pose(flipped)))
+    elif goal == "pose_free_z":
+        goal_end = Region(target, orientation="free_axis", axis=(0.0, 0.0, 1.0))
     else:
         goal_end = Configuration(q_goal)
     return Scene(

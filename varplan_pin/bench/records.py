@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from varplan_pin.bench.mbm import MBMProblem, problem_scene
 from varplan_pin.core.bspline import BSplinePath
@@ -90,7 +91,10 @@ def end_errors(
     * ``start_error``: ``max_j |q_start_j - q(0)_j|`` [rad] (MBM starts are configurations).
     * ``position_error``: distance of the tool point from the goal pose's [m].
     * ``orientation_error``: angle of the tool's rotation from the goal pose's
-      [rad], the rotation part of :meth:`Pose.residual` (``log6``).
+      [rad], the rotation part of :meth:`Pose.residual` (``log6``); in
+      ``pose_set`` mode from the nearer of the goal pose and its rotation by
+      pi about the hand's z axis, in ``pose_free_z`` mode the angle between
+      the hand's z axis and the goal's.
     * ``joint_error``: ``max_j |q_goal_j - q(1)_j|`` [rad] in ``config`` mode, else None.
 
     The goal pose is the tool pose at the problem's goal configuration in both
@@ -99,11 +103,19 @@ def end_errors(
     far-off ends).
     """
     q_goal = np.asarray(problem.goal, dtype=float)
-    target = Pose(robot.tool_placement(q_goal))
-    rotation = target.residual(robot, q_end)[3:]
+    placement = robot.tool_placement(q_goal)
+    target = Pose(placement)
+    angle = float(np.linalg.norm(target.residual(robot, q_end)[3:]))
+    if goal == "pose_set":
+        flip = pin.SE3(pin.rpy.rpyToMatrix(0.0, 0.0, np.pi), np.zeros(3))
+        flipped = Pose(placement * flip)
+        angle = min(angle, float(np.linalg.norm(flipped.residual(robot, q_end)[3:])))
+    elif goal == "pose_free_z":
+        z_end = robot.tool_placement(q_end).rotation[:, 2]
+        angle = float(np.arccos(np.clip(z_end @ placement.rotation[:, 2], -1.0, 1.0)))
     return {
         "position_error": target.position_error(robot, q_end),
-        "orientation_error": float(np.linalg.norm(rotation)),
+        "orientation_error": angle,
         "joint_error": float(np.max(np.abs(q_end - q_goal))) if goal == "config" else None,
         "start_error": float(np.max(np.abs(q_start - np.asarray(problem.start, dtype=float)))),
     }
@@ -112,11 +124,11 @@ def end_errors(
 def _ends_within(errors: dict[str, float | None], goal: str, tolerance: float) -> bool:
     """The acceptance test of the planner on recomputed errors.
 
-    Pose mode: position and orientation errors; config mode: joint and
-    position errors; both: the start error.
+    Pose modes: position and orientation errors; config mode: joint and
+    position errors; all: the start error.
     """
     keys = ["start_error", "position_error"]
-    keys.append("orientation_error" if goal == "pose" else "joint_error")
+    keys.append("joint_error" if goal == "config" else "orientation_error")
     return all(errors[k] is not None and errors[k] <= tolerance for k in keys)
 
 
@@ -404,7 +416,27 @@ def format_summary(summary: dict) -> str:
                 f"median L2 {o}/{peer} = {length}"
             )
         parts.append("\n".join(lines).rstrip() + "\n")
+    parts += _goal_mode_lines(summary, goals)
     return "\n".join(parts)
+
+
+def _goal_mode_lines(summary: dict, goals: list[str]) -> list[str]:
+    """Per method run in several goal modes: each later mode against the first."""
+    lines = []
+    for method, by_goal in summary.items():
+        modes = [g for g in goals if g in by_goal]
+        for mode in modes[1:]:
+            a, b = by_goal[mode][ALL_FAMILIES], by_goal[modes[0]][ALL_FAMILIES]
+            ta, tb = a["time_median"], b["time_median"]
+            la, lb = a["l2_length_median"], b["l2_length_median"]
+            time_ratio = f"{ta / tb:.2f}" if ta is not None and tb else "-"
+            length = f"{la / lb:.3f}" if la is not None and lb else "-"
+            lines.append(
+                f"{method} {mode} vs {modes[0]}: median L2 {mode}/{modes[0]} = {length}; "
+                f"median time {mode}/{modes[0]} = {time_ratio}; verified "
+                f"{_fmt(a['verified_rate'], '.1%')} vs {_fmt(b['verified_rate'], '.1%')}"
+            )
+    return ["### goal modes compared\n\n" + "\n".join(lines) + "\n"] if lines else []
 
 
 # ------------------------------------------------------------------ JSON lines

@@ -2,7 +2,10 @@
 
 - :class:`Position`: the tool point at a position (the paper's free ends);
 - :class:`Pose`: the tool frame at a placement;
-- :class:`Configuration`: a fixed configuration.
+- :class:`Configuration`: a fixed configuration;
+- :class:`Region`: the tool in a task-space region (a ball or box of
+  positions; an exact, free, free-axis or cone orientation);
+- :class:`GoalSet`: any one of several of these.
 
 A new kind subclasses :class:`EndCondition` and calls :func:`register_end`;
 scene files, result files and the planner then accept it with no other change.
@@ -16,8 +19,10 @@ from varplan_pin.core.errors import InputError
 from varplan_pin.core.fields import FieldReader
 from varplan_pin.ends.base import EndCondition
 from varplan_pin.ends.configuration import Configuration
+from varplan_pin.ends.goal_set import GoalSet
 from varplan_pin.ends.pose import Pose
 from varplan_pin.ends.position import Position
+from varplan_pin.ends.region import Region
 
 if TYPE_CHECKING:
     from varplan_pin.robots.robot import Robot
@@ -39,7 +44,7 @@ def register_end(cls: type[EndCondition]) -> type[EndCondition]:
     return cls
 
 
-for _cls in (Position, Pose, Configuration):
+for _cls in (Position, Pose, Configuration, Region, GoalSet):
     register_end(_cls)
 
 
@@ -74,9 +79,11 @@ __all__ = [
     "END_CONDITIONS",
     "Configuration",
     "EndCondition",
+    "GoalSet",
     "InputError",
     "Pose",
     "Position",
+    "Region",
     "end_from_data",
     "end_from_dict",
     "register_end",

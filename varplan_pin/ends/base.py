@@ -115,6 +115,16 @@ class EndCondition(ABC):
         """Distance of ``q`` from satisfying the condition, ``|h(q)|`` [m or rad]."""
         return float(np.linalg.norm(self.residual(robot, q)))
 
+    # ------------------------------------------------------------ goal sets
+    @property
+    def end_members(self) -> tuple[EndCondition, ...]:
+        """The conditions a plan may reach: this one (a goal set: its members)."""
+        return (self,)
+
+    def member_of(self, robot: Robot, q: np.ndarray) -> EndCondition:
+        """The member of :attr:`end_members` that ``q`` reaches (this one)."""
+        return self
+
     # ------------------------------------------------------- what it leaves free
     @property
     def fixed_configuration(self) -> np.ndarray | None:

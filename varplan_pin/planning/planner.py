@@ -60,6 +60,7 @@ class Attempt:
     reason: str
     ok: bool
     verification: Verification
+    problem: Problem | None = None  # the transcription it solved (its ends: the members reached)
 
 
 def merged_options(
@@ -214,24 +215,27 @@ def _plan(
     robot = planner.robot
     world = planner.world
     world.reset_warm_starts()  # answers independent of the queries before
-    problem = planner.problem(start, goal, options)
-    free_problem = planner.problem(start, goal, options, with_obstacles=False)
+    # One transcription per pair of members reached (a goal set has several);
+    # a single condition's is built here, with the setup.
+    problems = _Transcriptions(planner, options)
+    if len(start.end_members) == 1 and len(goal.end_members) == 1:
+        problems.get(start, goal)
     label = (name, source)
     t_setup = time.perf_counter()
 
     # IK seeded from the other end first: the nearest solution on the end's
     # manifold usually gives the least joint movement.
-    fixed = problem.goal.fixed_configuration
+    fixed = goal.fixed_configuration
     fixed_goal = None if fixed is None else [fixed]
     wanted = options.ik_candidates
-    starts = end_candidates(robot, world, problem.start, rng, near=fixed_goal, wanted_free=wanted)
+    starts = end_candidates(robot, world, start, rng, near=fixed_goal, wanted_free=wanted)
     pairs_free = zip(starts.configurations, starts.collision_free, strict=True)
     near_start = [q for q, ok in pairs_free if ok][:2]
-    goals = end_candidates(robot, world, problem.goal, rng, near=near_start, wanted_free=wanted)
+    goals = end_candidates(robot, world, goal, rng, near=near_start, wanted_free=wanted)
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
-    failure = _unreachable(planner, problem.start, starts, "start") or _unreachable(
-        planner, problem.goal, goals, "goal"
+    failure = _unreachable(planner, start, starts, "start") or _unreachable(
+        planner, goal, goals, "goal"
     )
     if failure:
         return _failed(label, options, robot, failure, timing, t0)
@@ -271,6 +275,10 @@ def _plan(
         )
         failed_seeds += after_failed_seed
         guess_time += time.perf_counter() - t_guess
+        # The members this attempt plans to: those its guess's ends reach.
+        problem, free_problem = problems.get(
+            start.member_of(robot, guess[0]), goal.member_of(robot, guess[-1])
+        )
         line_budget = _line_budget(options, backend, after_failed_seed and attempt_index == 0)
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
@@ -309,6 +317,7 @@ def _plan(
             solves.append(output)
             t_verify = time.perf_counter()
             attempt = _verify(attempt_problem, world, output, options, deadline)
+            attempt.problem = attempt_problem
             verify_time += time.perf_counter() - t_verify
             colliding = attempt.verification.violated_s
             if attempt.ok or time.perf_counter() > attempt_deadline:
@@ -352,9 +361,15 @@ def _plan(
             f"time limit of {options.time_limit:g} s reached after {len(attempts)} "
             f"attempt(s); last: {best.reason}"
         )
-    return _result(
-        label, options, problem, world, best, attempts, solves, timing, t0, clock_stopped
+    result = _result(
+        label, options, best.problem, world, best, attempts, solves, timing, t0, clock_stopped
     )
+    for key, end in (("start_member", start), ("goal_member", goal)):
+        if len(end.end_members) > 1:  # which member of a goal set the path reaches
+            q = best.control_points[0 if key == "start_member" else -1]
+            member = end.member_of(robot, q)
+            result.solver_stats[key] = next(i for i, m in enumerate(end.end_members) if m is member)
+    return result
 
 
 MAX_REFINEMENTS = 3
@@ -434,6 +449,25 @@ def _line_budget(
         return np.inf
     default = FALLBACK_EVALUATIONS if replaces_first_seed else LINE_EVALUATIONS
     return options.solver_options.get(backend.evaluation_budget, default)
+
+
+class _Transcriptions:
+    """The transcriptions of one query, with and without obstacles, by the
+    pair of end members they plan to (built on first use)."""
+
+    def __init__(self, planner: Planner, options: PlannerOptions):
+        self._planner, self._options = planner, options
+        self._built: dict[tuple[int, int], tuple[Problem, Problem]] = {}
+
+    def get(self, start: EndCondition, goal: EndCondition) -> tuple[Problem, Problem]:
+        key = (id(start), id(goal))
+        if key not in self._built:
+            planner, options = self._planner, self._options
+            self._built[key] = (
+                planner.problem(start, goal, options),
+                planner.problem(start, goal, options, with_obstacles=False),
+            )
+        return self._built[key]
 
 
 def _free_end_blocked(problem: Problem, output: SolverOutput) -> bool:
