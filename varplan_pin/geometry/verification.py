@@ -109,16 +109,27 @@ class Verification:
     first_collision: tuple[float, str, str] | None
     colliding_s: np.ndarray
     complete: bool = True
+    constraint_violations: tuple[tuple[int, np.ndarray], ...] = ()
+    constraint_checks: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
 
     @property
     def violated_s(self) -> np.ndarray:
         """Parameters where a path condition fails; the planner refines there.
 
-        The conditions checked along the path are collisions; a path
-        constraint adds its own violations here, and the planner's
+        Collisions, and the violations of path constraints (their own
+        certification, :func:`certify_path_constraint`); the planner's
         refinement follows them the same way.
         """
-        return self.colliding_s
+        if not self.constraint_violations:
+            return self.colliding_s
+        return np.unique(
+            np.concatenate([self.colliding_s, *[s for _, s in self.constraint_violations]])
+        )
+
+    @property
+    def constraints_hold(self) -> bool:
+        """Whether every path constraint was certified over the whole path."""
+        return not any(s.size for _, s in self.constraint_violations)
 
 
 TIGHTEN_LIMIT = 256  # configurations re-checked, at most, for the reported minimum
@@ -159,6 +170,77 @@ def tighten_minimum(world: CollisionWorld, verification: Verification) -> None:
         batch = max(4, 2 * batch)
 
 
+def certify_path_constraint(
+    robot,
+    constraint,
+    path: BSplinePath,
+    s_initial: np.ndarray,
+    deadline: float | None = None,
+    min_spacing: float = 1e-6,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Certify one path constraint over the whole path, the way collisions are.
+
+    At checked parameters the constraint's margin ``m`` (>= 0 where it holds
+    within its tolerance, :meth:`PathConstraint.margins`) is computed; on an
+    interval ``[a, b]`` the margin is at least ``(m(a) + m(b) - c (b - a)) / 2``
+    with ``c`` the constraint's rate bound from the joint-speed bounds of the
+    knot spans the interval meets (:func:`span_speed_bounds`,
+    :meth:`PathConstraint.rate_bound`). Intervals where that is not positive
+    are cut into as many pieces as they need, down to ``min_spacing``; a
+    checked configuration with ``m < 0`` is a violation, and its intervals are
+    not refined further.
+
+    Returns:
+        ``(s, margins, violated_s, complete)``: the checked parameters, their
+        margins, the parameters where the constraint fails, and False if the
+        deadline stopped the check.
+    """
+    breaks, span_speeds = span_speed_bounds(path)
+    span_rates = np.asarray(constraint.rate_bound(robot, span_speeds), dtype=float)
+    last = len(span_rates) - 1
+
+    def rate_on(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        lo = np.clip(np.searchsorted(breaks, a, side="right") - 1, 0, last)
+        hi = np.clip(np.searchsorted(breaks, b, side="right") - 1, 0, last)
+        out = span_rates[lo]
+        for step in range(1, int(np.max(hi - lo, initial=0)) + 1):
+            out = np.maximum(out, span_rates[np.minimum(lo + step, hi)])
+        return out
+
+    s_all = np.unique(np.asarray(s_initial, dtype=float))
+    margins = constraint.margins(robot, path(s_all))
+    complete = True
+    while True:
+        a, b = s_all[:-1], s_all[1:]
+        bad = margins < 0.0
+        need = rate_on(a, b) * (b - a)
+        open_ = ~(bad[:-1] | bad[1:]) & ~(need < margins[:-1] + margins[1:]) & (b - a > min_spacing)
+        if not open_.any():
+            break
+        if deadline is not None and time.perf_counter() > deadline:
+            complete = False
+            break
+        slack = np.maximum(margins[:-1] + margins[1:], 1e-12)[open_]
+        pieces = np.clip(np.ceil(1.1 * need[open_] / slack), 2, 64).astype(int)
+        new = np.concatenate(
+            [
+                np.linspace(x, y, k + 1)[1:-1]
+                for x, y, k in zip(a[open_], b[open_], pieces, strict=True)
+            ]
+        )
+        order = np.argsort(np.concatenate([s_all, new]), kind="stable")
+        s_all = np.concatenate([s_all, new])[order]
+        margins = np.concatenate([margins, constraint.margins(robot, path(new))])[order]
+    # An interval still open at the finest spacing cannot be certified: its
+    # ends count as violations (refinement goes there).
+    a, b = s_all[:-1], s_all[1:]
+    stuck = ~(rate_on(a, b) * (b - a) < margins[:-1] + margins[1:]) & ~(
+        (margins[:-1] < 0) | (margins[1:] < 0)
+    )
+    violated = np.union1d(s_all[margins < 0.0], a[stuck]) if complete else s_all[margins < 0.0]
+    return s_all, margins, violated, complete
+
+
 def verify_path(
     world: CollisionWorld,
     path: BSplinePath,
@@ -167,6 +249,7 @@ def verify_path(
     upper: np.ndarray,
     min_clearance: float = 1e-5,
     deadline: float | None = None,
+    path_constraints: tuple = (),
 ) -> Verification:
     """Certify ``path`` collision-free on the exact geometry (meshes as meshes).
 
@@ -195,6 +278,10 @@ def verify_path(
     ``min_distance`` holds, per checked configuration, the smallest certified
     lower bound: the exact clearance is at least this (exact where the
     nearest pair needed an exact query, a hull distance otherwise).
+
+    Each of ``path_constraints`` is then certified over the whole path
+    (:func:`certify_path_constraint`), starting from the collision check's
+    parameters.
     """
     speeds = speed_bounds(path)
     vmax = float(np.max(speeds, initial=0.0))
@@ -260,6 +347,14 @@ def verify_path(
             info = world.pair_info[int(np.argmin(bounds[i]))]
             first = (float(s_all[i]), info.name_a, info.name_b)
     within = bool(np.all(qs >= lower - 1e-9) and np.all(qs <= upper + 1e-9))
+    violations, checks = [], []
+    for index, constraint in enumerate(path_constraints):
+        s_c, m_c, bad_c, done = certify_path_constraint(
+            world.robot, constraint, path, s_all, deadline
+        )
+        complete = complete and done
+        checks.append((s_c, m_c))
+        violations.append((index, bad_c))
     return Verification(
         first is None and complete,
         within,
@@ -269,4 +364,6 @@ def verify_path(
         first,
         colliding_s,
         complete,
+        tuple(violations),
+        tuple(checks),
     )

@@ -59,6 +59,7 @@ def end_candidates(
     attempts: int = 300,
     wanted_free: int = 4,
     near: list[np.ndarray] | None = None,
+    admissible=None,
 ) -> EndCandidates:
     """IK solutions of ``end``, collision-free ones first.
 
@@ -79,16 +80,31 @@ def end_candidates(
     patient starts (see :func:`ik_solutions`) if none was collision-free: in
     cluttered scenes most IK solutions collide. At most ``count`` colliding
     solutions are kept.
+
+    ``admissible`` (optional) is a further test of a configuration, such as
+    the path constraints' (:meth:`PathConstraint.margins`): a solution that
+    fails it counts as colliding, and slides stop before it.
     """
+
+    def free_at(q: np.ndarray) -> bool:
+        return not world.in_collision(q) and (admissible is None or admissible(q))
+
+    def first_blocked(qs: np.ndarray) -> int:
+        first = world.first_in_collision(qs)
+        if admissible is None:
+            return first
+        end = len(qs) if first < 0 else first
+        for i in range(end):
+            if not admissible(qs[i]):
+                return i
+        return first
+
     fixed = end.fixed_configuration
     if fixed is not None:
-        return EndCandidates([fixed.copy()], [not world.in_collision(fixed)])
+        return EndCandidates([fixed.copy()], [free_at(fixed)])
     found: list[np.ndarray] = []
     free: list[bool] = []
     seeds = [np.asarray(q, dtype=float) for q in (near or [])]
-
-    def free_at(q: np.ndarray) -> bool:
-        return not world.in_collision(q)
 
     rounds = max(1, attempts // 4)
     slid = 0  # collision-free solutions slid, duplicates included
@@ -120,10 +136,10 @@ def end_candidates(
         for q in batch:
             if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
                 continue
-            is_free = not world.in_collision(q)
+            is_free = free_at(q)
             if is_free and seeds:
                 q = end.closest_solution(
-                    robot, q, seeds[0], is_free=free_at, first_blocked=world.first_in_collision
+                    robot, q, seeds[0], is_free=free_at, first_blocked=first_blocked
                 )
                 # Starts on one branch slide to the same nearest solution:
                 # keep one of them, so that the candidates differ.

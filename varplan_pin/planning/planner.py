@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import ThreadpoolController
 
+from varplan_pin.constraints import PathConstraint
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.options import PlannerOptions
@@ -111,6 +112,7 @@ class Planner:
         goal: EndCondition,
         options: PlannerOptions | None = None,
         with_obstacles: bool = True,
+        path_constraints: Sequence[PathConstraint] = (),
     ) -> Problem:
         """The transcription of one query (build without solving)."""
         options = options or self.options
@@ -125,6 +127,7 @@ class Planner:
             options,
             with_obstacles=with_obstacles,
             measure=measure,
+            path_constraints=tuple(path_constraints),
         )
 
     def plan(
@@ -136,13 +139,16 @@ class Planner:
         initial_control_points: np.ndarray | None = None,
         name: str = "",
         source: str | None = None,
+        path_constraints: Sequence[PathConstraint] = (),
         **overrides: Any,
     ) -> Result:
         """Plan a verified path from ``start`` to ``goal``.
 
         Args:
-            start: Condition at ``s = 0``.
-            goal: Condition at ``s = 1``.
+            start: Condition at ``s = 0`` (a goal set too: any of its members).
+            goal: Condition at ``s = 1`` (likewise).
+            path_constraints: Conditions along the whole path
+                (:mod:`varplan_pin.constraints`), certified like collisions.
             options: Options replacing the planner's.
             initial_control_points: First initial guess (n+1, N), e.g. from a
                 sampling-based planner; later restarts use the IK heuristic.
@@ -163,6 +169,7 @@ class Planner:
                 initial_control_points,
                 name,
                 source,
+                tuple(path_constraints),
             )
 
 
@@ -205,6 +212,7 @@ def _plan(
     initial_control_points: np.ndarray | None,
     name: str,
     source: str | None,
+    path_constraints: tuple[PathConstraint, ...] = (),
 ) -> Result:
     t0 = time.perf_counter()
     backend = get_backend(options.solver)
@@ -217,7 +225,11 @@ def _plan(
     world.reset_warm_starts()  # answers independent of the queries before
     # One transcription per pair of members reached (a goal set has several);
     # a single condition's is built here, with the setup.
-    problems = _Transcriptions(planner, options)
+    if path_constraints and options.measure == "paper":
+        raise InputError(
+            "path constraints need the signed-distance measure", field="planner.measure"
+        )
+    problems = _Transcriptions(planner, options, path_constraints)
     if len(start.end_members) == 1 and len(goal.end_members) == 1:
         problems.get(start, goal)
     label = (name, source)
@@ -228,10 +240,24 @@ def _plan(
     fixed = goal.fixed_configuration
     fixed_goal = None if fixed is None else [fixed]
     wanted = options.ik_candidates
-    starts = end_candidates(robot, world, start, rng, near=fixed_goal, wanted_free=wanted)
+    admissible = None
+    if path_constraints:
+
+        def admissible(q: np.ndarray) -> bool:  # the ends must satisfy the path constraints
+            return all(c.values_and_gradients(robot, q)[0][0] <= 0.0 for c in path_constraints)
+
+    ik_start, ik_goal = start, goal
+    for constraint in path_constraints:  # ends whose IK solutions satisfy the constraints
+        ik_start = constraint.ik_end(robot, ik_start)
+        ik_goal = constraint.ik_end(robot, ik_goal)
+    starts = end_candidates(
+        robot, world, ik_start, rng, near=fixed_goal, wanted_free=wanted, admissible=admissible
+    )
     pairs_free = zip(starts.configurations, starts.collision_free, strict=True)
     near_start = [q for q, ok in pairs_free if ok][:2]
-    goals = end_candidates(robot, world, goal, rng, near=near_start, wanted_free=wanted)
+    goals = end_candidates(
+        robot, world, ik_goal, rng, near=near_start, wanted_free=wanted, admissible=admissible
+    )
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
     failure = _unreachable(planner, start, starts, "start") or _unreachable(
@@ -455,8 +481,9 @@ class _Transcriptions:
     """The transcriptions of one query, with and without obstacles, by the
     pair of end members they plan to (built on first use)."""
 
-    def __init__(self, planner: Planner, options: PlannerOptions):
+    def __init__(self, planner: Planner, options: PlannerOptions, path_constraints: tuple = ()):
         self._planner, self._options = planner, options
+        self._constraints = path_constraints
         self._built: dict[tuple[int, int], tuple[Problem, Problem]] = {}
 
     def get(self, start: EndCondition, goal: EndCondition) -> tuple[Problem, Problem]:
@@ -464,7 +491,7 @@ class _Transcriptions:
         if key not in self._built:
             planner, options = self._planner, self._options
             self._built[key] = (
-                planner.problem(start, goal, options),
+                planner.problem(start, goal, options, path_constraints=self._constraints),
                 planner.problem(start, goal, options, with_obstacles=False),
             )
         return self._built[key]
@@ -620,6 +647,7 @@ def _verify(
         problem.robot.lower,
         problem.robot.upper,
         deadline=deadline + VERIFICATION_MARGIN,
+        path_constraints=problem.path_constraints,
     )
     reasons = []
     if max(start_err, goal_err, h0, h1) > options.end_tolerance:
@@ -633,6 +661,14 @@ def _verify(
         reasons.append(f"collision at s={s:.3f} between {a} and {b}")
     if not ver.within_limits:
         reasons.append("joint limits violated")
+    for index, violated in ver.constraint_violations:
+        if violated.size:
+            constraint = problem.path_constraints[index]
+            q = path(np.array([violated[0]]))[0]
+            reasons.append(
+                f"path constraint {constraint.key} violated at s={violated[0]:.3f}: "
+                f"{constraint.describe(problem.robot, q)}"
+            )
     if not reasons and not output.converged:
         note = f"verified although the solver stopped with: {output.message}"
     else:
@@ -706,6 +742,20 @@ def _result(
         # may differ on a faster or slower machine).
         "time_limit_reached": bool(clock_stopped),
     }
+    if problem.path_constraints:
+        # The constrained quantity's worst value over the certification's
+        # checked configurations (e.g. the largest tilt [rad]).
+        stats["path_constraints"] = [
+            {
+                "key": c.key,
+                "checked": len(s_c),
+                "max": float(np.max(c.measure(robot, path(s_c)))),
+                "holds": not ver.constraint_violations[i][1].size,
+            }
+            for i, (c, (s_c, _)) in enumerate(
+                zip(problem.path_constraints, ver.constraint_checks, strict=True)
+            )
+        ]
     timing["total_s"] = time.perf_counter() - t0
     return Result(
         found=best.ok,

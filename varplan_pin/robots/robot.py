@@ -6,10 +6,12 @@ chain, come through :meth:`Robot.from_urdf_string`, so they behave the same.
 
 from __future__ import annotations
 
+import copy
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -113,6 +115,48 @@ class Robot:
             )
         )
         self.data = self.model.createData()
+
+    # ------------------------------------------------------- attached objects
+    def with_attached(
+        self, name: str, geometry: coal.CollisionGeometry, placement: pin.SE3
+    ) -> Robot:
+        """This robot carrying a payload fixed to the tool frame.
+
+        The payload (a Coal shape, e.g. ``coal.Box``) is placed at
+        ``placement`` in the tool frame (:attr:`tool_frame`, offset included)
+        and collides like a link: with the obstacles and with every link that
+        is neither on the tool's joint nor on its parent or child joints (those
+        hold it, or move rigidly with it). The kinematics are shared; the
+        collision model is a copy with the payload added.
+
+        Raises:
+            InputError: If a geometry of that name exists.
+        """
+        names = [g.name for g in self.collision_model.geometryObjects]
+        if name in names:
+            raise InputError(f"a collision geometry named {name!r} exists", field="attached")
+        frame = self.model.frames[self.tool_frame_id]
+        collision = self.collision_model.copy()
+        payload = pin.GeometryObject(
+            name, frame.parentJoint, self.tool_frame_id, frame.placement * placement, geometry
+        )
+        collision.addGeometryObject(payload)
+        joint, parents = frame.parentJoint, self.model.parents
+        disabled = set(self.disabled_pairs)
+        for other in self.collision_model.geometryObjects:
+            j = other.parentJoint
+            if j == joint or parents[j] == joint or parents[joint] == j:
+                disabled.add(_pair_key(name, other.name))
+        carrying = copy.copy(self)
+        carrying.name = f"{self.name}+{name}"
+        carrying.collision_model = collision
+        carrying.disabled_pairs = disabled
+        carrying.link_lengths = {**self.link_lengths, name: _geometry_extent(payload)}
+        carrying.hull_cache = dict(self.hull_cache)
+        carrying.batch_shape_cache = {}
+        carrying.kernel_cache = {}
+        carrying.data = self.model.createData()
+        return carrying
 
     # ----------------------------------------------------------------- loading
     @classmethod

@@ -79,11 +79,18 @@ def reverify(result: Result, scene: Scene, world: CollisionWorld | None = None) 
     robot = scene.robot
     world = world or CollisionWorld(robot, scene.obstacles)
     p = np.asarray(result.control_points, dtype=float)
-    ver = verify_path(world, result.path, options.check_step, robot.lower, robot.upper)
+    ver = verify_path(
+        world,
+        result.path,
+        options.check_step,
+        robot.lower,
+        robot.upper,
+        path_constraints=scene.path_constraints,
+    )
     start_err = scene.start.position_error(robot, p[0])
     goal_err = scene.goal.position_error(robot, p[-1])
-    h0 = float(np.linalg.norm(scene.start.residual(robot, p[0])))
-    h1 = float(np.linalg.norm(scene.goal.residual(robot, p[-1])))
+    h0 = scene.start.error(robot, p[0])
+    h1 = scene.goal.error(robot, p[-1])
     end_err = max(start_err, goal_err, h0, h1)
     reasons = []
     if end_err > options.end_tolerance:
@@ -99,6 +106,14 @@ def reverify(result: Result, scene: Scene, world: CollisionWorld | None = None) 
         )
     if not ver.within_limits:
         reasons.append("joint limits violated")
+    for index, violated in ver.constraint_violations:
+        if violated.size:
+            constraint = scene.path_constraints[index]
+            q = result.path(np.array([violated[0]]))[0]
+            reasons.append(
+                f"path constraint {constraint.key} violated at s={violated[0]:.3f}: "
+                f"{constraint.describe(robot, q)}"
+            )
     if reasons:
         return False, "; ".join(reasons)
     return True, (

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from varplan_pin.constraints import PathConstraint
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import EndCondition
@@ -38,6 +39,11 @@ class Scene:
         options: Planner options.
         description: Free text (what came from the paper, what was chosen).
         source: File the scene was read from, if any.
+        path_constraints: Conditions along the whole path
+            (:mod:`varplan_pin.constraints`).
+        attached: Payloads fixed to the tool frame, placements in that frame
+            (``robot`` already carries them, :meth:`Robot.with_attached`;
+            kept for the file form).
     """
 
     name: str
@@ -48,6 +54,8 @@ class Scene:
     options: PlannerOptions = field(default_factory=PlannerOptions)
     description: str = ""
     source: str | None = None
+    path_constraints: tuple[PathConstraint, ...] = ()
+    attached: tuple[Obstacle, ...] = ()
 
     def planner(self, options: PlannerOptions | None = None) -> Planner:
         """A :class:`~varplan_pin.planning.Planner` for this robot among these obstacles."""
@@ -73,8 +81,12 @@ class Scene:
         if self.description:
             data["description"] = self.description
         data["robot"] = _plain(self.robot.spec)
+        if self.attached:
+            data["attached"] = [_plain(o.to_dict()) for o in self.attached]
         data["obstacles"] = [_plain(o.to_dict()) for o in self.obstacles]
         data["task"] = {"start": _plain(self.start.to_dict()), "goal": _plain(self.goal.to_dict())}
+        if self.path_constraints:
+            data["task"]["path_constraints"] = [_plain(c.to_dict()) for c in self.path_constraints]
         if planner:
             data["planner"] = _plain(planner)
         return data
@@ -136,5 +148,6 @@ def plan(
         initial_control_points=initial_control_points,
         name=scene.name,
         source=scene.source,
+        path_constraints=scene.path_constraints,
         **overrides,
     )

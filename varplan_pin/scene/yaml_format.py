@@ -32,6 +32,7 @@ from typing import Any
 import yaml
 
 from varplan_pin import data
+from varplan_pin.constraints import path_constraints_from_data
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.fields import (
     MAX_COORDINATE,
@@ -48,8 +49,10 @@ from varplan_pin.scene.scene import Scene
 from varplan_pin.solvers import BACKENDS
 
 
-def _obstacle(r: FieldReader, data: Any, index: int, base: Path) -> Obstacle:
-    where = f"obstacles[{index}]"
+def _obstacle(
+    r: FieldReader, data: Any, index: int, base: Path, section: str = "obstacles"
+) -> Obstacle:
+    where = f"{section}[{index}]"
     if not isinstance(data, dict):
         raise r.error(where, f"expected a mapping, got {data!r}")
     if isinstance(data.get("name"), str) and data["name"]:
@@ -105,10 +108,20 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
     r.mapping(
         data,
         "",
-        {"name", "description", "robot", "obstacles", "task", "planner"},
+        {"name", "description", "robot", "attached", "obstacles", "task", "planner"},
         {"robot", "task"},
     )
     robot = robot_from_data(data["robot"], source, base)
+    # Payloads fixed to the tool frame (placements in that frame), as links.
+    attached_data = data.get("attached", []) or []
+    if not isinstance(attached_data, list):
+        raise r.error("attached", f"expected a list, got {attached_data!r}")
+    attached = [_obstacle(r, o, i, base, "attached") for i, o in enumerate(attached_data)]
+    for i, payload in enumerate(attached):
+        try:
+            robot = robot.with_attached(payload.name, payload.geometry(), payload.placement)
+        except InputError as error:
+            raise r.error(f"attached[{i}].name", str(error)) from None
     obstacles_data = data.get("obstacles", []) or []
     if not isinstance(obstacles_data, list):
         raise r.error("obstacles", f"expected a list, got {obstacles_data!r}")
@@ -117,7 +130,7 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise r.error("obstacles", f"duplicate obstacle name(s) {duplicates}")
-    task = r.mapping(data["task"], "task", {"start", "goal"}, {"start", "goal"})
+    task = r.mapping(data["task"], "task", {"start", "goal", "path_constraints"}, {"start", "goal"})
     options = PlannerOptions.from_dict(data.get("planner", {}) or {}, source)
     backend = BACKENDS.get(options.solver)
     if backend is None:
@@ -142,6 +155,10 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
         options=options,
         description=description,
         source=source,
+        attached=tuple(attached),
+        path_constraints=path_constraints_from_data(
+            task.get("path_constraints", []) or [], robot, source, "task.path_constraints"
+        ),
     )
 
 

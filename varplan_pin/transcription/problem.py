@@ -193,8 +193,14 @@ class Problem:
         with_obstacles: bool = True,
         measure=None,
         sample_params: np.ndarray | None = None,
+        path_constraints: tuple = (),
     ):
         self.robot, self.world, self.start, self.goal = robot, world, start, goal
+        # Path constraints (varplan_pin.constraints) join the obstacle
+        # constraints at the samples: one column each, after the pairs.
+        self.path_constraints = tuple(path_constraints) if with_obstacles else ()
+        if self.path_constraints and options.measure == "paper":
+            raise ValueError("path constraints need the signed-distance measure")
         self.options = options
         self.with_obstacles = with_obstacles
         self.measure = measure
@@ -246,7 +252,7 @@ class Problem:
         elif options.measure == "paper":
             self.num_inequality_columns = 1
         else:
-            self.num_inequality_columns = world.num_pairs
+            self.num_inequality_columns = world.num_pairs + len(self.path_constraints)
         self.num_inequalities = self.num_inequality_columns * (
             len(self.sample_params) if with_obstacles else 0
         )
@@ -299,6 +305,7 @@ class Problem:
             with_obstacles=self.with_obstacles,
             measure=self.measure,
             sample_params=self.sample_params if sample_params is None else sample_params,
+            path_constraints=self.path_constraints,
         )
 
     def control_points(self, x: np.ndarray) -> np.ndarray:
@@ -479,7 +486,7 @@ class Problem:
                 qs, o.activation, gradient, lower_bounds=lower, bounds_out=bounds
             )
             self._last_bounds = (qs, bounds)
-            return self._distance_constraints(dist, hits, gradient, x)
+            return self._distance_constraints(dist, hits, gradient, x, qs)
         g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
         # The paper's measure is already dimensionless (distances / lengths).
         length = 1.0 if o.measure == "paper" else self.length_scale
@@ -490,7 +497,9 @@ class Problem:
         jacobian = ConstraintJacobian(self.sample_basis, dg[:, :, None] * point_grads)
         return self._remember("inequalities", x, 2, (g.ravel(), jacobian))
 
-    def _distance_constraints(self, dist: np.ndarray, hits, gradient: bool, x: np.ndarray):
+    def _distance_constraints(
+        self, dist: np.ndarray, hits, gradient: bool, x: np.ndarray, qs: np.ndarray
+    ):
         """The signed-distance measure's ``g`` and sparse Jacobian from :meth:`distance_hits`.
 
         Pairs at the activation distance have one penalty value per pair
@@ -507,14 +516,25 @@ class Problem:
         )
         g[act_s, act_k] = value
         g *= scale
+        num_pairs = dist.shape[1]
+        if self.path_constraints:
+            path = [c.values_and_gradients(self.robot, qs) for c in self.path_constraints]
+            g = np.hstack([g, np.column_stack([values for values, _ in path])])
         if not gradient:
             return self._remember("inequalities", x, 1, (g.ravel(), None))
         hit_s, hit_k, rows = hits
         slopes = np.zeros(dist.shape)
         slopes[act_s, act_k] = slope
         weights = slopes[hit_s, hit_k] * scale
+        grads = weights[:, None] * rows
+        if self.path_constraints:
+            every = np.arange(len(qs))
+            hit_s = np.concatenate([hit_s, *[every] * len(path)])
+            columns = [np.full(len(qs), num_pairs + c) for c in range(len(path))]
+            hit_k = np.concatenate([hit_k, *columns])
+            grads = np.vstack([grads, *[gradients for _, gradients in path]])
         jacobian = SparseConstraintJacobian(
-            self.sample_basis, dist.shape[1], hit_s, hit_k, weights[:, None] * rows
+            self.sample_basis, num_pairs + len(self.path_constraints), hit_s, hit_k, grads
         )
         return self._remember("inequalities", x, 2, (g.ravel(), jacobian))
 
