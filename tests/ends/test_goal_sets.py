@@ -9,7 +9,7 @@ from conftest import PLANAR_SCENE
 
 import varplan_pin as vp
 from varplan_pin.core.errors import InputError
-from varplan_pin.ends import Configuration, GoalSet, Position, Pose, end_from_data
+from varplan_pin.ends import Configuration, GoalSet, Pose, Position, end_from_data
 from varplan_pin.scene import load_scene
 
 
