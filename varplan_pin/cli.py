@@ -77,6 +77,15 @@ def _summary(result) -> str:
             f"solver     {stats['attempts']} attempt(s), {stats['iterations']} iterations, "
             f"{stats['function_evaluations']} evaluations, status {stats['status']}"
         )
+        for label in ("start", "goal"):
+            if f"{label}_member" in stats:
+                lines.append(f"{label:<10} reached member {stats[f'{label}_member']} of the set")
+        for c in stats.get("path_constraints", []):
+            state = "holds" if c["holds"] else "violated"
+            lines.append(
+                f"path       {c['key']} {state}: largest value {c['max']:.4g} "
+                f"over {c['checked']} certified configurations"
+            )
     lines.append(f"time       {result.timing.get('total_s', float('nan')):.2f} s")
     return "\n".join(lines)
 

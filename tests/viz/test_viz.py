@@ -334,3 +334,30 @@ def test_serve_starts_meshcats_server_and_prints_the_url(planned, capsys):
     finally:
         vis.window.server_proc.kill()
         vis.window.server_proc.wait(timeout=10)
+
+
+def test_page_shows_goal_set_frames_the_member_reached_and_the_cone(tmp_path):
+    """A goal set's frames (the reached member solid, the other faint) and a
+    path constraint's cone are drawn."""
+    from varplan_pin.ends import GoalSet, Pose
+
+    scene = load_scene(ROOT / "scenes" / "carry_upright.yaml")
+    tool = scene.robot.tool_placement
+    result = plan(scene, seed=0)
+    assert result.found, result.reason
+    reached = Pose(tool(result.control_points[-1]))
+    other = Pose(pin.SE3(reached.target.rotation, reached.target.translation + 0.3))
+    goal_set = GoalSet((other, reached))
+    with_set = dataclasses.replace(scene, goal=goal_set)
+    result.solver_stats["goal_member"] = 1  # the member its end reaches
+    html = static_html(with_set, result, tmp_path / "set.html", ghosts=False)
+    objects = {c["path"]: c for c in _commands(html.read_text()) if c["type"] == "set_object"}
+
+    def opacity(member):
+        material = objects[f"/meshcat/targets/goal/{member}/z"]["object"]["materials"][0]
+        return material["opacity"]
+
+    assert opacity(1) == 1.0 and opacity(0) < 0.5
+    assert "/meshcat/targets/start/0/x" in objects
+    cone = objects["/meshcat/constraints/0"]["object"]["geometries"][0]
+    assert cone["radiusBottom"] == 0.0 and cone["radiusTop"] > 0.0

@@ -92,6 +92,9 @@ class AxisCone(PathConstraint):
     def measure(self, robot: Robot, qs: np.ndarray) -> np.ndarray:
         return self.tilt(robot, qs)
 
+    def glyph(self) -> dict:
+        return {"cone": {"direction": self._b.copy(), "half_angle": float(self.half_angle)}}
+
     def ik_end(self, robot: Robot, end: EndCondition) -> EndCondition:
         """A tool-point end becomes that point with the axis in the cone
         (:class:`~varplan_pin.ends.Region`); other ends stay as they are."""

@@ -63,6 +63,11 @@ class PathConstraint(ABC):
         candidates are then filtered by the constraint)."""
         return end
 
+    def glyph(self) -> dict | None:
+        """What a viewer draws for this constraint, or None: e.g.
+        ``{"cone": {"direction": (3,), "half_angle": rad}}``."""
+        return None
+
     def measure(self, robot: Robot, qs: np.ndarray) -> np.ndarray:
         """The constrained quantity at each configuration, in its natural unit
         (e.g. the tilt [rad]); for reports."""

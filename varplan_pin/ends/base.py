@@ -115,6 +115,13 @@ class EndCondition(ABC):
         """Distance of ``q`` from satisfying the condition, ``|h(q)|`` [m or rad]."""
         return float(np.linalg.norm(self.residual(robot, q)))
 
+    def target_placements(self, robot: Robot) -> list:
+        """Where the tool is asked to be, as ``pin.SE3`` placements (for
+        viewers): the target point with the world's orientation by default."""
+        import pinocchio as pin
+
+        return [pin.SE3(np.eye(3), np.asarray(self.target_position(robot), dtype=float))]
+
     # ------------------------------------------------------------ goal sets
     @property
     def end_members(self) -> tuple[EndCondition, ...]:

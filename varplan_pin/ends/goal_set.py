@@ -72,6 +72,10 @@ class GoalSet(EndCondition):
     def error(self, robot: Robot, q: np.ndarray) -> float:
         return float(min(m.error(robot, q) for m in self.members))
 
+    def target_placements(self, robot: Robot) -> list:
+        """Every member's placements, in member order."""
+        return [p for m in self.members for p in m.target_placements(robot)]
+
     # ------------------------------------------------------- inverse kinematics
     def solve_ik(self, robot: Robot, q0: np.ndarray, **options: Any) -> tuple[np.ndarray, bool]:
         """The solution nearest to ``q0`` over the members (solved members first)."""

@@ -68,6 +68,9 @@ class Pose(EndCondition):
     def residual_scale(self, length_scale: float) -> np.ndarray:
         return np.concatenate([np.full(3, 1.0 / length_scale), np.ones(3)])
 
+    def target_placements(self, robot: Robot) -> list[pin.SE3]:
+        return [pin.SE3(self.target)]
+
     def to_value(self) -> dict:
         quat = pin.Quaternion(self.target.rotation)
         return {

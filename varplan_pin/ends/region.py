@@ -170,6 +170,9 @@ class Region(EndCondition):
     def fixes_tool_placement(self) -> bool:
         return self.position == "exact" and self.orientation == "exact"
 
+    def target_placements(self, robot: Robot) -> list[pin.SE3]:
+        return [pin.SE3(self.placement)]
+
     # ------------------------------------------------------------- data form
     def to_value(self) -> dict:
         quat = pin.Quaternion(self.placement.rotation)

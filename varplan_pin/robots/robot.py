@@ -141,6 +141,12 @@ class Robot:
             name, frame.parentJoint, self.tool_frame_id, frame.placement * placement, geometry
         )
         collision.addGeometryObject(payload)
+        visual = self.visual_model.copy()
+        shown = pin.GeometryObject(
+            name, frame.parentJoint, self.tool_frame_id, frame.placement * placement, geometry
+        )
+        shown.meshColor = np.array([0.85, 0.55, 0.2, 1.0])
+        visual.addGeometryObject(shown)
         joint, parents = frame.parentJoint, self.model.parents
         disabled = set(self.disabled_pairs)
         for other in self.collision_model.geometryObjects:
@@ -150,6 +156,7 @@ class Robot:
         carrying = copy.copy(self)
         carrying.name = f"{self.name}+{name}"
         carrying.collision_model = collision
+        carrying.visual_model = visual
         carrying.disabled_pairs = disabled
         carrying.link_lengths = {**self.link_lengths, name: _geometry_extent(payload)}
         carrying.hull_cache = dict(self.hull_cache)

@@ -138,6 +138,9 @@ def draw(
         _tube(trace, 0.004 * robot.reach), mg.MeshLambertMaterial(color=TRACE_COLOR)
     )
 
+    _draw_targets(vis, scene, result, robot)
+    _draw_constraints(vis, scene, result, robot)
+
     # Camera on the whole scene. The viewer's orbit controls always look at the
     # world origin, so the drawing (all under /meshcat) is moved to centre it.
     planar = is_planar(scene, result)
@@ -173,6 +176,57 @@ def draw(
         "bounds": (lo, hi),
         "planar": planar,
     }
+
+
+def _triad(vis, path: str, placement: pin.SE3, length: float, opacity: float) -> None:
+    """Three thin boxes along a placement's x (red), y (green) and z (blue) axes."""
+    mg = _meshcat().geometry
+    width = 0.08 * length
+    for axis, color in enumerate((0xE53935, 0x43A047, 0x1E88E5)):
+        size = [width, width, width]
+        size[axis] = length
+        offset = np.zeros(3)
+        offset[axis] = 0.5 * length
+        node = vis[f"{path}/{'xyz'[axis]}"]
+        node.set_object(
+            mg.Box(size), mg.MeshLambertMaterial(color=color, opacity=opacity, transparent=True)
+        )
+        node.set_transform((placement * pin.SE3(np.eye(3), offset)).homogeneous)
+
+
+def _draw_targets(vis, scene, result, robot) -> None:
+    """Frames at every end target; a goal set's reached member drawn solid,
+    the others faint (``result.solver_stats`` names the member reached)."""
+    length = 0.06 * robot.reach
+    for label, end in (("start", scene.start), ("goal", scene.goal)):
+        chosen = result.solver_stats.get(f"{label}_member")
+        placements = end.target_placements(robot)
+        for i, placement in enumerate(placements):
+            solid = chosen is None or i == chosen
+            _triad(vis, f"targets/{label}/{i}", placement, length, 1.0 if solid else 0.25)
+
+
+def _draw_constraints(vis, scene, result, robot) -> None:
+    """Each path constraint's glyph: a cone at the tool point of the start
+    (apex there, opening along the allowed direction)."""
+    mg = _meshcat().geometry
+    tip = robot.tool_position(np.asarray(result.control_points)[0])
+    for i, constraint in enumerate(getattr(scene, "path_constraints", ())):
+        glyph = constraint.glyph()
+        if not glyph or "cone" not in glyph:
+            continue
+        direction = np.asarray(glyph["cone"]["direction"], dtype=float)
+        angle = min(float(glyph["cone"]["half_angle"]), np.radians(80))
+        height = 0.15 * robot.reach
+        # meshcat's cylinder runs along its local y axis; turn y onto the direction.
+        rotation = pin.Quaternion.FromTwoVectors(np.array([0.0, 1.0, 0.0]), direction).matrix()
+        centre = tip + 0.5 * height * direction
+        node = vis[f"constraints/{i}"]
+        node.set_object(
+            mg.Cylinder(height, radiusTop=height * np.tan(angle), radiusBottom=0.0),
+            mg.MeshLambertMaterial(color=0xFB8C00, opacity=0.3, transparent=True),
+        )
+        node.set_transform(pin.SE3(rotation, centre).homogeneous)
 
 
 def _tube(points: np.ndarray, radius: float, sides: int = 8):
