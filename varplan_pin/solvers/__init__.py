@@ -110,7 +110,7 @@ register_backend(
     Backend(
         name="ipopt",
         module="varplan_pin.solvers.ipopt_",
-        description="Ipopt (interior point) through CasADi, L-BFGS Hessian",
+        description="Ipopt (interior point) through CasADi, the problem's model Hessian",
         requires=("casadi",),
         install_hint="pip install casadi",
         options={
@@ -130,6 +130,10 @@ register_backend(
         # the problem's model, not a quasi-Newton estimate built from them).
         evaluation_budget="ipopt.max_iter",
         warm_starts=True,
+        # Seeded solves converge in well under 100 iterations when they do;
+        # a cap of 300 keeps a failing plan's restarts within counts that fit
+        # the time limit (the module's own default is 1000).
+        planner_defaults={"ipopt.max_iter": 300},
     )
 )
 
