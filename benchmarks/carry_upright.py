@@ -82,7 +82,14 @@ def main() -> int:
             f"| {solver} | {len(found)}/{len(mine)} | {np.median(times):.2f} | {max(times):.2f} | "
             f"{np.median(l2) if l2 else float('nan'):.3f} | {tilt:.2f} |"
         )
-    lines.append("")
+    lines += [
+        "",
+        "OMPL's constrained planning is not beside it: the `ompl` wheel exposes "
+        "`ProjectedStateSpace` and `Constraint`, but a constrained state cannot be set from "
+        "Python (it has no item access, and `copyFromReals` rejects "
+        "`ConstrainedStateSpaceStateType`), so no start or goal can be given.",
+        "",
+    ]
     text = "\n".join(lines)
     print(text)
     if args.out:

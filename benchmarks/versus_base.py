@@ -51,6 +51,7 @@ def main() -> int:
     parser.add_argument("--families", default=None, help="comma-separated (default: all)")
     parser.add_argument("--per-family", type=int, default=None)
     parser.add_argument("--out", type=Path, default=Path("out/versus_base"))
+    parser.add_argument("--page", type=Path, default=None, help="also write the table here")
     args = parser.parse_args()
     if (args.base is None) == (args.base_tree is None):
         parser.error("give a git ref or --base-tree")
@@ -113,24 +114,37 @@ def main() -> int:
         name: [json.loads(line) for line in (args.out / f"{name}.jsonl").read_text().splitlines()]
         for name in ("base", "head")
     }
-    print(
-        "| goal | version | verified | median [s] | p95 [s] | p99 [s] | max [s] | L2 median [rad] |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
+    lines = [
+        "| goal | version | verified | median [s] | p95 [s] | p99 [s] | max [s] "
+        "| L2 median [rad] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for goal in ("pose", "config"):
         stats = {}
         for name, recs in records.items():
             ours = [r for r in recs if r["goal"] == goal and r["method"] == "al"]
             stats[name] = s = _stats(ours)
-            print(
+            lines.append(
                 f"| {goal} | {name} | {s['verified']}/{s['n']} | {s['median']:.3f} | "
                 f"{s['p95']:.3f} | {s['p99']:.3f} | {s['max']:.3f} | {s['l2']:.3f} |"
             )
         b, h = stats["base"], stats["head"]
-        print(
+        lines.append(
             f"| {goal} | head / base | | {h['median'] / b['median']:.2f} | "
             f"{h['p95'] / b['p95']:.2f} | {h['p99'] / b['p99']:.2f} | {h['max'] / b['max']:.2f} | "
             f"{h['l2'] / b['l2']:.4f} |"
+        )
+    table = "\n".join(lines)
+    print(table)
+    if args.page:
+        from varplan_pin.bench.provenance import header
+
+        base_name = args.base or f"the tree {args.base_tree}"
+        args.page.write_text(
+            "# This version against a base, full MotionBenchMaker\n\n"
+            + header(["python", "benchmarks/versus_base.py", *sys.argv[1:]], workers=2)
+            + f"\nBase: {base_name}. Both versions ran side by side, one process each, "
+            f"with a {args.time_limit:g} s time limit; ratios are head / base.\n\n" + table + "\n"
         )
     return 0
 

@@ -85,3 +85,13 @@ def test_bad_goal_sets_name_the_field(panda, value, field):
     with pytest.raises(InputError) as info:
         end_from_data({"any_of": value}, panda, where="goal")
     assert info.value.field == field
+
+
+@pytest.mark.parametrize("solver", ["ipopt"])
+def test_other_backends_plan_to_a_goal_set(planar, solver):
+    scene, planner = planar
+    members = (Position(np.array([30.0, 10.0, 0.0])), Position(np.array([28.0, 14.0, 0.0])))
+    result = planner.plan(scene.start, GoalSet(members), seed=0, solver=solver)
+    assert result.found, result.reason
+    tip = scene.robot.tool_position(result.control_points[-1])
+    assert np.linalg.norm(tip - members[result.solver_stats["goal_member"]].target) < 1e-3
