@@ -296,6 +296,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     kept: dict = {}
     rows = compare.run(args.scenes, seeds=args.seeds, methods=methods, progress=progress, keep=kept)
     bar.close()
+    overviews = []
     if not args.no_figures:
         from varplan_pin.viz import comparison_figures
 
@@ -304,7 +305,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             if method == "I-al" and seed == 0 and pair and r_i.found and pair[1].found:
                 figures = comparison_figures(scene, r_i, pair[1], Path(args.out) / "figures")
                 print(f"wrote {len(figures.paths)} comparison figures for {name}")
-    js, md = compare.write(rows, args.out)
+                overviews += [p for p in figures.paths if p.name.endswith("_all.png")]
+    js, md = compare.write(rows, args.out, overviews)
     print(compare.markdown(rows))
     print(f"\nwrote {js} and {md}")
     return 0

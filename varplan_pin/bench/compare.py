@@ -173,11 +173,20 @@ def decrease_split(rows: list[Row], scene: str):
     return ends, mono, total
 
 
-def write(rows: list[Row], out_dir: str | Path) -> tuple[Path, Path]:
-    """Write ``compare.json`` (all rows) and ``compare.md`` (the tables)."""
+def write(
+    rows: list[Row], out_dir: str | Path, figures: list[Path] | None = None
+) -> tuple[Path, Path]:
+    """Write ``compare.json`` (all rows) and ``compare.md`` (the tables, then
+    the Method I against II ``figures`` of seed 0, linked)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / "compare.json", out / "compare.md"
     js.write_text(json.dumps([r.__dict__ for r in rows], indent=1))
-    md.write_text(header() + "\n" + markdown(rows) + "\n")
+    text = header() + "\n" + markdown(rows) + "\n"
+    if figures:
+        text += "\n## Method I (al) against Method II, seed 0\n\n"
+        for path in figures:
+            relative = Path(path).resolve().relative_to(out.resolve())
+            text += f"![{Path(path).stem}]({relative.as_posix()})\n\n"
+    md.write_text(text)
     return js, md

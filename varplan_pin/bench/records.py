@@ -424,6 +424,8 @@ def _goal_mode_lines(summary: dict, goals: list[str]) -> list[str]:
     """Per method run in several goal modes: each later mode against the first."""
     lines = []
     for method, by_goal in summary.items():
+        if not is_ours(method):  # peers plan one way whatever the mode
+            continue
         modes = [g for g in goals if g in by_goal]
         for mode in modes[1:]:
             a, b = by_goal[mode][ALL_FAMILIES], by_goal[modes[0]][ALL_FAMILIES]
