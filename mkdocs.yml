@@ -51,6 +51,9 @@ nav:
       - "MotionBenchMaker, two OMPL checkers (generated)": bench_mbm_checkers.md
       - "Method I against Method II (generated)": compare.md
       - "NLP solvers from the same start (generated)": same_start.md
+      - "This version against a base (generated)": bench_versus_base.md
+      - "Goal sets and free yaw (generated)": bench_regions.md
+      - "Carry upright (generated)": bench_carry_upright.md
   - Errors and guarantees: errors.md
   - Known limits: limits.md
   - Extending: extending.md

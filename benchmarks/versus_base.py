@@ -142,7 +142,7 @@ def main() -> int:
         base_name = args.base or f"the tree {args.base_tree}"
         args.page.write_text(
             "# This version against a base, full MotionBenchMaker\n\n"
-            + header(["python", "benchmarks/versus_base.py", *sys.argv[1:]], workers=2)
+            + header(["python", "benchmarks/versus_base.py", *sys.argv[1:]])
             + f"\nBase: {base_name}. Both versions ran side by side, one process each, "
             f"with a {args.time_limit:g} s time limit; ratios are head / base.\n\n" + table + "\n"
         )
