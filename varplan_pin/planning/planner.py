@@ -335,6 +335,8 @@ def _plan(
                 # feasible (RRT-seeded) restarts come sooner; smallest for the
                 # line standing in for the first seed, when it was not found.
                 budget = options.refinement_evaluations if refinement else line_budget
+                if backend.budget_cap is not None:
+                    budget = min(budget, backend.budget_cap)
                 solver_options.setdefault(backend.evaluation_budget, budget)
             for key, value in warm.items():
                 solver_options.setdefault(key, value)
@@ -469,11 +471,14 @@ def _line_budget(
     :data:`FALLBACK_EVALUATIONS` for the line standing in for a first seed
     that was not found, :data:`LINE_EVALUATIONS` otherwise; the backend's
     evaluation-budget option in the solver options overrides both (infinite
-    for backends that declare no such budget).
+    for backends that declare no such budget). A backend's
+    ``budget_cap`` bounds the defaults (not a value the options set).
     """
     if backend.evaluation_budget is None:
         return np.inf
     default = FALLBACK_EVALUATIONS if replaces_first_seed else LINE_EVALUATIONS
+    if backend.budget_cap is not None:
+        default = min(default, backend.budget_cap)
     return options.solver_options.get(backend.evaluation_budget, default)
 
 

@@ -130,10 +130,13 @@ register_backend(
         # the problem's model, not a quasi-Newton estimate built from them).
         evaluation_budget="ipopt.max_iter",
         warm_starts=True,
-        # Seeded solves converge in well under 100 iterations when they do;
-        # a cap of 300 keeps a failing plan's restarts within counts that fit
-        # the time limit (the module's own default is 1000).
-        planner_defaults={"ipopt.max_iter": 300},
+        # An iteration costs a few evaluations; 120 iterations a solve, every
+        # solve (seeded, lines, refinements), gave the same successes on the
+        # paper scenes (5 seeds each) as the planner's evaluation budgets,
+        # in less time, and no bars plan reaches the 60 s clock any more
+        # (docs/benchmarks.md). The module's own default is 1000.
+        planner_defaults={"ipopt.max_iter": 120},
+        budget_cap=120,
     )
 )
 

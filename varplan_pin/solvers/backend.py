@@ -108,6 +108,11 @@ class Backend:
         planner_defaults: Options the planner gives it unless the caller sets
             them: the values the planner's defaults were measured with (the
             module's own defaults stay those of a general solver).
+        budget_cap: Largest value of :attr:`evaluation_budget` the planner
+            gives any solve by default (its line and refinement budgets are
+            counted in the augmented Lagrangian's evaluations; a backend
+            whose unit costs more caps them). A value the caller's options
+            set is not capped.
         present: Optional check, run when listing, that what it needs beyond
             ``requires`` is there (e.g. that CasADi has the plugin).
     """
@@ -124,6 +129,7 @@ class Backend:
     warm_starts: bool = False
     fixed_options: Mapping[str, Any] = field(default_factory=dict)
     planner_defaults: Mapping[str, Any] = field(default_factory=dict)
+    budget_cap: int | None = None
     present: Callable[[], bool] | None = None
 
     @property
