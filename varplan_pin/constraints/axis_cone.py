@@ -9,19 +9,16 @@ import numpy as np
 import pinocchio as pin
 
 from varplan_pin.constraints.base import PathConstraint
+from varplan_pin.core.fields import axis_from_data
 from varplan_pin.ends import Region
+from varplan_pin.ends.region import skew
 
 if TYPE_CHECKING:
     from varplan_pin.core.fields import FieldReader
     from varplan_pin.ends import EndCondition
     from varplan_pin.robots.robot import Robot
 
-AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 DEFAULT_TOLERANCE = np.radians(0.5)  # [rad] accepted past the half-angle by the verification
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 @dataclass(frozen=True)
@@ -74,7 +71,7 @@ class AxisCone(PathConstraint):
             v = rotation @ self._a
             g[i] = limit - v @ self._b
             # dv/dq = -[v]x J_w, so dg/dq = b^T [v]x J_w.
-            grads[i] = self._b @ _skew(v) @ jac[3:]
+            grads[i] = self._b @ skew(v) @ jac[3:]
         return g, grads
 
     @property
@@ -131,8 +128,8 @@ class AxisCone(PathConstraint):
         data = reader.mapping(
             value, where, {"axis", "direction", "half_angle", "tolerance"}, {"half_angle"}
         )
-        axis = _unit(reader, data.get("axis", "z"), f"{where}.axis")
-        direction = _unit(reader, data.get("direction", "z"), f"{where}.direction")
+        axis = axis_from_data(reader, data.get("axis", "z"), f"{where}.axis")
+        direction = axis_from_data(reader, data.get("direction", "z"), f"{where}.direction")
         angle = reader.number(data["half_angle"], f"{where}.half_angle")
         if not 0.0 < angle <= np.pi:
             raise reader.error(f"{where}.half_angle", f"{angle!r} is outside (0, pi]")
@@ -144,15 +141,3 @@ class AxisCone(PathConstraint):
                     f"{where}.tolerance", f"expected a number >= 0, got {tolerance!r}"
                 )
         return cls(axis, direction, angle, tolerance)
-
-
-def _unit(reader: FieldReader, value: Any, where: str) -> tuple[float, float, float]:
-    if isinstance(value, str):
-        if value not in AXES:
-            raise reader.error(where, f"expected x, y, z or a 3-vector, got {value!r}")
-        return AXES[value]
-    v = reader.vector(value, where, 3)
-    n = float(np.linalg.norm(v))
-    if n < 1e-9:
-        raise reader.error(where, f"the axis {v.tolist()} is zero")
-    return tuple((v / n).tolist())

@@ -125,3 +125,19 @@ def placement_from_data(r: FieldReader, data: dict, where: str) -> pin.SE3:
     else:
         rotation = pin.rpy.rpyToMatrix(r.vector(data.get("rpy", [0, 0, 0]), f"{where}.rpy", 3))
     return pin.SE3(rotation, xyz)
+
+
+AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+
+
+def axis_from_data(r: FieldReader, value: Any, where: str) -> tuple[float, float, float]:
+    """``"x"``, ``"y"``, ``"z"`` or a nonzero 3-vector, as a unit vector."""
+    if isinstance(value, str):
+        if value not in AXES:
+            raise r.error(where, f"expected x, y, z or a 3-vector, got {value!r}")
+        return AXES[value]
+    axis = r.vector(value, where, 3)
+    norm = float(np.linalg.norm(axis))
+    if norm < 1e-9:
+        raise r.error(where, f"the axis {axis.tolist()} is zero")
+    return tuple((axis / norm).tolist())

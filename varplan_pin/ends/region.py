@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from varplan_pin.core.fields import placement_from_data
+from varplan_pin.core.fields import axis_from_data, placement_from_data
 from varplan_pin.ends.base import EndCondition
 
 if TYPE_CHECKING:
@@ -26,10 +26,10 @@ if TYPE_CHECKING:
 
 POSITION_KINDS = ("exact", "ball", "box")
 ORIENTATION_KINDS = ("exact", "free", "free_axis", "cone")
-AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
+def skew(v: np.ndarray) -> np.ndarray:
+    """The cross-product matrix of ``v``: ``skew(v) @ w == cross(v, w)``."""
     return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
@@ -137,7 +137,7 @@ class Region(EndCondition):
             # log3 of the error; its Jacobian through the local angular velocity.
             return pin.log3(error), pin.Jlog3(error) @ rotation.T @ j_ang
         v = rotation @ self._axis  # the tool's axis [world]
-        dv = -_skew(v) @ j_ang  # dv/dq: the axis turns with the angular velocity
+        dv = -skew(v) @ j_ang  # dv/dq: the axis turns with the angular velocity
         if self.orientation == "free_axis":
             return reference.T @ v - self._axis, reference.T @ dv
         b = reference @ self._axis  # the cone's axis [world]
@@ -227,7 +227,7 @@ class Region(EndCondition):
                     f"give exact, free, or one of free_axis, cone; got {orientation!r}",
                 )
             if "free_axis" in spec:
-                axis = _axis(reader, spec["free_axis"], f"{where}.orientation.free_axis")
+                axis = axis_from_data(reader, spec["free_axis"], f"{where}.orientation.free_axis")
                 kwargs.update(orientation="free_axis", axis=axis)
             else:
                 cone = reader.mapping(
@@ -236,23 +236,12 @@ class Region(EndCondition):
                     {"axis", "half_angle"},
                     {"half_angle"},
                 )
-                axis = _axis(reader, cone.get("axis", "z"), f"{where}.orientation.cone.axis")
+                axis = axis_from_data(
+                    reader, cone.get("axis", "z"), f"{where}.orientation.cone.axis"
+                )
                 angle_field = f"{where}.orientation.cone.half_angle"
                 angle = reader.number(cone["half_angle"], angle_field)
                 if not 0.0 < angle <= np.pi:
                     raise reader.error(angle_field, f"{angle!r} is outside (0, pi]")
                 kwargs.update(orientation="cone", axis=axis, half_angle=angle)
         return cls(placement, **kwargs)
-
-
-def _axis(reader: FieldReader, value: Any, where: str) -> tuple[float, float, float]:
-    """``"x"``, ``"y"``, ``"z"`` or a nonzero 3-vector, as a unit vector."""
-    if isinstance(value, str):
-        if value not in AXES:
-            raise reader.error(where, f"expected x, y, z or a 3-vector, got {value!r}")
-        return AXES[value]
-    axis = reader.vector(value, where, 3)
-    norm = float(np.linalg.norm(axis))
-    if norm < 1e-9:
-        raise reader.error(where, f"the axis {axis.tolist()} is zero")
-    return tuple((axis / norm).tolist())
