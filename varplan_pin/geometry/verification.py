@@ -74,6 +74,37 @@ def span_speed_bounds(path: BSplinePath) -> tuple[np.ndarray, np.ndarray]:
     return breaks, bounds
 
 
+def _span_maximum(breaks: np.ndarray, per_span: np.ndarray):
+    """``f(a, b)``: the largest row of ``per_span`` over the knot spans that
+    each interval ``[a[i], b[i]]`` meets (spans delimited by ``breaks``)."""
+    last = len(per_span) - 1
+
+    def over(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        lo = np.clip(np.searchsorted(breaks, a, side="right") - 1, 0, last)
+        hi = np.clip(np.searchsorted(breaks, b, side="right") - 1, 0, last)
+        out = per_span[lo]
+        for step in range(1, int(np.max(hi - lo, initial=0)) + 1):
+            out = np.maximum(out, per_span[np.minimum(lo + step, hi)])
+        return out
+
+    return over
+
+
+def constraint_reasons(verification: Verification, constraints, robot, path) -> list[str]:
+    """One reason per violated path constraint of ``verification``, naming
+    where it first fails and its state there."""
+    reasons = []
+    for index, violated in verification.constraint_violations:
+        if violated.size:
+            constraint = constraints[index]
+            q = path(np.array([violated[0]]))[0]
+            reasons.append(
+                f"path constraint {constraint.key} violated at s={violated[0]:.3f}: "
+                f"{constraint.describe(robot, q)}"
+            )
+    return reasons
+
+
 def check_parameters(path: BSplinePath, max_step: float) -> np.ndarray:
     """Uniform parameters at which no joint moves more than ``max_step`` between neighbours.
 
@@ -196,16 +227,9 @@ def certify_path_constraint(
         deadline stopped the check.
     """
     breaks, span_speeds = span_speed_bounds(path)
-    span_rates = np.asarray(constraint.rate_bound(robot, span_speeds), dtype=float)
-    last = len(span_rates) - 1
-
-    def rate_on(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        lo = np.clip(np.searchsorted(breaks, a, side="right") - 1, 0, last)
-        hi = np.clip(np.searchsorted(breaks, b, side="right") - 1, 0, last)
-        out = span_rates[lo]
-        for step in range(1, int(np.max(hi - lo, initial=0)) + 1):
-            out = np.maximum(out, span_rates[np.minimum(lo + step, hi)])
-        return out
+    rate_on = _span_maximum(
+        breaks, np.asarray(constraint.rate_bound(robot, span_speeds), dtype=float)
+    )
 
     s_all = np.unique(np.asarray(s_initial, dtype=float))
     margins = constraint.margins(robot, path(s_all))
@@ -287,17 +311,8 @@ def verify_path(
     vmax = float(np.max(speeds, initial=0.0))
     breaks, span_speeds = span_speed_bounds(path)
     # Bounds on how fast each pair's bodies can close in, per knot span [m per unit s].
-    span_closing = span_speeds @ world.pair_lever
-    last_span = len(span_closing) - 1
-
-    def closing_on(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Closing-speed bounds (len(a), P) over the intervals [a, b]."""
-        lo = np.clip(np.searchsorted(breaks, a, side="right") - 1, 0, last_span)
-        hi = np.clip(np.searchsorted(breaks, b, side="right") - 1, 0, last_span)
-        out = span_closing[lo]
-        for step in range(1, int(np.max(hi - lo, initial=0)) + 1):
-            out = np.maximum(out, span_closing[np.minimum(lo + step, hi)])
-        return out
+    # Closing-speed bounds (len(a), P) over intervals [a, b].
+    closing_on = _span_maximum(breaks, span_speeds @ world.pair_lever)
 
     def check(points: np.ndarray, spacing: float) -> tuple:
         qs = path(points)

@@ -28,6 +28,7 @@ from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.verification import (
     FINE_SAMPLES,
     Verification,
+    constraint_reasons,
     curvature,
     l2_length,
     monotonic_optimum,
@@ -666,14 +667,7 @@ def _verify(
         reasons.append(f"collision at s={s:.3f} between {a} and {b}")
     if not ver.within_limits:
         reasons.append("joint limits violated")
-    for index, violated in ver.constraint_violations:
-        if violated.size:
-            constraint = problem.path_constraints[index]
-            q = path(np.array([violated[0]]))[0]
-            reasons.append(
-                f"path constraint {constraint.key} violated at s={violated[0]:.3f}: "
-                f"{constraint.describe(problem.robot, q)}"
-            )
+    reasons += constraint_reasons(ver, problem.path_constraints, problem.robot, path)
     if not reasons and not output.converged:
         note = f"verified although the solver stopped with: {output.message}"
     else:

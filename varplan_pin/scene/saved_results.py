@@ -14,7 +14,7 @@ import numpy as np
 
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.options import PlannerOptions
-from varplan_pin.geometry.verification import verify_path
+from varplan_pin.geometry.verification import constraint_reasons, verify_path
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import Scene, load_scene
@@ -106,14 +106,7 @@ def reverify(result: Result, scene: Scene, world: CollisionWorld | None = None) 
         )
     if not ver.within_limits:
         reasons.append("joint limits violated")
-    for index, violated in ver.constraint_violations:
-        if violated.size:
-            constraint = scene.path_constraints[index]
-            q = result.path(np.array([violated[0]]))[0]
-            reasons.append(
-                f"path constraint {constraint.key} violated at s={violated[0]:.3f}: "
-                f"{constraint.describe(robot, q)}"
-            )
+    reasons += constraint_reasons(ver, scene.path_constraints, robot, result.path)
     if reasons:
         return False, "; ".join(reasons)
     return True, (
