@@ -356,10 +356,11 @@ def test_inner_rtol_ends_an_inner_solve_whose_window_gains_too_little():
 
     values = []
 
-    def augmented(x, want_hessian=False):
+    def augmented(x, want_hessian=False, counted=True):
         # A large constant keeps the relative decreases small.
         value = 10.0 + 0.5 * x @ x
-        values.append(value)
+        if counted:  # uncounted: the derivatives at the point merit just valued
+            values.append(value)
         return (value, x.copy(), np.eye(x.size)) if want_hessian else (value, x.copy())
 
     def merit(x):

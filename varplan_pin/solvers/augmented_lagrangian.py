@@ -147,10 +147,13 @@ def solve(
         if evaluations >= max_evaluations:
             raise _Deadline("max_evaluations", f"{max_evaluations} evaluations reached")
 
-    def augmented(xv: np.ndarray, want_hessian: bool = False):
+    def augmented(xv: np.ndarray, want_hessian: bool = False, counted: bool = True):
+        # counted=False: the derivatives at a point whose value ``merit`` just
+        # counted (one evaluation of the point, as a trial with derivatives was).
         nonlocal evaluations
-        _check_budget()
-        evaluations += 1
+        if counted:
+            _check_budget()
+            evaluations += 1
         f, grad = problem.objective(xv)
         h, jh = problem.equalities(xv, dense=True)
         g, jg = problem.inequalities(xv)
@@ -343,7 +346,10 @@ def _projected_lagrangian_gradient(
 def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_step=0.25, rtol=0.0):
     """Minimise within bounds by projected (Gauss-)Newton steps.
 
-    Returns ``(x, iterations, converged, message)``.
+    ``augmented(x, want_hessian, counted=True)`` returns the value, gradient
+    and (if asked) the Hessian model; ``counted=False`` asks for the
+    derivatives at a point that ``merit(x)`` (the value alone) has just
+    valued. Returns ``(x, iterations, converged, message)``.
     """
     damping = 1e-8
     # Trust radius [rad]: grows after full steps, shrinks to what the line
@@ -393,15 +399,14 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
                 if decrease >= 0:
                     alpha *= 0.5
                     continue
-                # Every trial point is evaluated with its derivatives, reused by
-                # the next iteration if accepted: full steps are accepted most
-                # of the time, and a backtracked one (the quadratic fit below)
-                # usually at its first try, so a value-only trial would mostly
-                # cost a second evaluation at the accepted point.
-                evaluated = augmented(candidate, True)
-                trial_value = evaluated[0]
+                # The trial's value first, its derivatives only once accepted
+                # (a quarter of the trials are not): the problem keeps the
+                # trial's distance queries, so the derivatives add only the
+                # Jacobian and Hessian assembly.
+                trial_value = merit(candidate)
                 if trial_value <= value + 1e-4 * decrease:
                     accepted = True
+                    evaluated = augmented(candidate, True, counted=False)
                     break
                 # Backtrack to the minimiser of the quadratic through the value,
                 # the slope and the rejected value (safeguarded): a step into an

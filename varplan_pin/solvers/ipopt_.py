@@ -253,17 +253,15 @@ class _Evaluator:
             return _Point(float(f), grad, h, h_values, g_raw, g_raw, np.zeros(0))
         num_samples = self.support.shape[0]
         values = g_raw.reshape(num_samples, -1)
-        point_grads = jg.point_grads  # (S, C, N)
         if self.aggregate:
-            worst = values.max(axis=1)
-            weights = np.exp(self.rho * (values - worst[:, None]))
-            total = weights.sum(axis=1)
-            g = worst + np.log(total) / self.rho
-            weights /= total[:, None]
-            # dG_s/dq(s): the softmax-weighted pair gradients.
-            point_grads = np.einsum("sc,scn->sn", weights, point_grads)[:, None, :]
+            g, weights = _softmax(values, self.rho)
+            # dG_s/dq(s): the softmax-weighted pair gradients, summed over the
+            # entries that have one (a few of the S x C).
+            hit_s, hit_c, grads = jg.hits()
+            weighted = weights[hit_s, hit_c][:, None] * grads
+            point_grads = _sum_by_sample(hit_s, weighted, num_samples)[:, None, :]  # (S, 1, N)
         else:
-            g = g_raw
+            g, point_grads = g_raw, jg.point_grads  # (S, C, N)
         # Row (s, c), column (i, n): B[s, i] * dg_sc/dq_n, in triplet order.
         triplets = self.support_basis[:, None, :, None] * point_grads[:, :, None, :]
         return _Point(float(f), grad, h, h_values, g_raw, g, triplets.ravel()[self.g_perm])
@@ -277,20 +275,23 @@ class _Evaluator:
         if not active.size:
             return out
         g_raw, jg = problem.inequalities(x, gradient=True)
-        values = g_raw.reshape(self.support.shape[0], -1)[active]
-        a = jg.point_grads[active]  # (A, C, N)
-        worst = values.max(axis=1)
-        w = np.exp(self.rho * (values - worst[:, None]))
-        w /= w.sum(axis=1)[:, None]
-        mean = np.einsum("sc,scn->sn", w, a)
-        cov = np.einsum("sc,scn,scm->snm", w, a, a) - mean[:, :, None] * mean[:, None, :]
+        num_samples = self.support.shape[0]
+        _, w = _softmax(g_raw.reshape(num_samples, -1), self.rho)
+        # The weighted first and second moments of the pair gradients, over
+        # the entries that have one: Cov = E[a a^T] - E[a] E[a]^T per sample.
+        hit_s, hit_c, grads = jg.hits()
+        weighted = w[hit_s, hit_c][:, None] * grads  # (H, N)
+        mean = _sum_by_sample(hit_s, weighted, num_samples)[active]
+        outer = (weighted[:, :, None] * grads[:, None, :]).reshape(len(grads), n * n)
+        second = _sum_by_sample(hit_s, outer, num_samples)[active].reshape(len(active), n, n)
+        cov = second - mean[:, :, None] * mean[:, None, :]
         cov *= (self.rho * lam[active])[:, None, None]
-        b = self.support_basis[active]  # (A, w)
-        blocks = np.einsum("si,sj,snm->sinjm", b, b, cov)
-        width = self.width
-        for k, s in enumerate(active):
-            lo = self.first[s] * n
-            out[lo : lo + width * n, lo : lo + width * n] += blocks[k].reshape(width * n, width * n)
+        # sum_s B[s, i] B[s, j] Cov_s[a, b] at (i N + a, j N + b): one product.
+        basis = problem.sample_basis[active]  # (A, M)
+        m = basis.shape[1]
+        pairs = (basis[:, :, None] * basis[:, None, :]).reshape(len(active), m * m)
+        full = (pairs.T @ cov.reshape(len(active), n * n)).reshape(m, m, n, n)
+        out[...] = full.transpose(0, 2, 1, 3).reshape(nx, nx)
         return out
 
     def primal_residual(self, x: np.ndarray) -> float:
@@ -300,6 +301,28 @@ class _Evaluator:
             float(np.max(np.abs(point.h), initial=0.0)),
             float(np.max(point.g_raw, initial=0.0)),
         )
+
+
+def _softmax(values: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray]:
+    """Row-wise KS aggregate ``max + log(sum exp(rho (v - max))) / rho``.
+
+    Returns:
+        ``(aggregate (S,), softmax weights (S, C))``.
+    """
+    worst = values.max(axis=1)
+    weights = np.exp(rho * (values - worst[:, None]))
+    total = weights.sum(axis=1)
+    weights /= total[:, None]
+    return worst + np.log(total) / rho, weights
+
+
+def _sum_by_sample(samples: np.ndarray, rows: np.ndarray, num_samples: int) -> np.ndarray:
+    """``out[s] = sum of rows[h] with samples[h] == s``, shape (num_samples, K)."""
+    k = rows.shape[1]
+    if not len(rows):  # bincount of nothing would be integer-typed
+        return np.zeros((num_samples, k))
+    index = (np.asarray(samples, dtype=np.intp)[:, None] * k + np.arange(k)).ravel()
+    return np.bincount(index, weights=rows.ravel(), minlength=num_samples * k).reshape(-1, k)
 
 
 # ----------------------------------------------------------------- callbacks

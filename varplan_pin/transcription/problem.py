@@ -77,6 +77,12 @@ class ConstraintJacobian:
         full = self.basis[s][:, :, None] * self.point_grads[s, c][:, None, :]
         return full.reshape(len(s), -1)
 
+    def hits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every entry as ``(samples (H,), columns (H,), point gradients (H, N))``."""
+        s, c, n = self.point_grads.shape
+        samples, columns = np.divmod(np.arange(s * c), c)
+        return samples, columns, self.point_grads.reshape(s * c, n)
+
     def to_dense(self) -> np.ndarray:
         s, c, n = self.point_grads.shape
         m = self.basis.shape[1]
@@ -122,6 +128,10 @@ class SparseConstraintJacobian:
         point[found] = self.grads[at[found]]
         full = self.basis[indices // self.num_cols][:, :, None] * point[:, None, :]
         return full.reshape(len(indices), -1)
+
+    def hits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The nonzero entries as ``(samples (H,), columns (H,), point gradients (H, N))``."""
+        return self.hit_s, self.hit_c, self.grads
 
     @property
     def point_grads(self) -> np.ndarray:
@@ -275,6 +285,15 @@ class Problem:
         self._slope_outer = (slope_rows[:, :, None] * slope_rows[:, None, :]).reshape(
             len(slope_rows), -1
         )
+        # Flat indices of hess[(a, j), (b, j)] in the order of the (N, M, M)
+        # slope blocks: the blocks add to the Hessian in one indexed update.
+        m, n = self.num_control_points, self.num_joints
+        j, a, b = np.meshgrid(np.arange(n), np.arange(m), np.arange(m), indexing="ij")
+        self._slope_block_index = ((a * n + j) * m * n + b * n + j).ravel()
+        self._end_scales = (
+            self.start.residual_scale(self.length_scale),
+            self.goal.residual_scale(self.length_scale),
+        )
 
     # ----------------------------------------------------------------- helpers
     def _pairs_rigid_with_tool(self, world: CollisionWorld) -> np.ndarray:
@@ -333,9 +352,12 @@ class Problem:
         return None
 
     def _remember(self, kind: str, x: np.ndarray, have: int, value: tuple) -> tuple:
-        entries = self._memo.setdefault(kind, [])
-        entries.insert(0, (np.asarray(x, dtype=float).tobytes(), have, value))
-        del entries[MEMO_SIZE:]
+        key = np.asarray(x, dtype=float).tobytes()
+        # One entry per point: a point's derivatives replace its value alone,
+        # so that the point before it stays remembered.
+        entries = [e for e in self._memo.get(kind, ()) if e[0] != key]
+        entries.insert(0, (key, have, value))
+        self._memo[kind] = entries[:MEMO_SIZE]
         return value
 
     # --------------------------------------------------------------- objective
@@ -381,8 +403,7 @@ class Problem:
             # One (M, M) block c^T diag(w_j) c per joint j, all at once, from
             # the precomputed outer products of the rows of c.
             blocks = (weights.T @ self._slope_outer).reshape(n, m, m)
-            joints = np.arange(n)
-            hess.reshape(m, n, m, n)[:, joints, :, joints] += lam * blocks
+            hess.ravel()[self._slope_block_index] += (lam * blocks).ravel()
         return hess
 
     def action(self, x: np.ndarray) -> float:
@@ -406,8 +427,7 @@ class Problem:
             n, nx = self.num_joints, self.num_variables
             h0, j0 = self.start.residual_and_jacobian(self.robot, p[0])
             h1, j1 = self.goal.residual_and_jacobian(self.robot, p[-1])
-            s0 = self.start.residual_scale(self.length_scale)
-            s1 = self.goal.residual_scale(self.length_scale)
+            s0, s1 = self._end_scales
             h0, j0, h1, j1 = h0 * s0, j0 * s0[:, None], h1 * s1, j1 * s1[:, None]
             jac = np.zeros((self.num_equalities, nx))
             jac[: h0.size, :n] = j0
@@ -441,7 +461,8 @@ class Problem:
         for label, end, q, w, offset in blocks:
             if end.is_linear:
                 continue  # a linear residual has no curvature
-            hess = np.einsum("imj,m->ji", self._residual_hessians(label, end, q), w)
+            # sum_m w_m D[i, m, j]; symmetrised, so its orientation does not matter.
+            hess = np.tensordot(w, self._residual_hessians(label, end, q), axes=(0, 1))
             out[offset : offset + n, offset : offset + n] = 0.5 * (hess + hess.T)
         return out
 
@@ -476,17 +497,26 @@ class Problem:
             margin = values[:, None]
             point_grads = grads[:, None, :] if gradient else None
         else:
-            # Bounds carried over from the last evaluation skip the pairs that
-            # cannot have come within the activation distance since.
-            lower = None
-            if self._last_bounds is not None:
-                lower = self.world.propagated_bounds(self._last_bounds[1], self._last_bounds[0], qs)
-            bounds = np.empty((len(qs), self.world.num_pairs))
-            dist, hits = self.world.distance_hits(
-                qs, o.activation, gradient, lower_bounds=lower, bounds_out=bounds
-            )
-            self._last_bounds = (qs, bounds)
-            return self._distance_constraints(dist, hits, gradient, x, qs)
+            # The distances and their witness features are kept for the point,
+            # with or without ``gradient``: a line search asks for the value of
+            # a trial point first and for its derivatives only if it accepts it,
+            # and the Coal queries are the expensive part of both.
+            raw = self._recall("distances", x, 1)
+            if raw is None:
+                # Bounds carried over from the last evaluation skip the pairs
+                # that cannot have come within the activation distance since.
+                lower = None
+                if self._last_bounds is not None:
+                    lower = self.world.propagated_bounds(
+                        self._last_bounds[1], self._last_bounds[0], qs
+                    )
+                bounds = np.empty((len(qs), self.world.num_pairs))
+                dist, hits = self.world.distance_hits(
+                    qs, o.activation, True, lower_bounds=lower, bounds_out=bounds
+                )
+                self._last_bounds = (qs, bounds)
+                raw = self._remember("distances", x, 1, (dist, hits))
+            return self._distance_constraints(*raw, gradient, x, qs)
         g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
         # The paper's measure is already dimensionless (distances / lengths).
         length = 1.0 if o.measure == "paper" else self.length_scale
@@ -508,18 +538,24 @@ class Problem:
         """
         o = self.options
         scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
-        inactive, clearance = self._inactive_penalty(dist.shape)
-        g = inactive.copy()
-        act_s, act_k = np.nonzero(dist < o.activation)
-        value, slope = penalty(
-            dist[act_s, act_k] - clearance[act_s, act_k], o.penalty_c1, o.penalty_c2
-        )
-        g[act_s, act_k] = value
-        g *= scale
         num_pairs = dist.shape[1]
-        if self.path_constraints:
+        # The values (and the penalty's slopes) are kept for the point: a
+        # line search asks for a trial's value, then for its derivatives.
+        kept = self._recall("penalties", x, 1)
+        if kept is None:
+            inactive, clearance = self._inactive_penalty(dist.shape)
+            g = inactive.copy()
+            act_s, act_k = np.nonzero(dist < o.activation)
+            value, slope = penalty(
+                dist[act_s, act_k] - clearance[act_s, act_k], o.penalty_c1, o.penalty_c2
+            )
+            g[act_s, act_k] = value
+            g *= scale
             path = [c.values_and_gradients(self.robot, qs) for c in self.path_constraints]
-            g = np.hstack([g, np.column_stack([values for values, _ in path])])
+            if path:
+                g = np.hstack([g, np.column_stack([values for values, _ in path])])
+            kept = self._remember("penalties", x, 1, (g, act_s, act_k, slope, path))
+        g, act_s, act_k, slope, path = kept
         if not gradient:
             return self._remember("inequalities", x, 1, (g.ravel(), None))
         hit_s, hit_k, rows = hits
@@ -527,7 +563,7 @@ class Problem:
         slopes[act_s, act_k] = slope
         weights = slopes[hit_s, hit_k] * scale
         grads = weights[:, None] * rows
-        if self.path_constraints:
+        if path:
             every = np.arange(len(qs))
             hit_s = np.concatenate([hit_s, *[every] * len(path)])
             columns = [np.full(len(qs), num_pairs + c) for c in range(len(path))]
