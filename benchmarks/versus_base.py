@@ -43,6 +43,29 @@ def _stats(records: list[dict]) -> dict:
     }
 
 
+def _require_extensions(name: str, tree: Path) -> None:
+    """Stop unless every C++ source of ``tree``'s package has its built module.
+
+    Without them a version runs its pure-Python paths (the same answers, far
+    slower), and the ratios would compare builds, not versions. A build
+    needs pybind11 and the Coal, Eigen and Pinocchio headers in this
+    environment (``pip install pybind11 cmeel-eigen``).
+    """
+    package = tree / "varplan_pin"
+    missing = [
+        str(source.relative_to(tree))
+        for source in package.rglob("_*.cpp")
+        if not source.stem.endswith("_core")
+        and not source.stem.endswith("_model")
+        and not list(source.parent.glob(f"{source.stem}.*.so"))
+    ]
+    if missing:
+        raise SystemExit(
+            f"{name}: no built module for {', '.join(missing)} in {tree}; build it with "
+            "`python setup.py build_ext --inplace` there (needs pybind11 and cmeel-eigen)"
+        )
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("base", nargs="?", help="git ref of the base version")
@@ -71,6 +94,8 @@ def main() -> int:
                 capture_output=True,
             )
         try:
+            for name, tree in (("base", base), ("head", ROOT)):
+                _require_extensions(name, tree)
             runs = {}
             for name, tree in (("base", base), ("head", ROOT)):
                 command = [

@@ -322,3 +322,39 @@ def test_exact_first_collision_equals_the_mesh_broad_phase(spec):
     for begin in (0, 17, 150):
         expected = np.flatnonzero(exact[begin:])
         assert world.first_in_collision(qs[begin:]) == int(expected[0])
+
+
+@needs_extension
+def test_compiled_barrier_equals_the_barrier_of_the_distances():
+    """``barrier_hits`` (one C++ call) gives what the transcription's numpy
+    barrier gives on ``distance_hits``: values, the queried pairs, gradients;
+    penetrations, unreachable clearances (-inf) and pairs beyond the
+    activation distance included."""
+    from varplan_pin.transcription.problem import penalty
+
+    scene = problem_scene(parse_spec("bookshelf_small:5"), goal="pose")
+    world = CollisionWorld(scene.robot, scene.obstacles)
+    qs = np.vstack([near_path(scene.robot, s, 16) for s in range(4)])
+    shape = (len(qs), world.num_pairs)
+    rng = np.random.default_rng(0)
+    clearance = rng.uniform(0.0, 0.02, shape)
+    clearance[rng.random(shape) < 0.05] = -np.inf
+    c1, c2, scale, activation = 1.0, 0.01, 0.37, 0.05
+    at_activation = penalty(activation - clearance, c1, c2)[0]
+    compiled = world.barrier_hits(qs, activation, clearance, at_activation, c1, c2, scale)
+    assert compiled is not None
+    values, (hit_s, hit_k, grads) = compiled
+    dist, (d_s, d_k, rows) = world.distance_hits(qs, activation, True)
+    expected = at_activation.copy()
+    active = dist < activation
+    expected[active], slope = penalty(dist[active] - clearance[active], c1, c2)
+    np.testing.assert_allclose(values, scale * expected, rtol=1e-12, atol=scale * EPA_TOLERANCE)
+    assert np.count_nonzero(active) > 20 and np.any(dist < 0)  # contacts and overlaps
+    slopes = np.zeros(shape)
+    slopes[active] = slope
+    dense = np.zeros((*shape, qs.shape[1]))
+    dense[d_s, d_k] = scale * slopes[d_s, d_k][:, None] * rows
+    compiled_dense = np.zeros_like(dense)
+    compiled_dense[hit_s, hit_k] = grads
+    assert sorted(zip(hit_s, hit_k, strict=True)) == sorted(zip(d_s, d_k, strict=True))
+    np.testing.assert_allclose(compiled_dense, dense, atol=1e-4 * scale * c1 / c2)

@@ -557,6 +557,8 @@ def test_distance_constraints_equal_the_penalty_of_every_pair(planar_scene, x_be
         return seen["out"]
 
     monkeypatch.setattr(problem.world, "distance_hits", recording)
+    # The numpy barrier (the compiled one is compared with it below).
+    monkeypatch.setattr(problem.world, "barrier_hits", lambda *args, **kwargs: None)
     o = problem.options
     g, jac = problem.inequalities(x_bent)
     dist, (hit_s, hit_k, rows) = seen["out"]
@@ -567,3 +569,30 @@ def test_distance_constraints_equal_the_penalty_of_every_pair(planar_scene, x_be
     assert np.any(dist < o.activation_distance) and np.any(dist >= o.activation_distance)
     np.testing.assert_array_equal(g, (value * scale).ravel())
     np.testing.assert_array_equal(jac.point_grads, (slope * scale)[:, :, None] * grads)
+
+
+@pytest.mark.parametrize("spec", ["bookshelf_small:5", "cage:4"])
+def test_compiled_and_numpy_barriers_give_the_same_constraints(spec, monkeypatch):
+    """The obstacle constraints and their Jacobian from the compiled barrier
+    (CollisionWorld.barrier_hits) equal those of the numpy barrier on the
+    distances, along a path into the obstacles."""
+    from varplan_pin.bench.mbm import parse_spec, problem_scene
+    from varplan_pin.geometry import batch_distance
+
+    if not batch_distance.available():
+        pytest.skip("varplan_pin.geometry._coal_batch is not built (.ci/run requires it)")
+    scene = problem_scene(parse_spec(spec), goal="config")
+    planner = scene.planner()
+    start, goal = scene.start.fixed_configuration, scene.goal.fixed_configuration
+    m = scene.options.num_control_points
+    bend = np.sin(np.linspace(0, np.pi, m))[:, None] * np.linspace(0.3, -0.3, len(start))
+    x = (np.linspace(start, goal, m) + bend).ravel()
+    compiled = planner.problem(scene.start, scene.goal)
+    g_c, jac_c = compiled.inequalities(x)
+    numpy_path = planner.problem(scene.start, scene.goal)
+    monkeypatch.setattr(numpy_path.world, "barrier_hits", lambda *args, **kwargs: None)
+    g_n, jac_n = numpy_path.inequalities(x)
+    assert np.count_nonzero(g_n > g_n.min()) > 10  # pairs within the activation distance
+    scale = np.max(np.abs(jac_n.to_dense()))
+    np.testing.assert_allclose(g_c, g_n, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(jac_c.to_dense(), jac_n.to_dense(), atol=1e-6 * scale)

@@ -191,51 +191,15 @@ class BatchDistance {
     const bool have_lower = lower.size() > 0;
     if (have_lower && (lower.ndim() != 2 || lower.shape(0) != S || lower.shape(1) != P))
       throw std::invalid_argument("lower bounds must have shape (S, P)");
-    const double* low = have_lower ? lower.data() : nullptr;
-    const bool cull = std::isfinite(activation);
     Array values({S, P}), bounds({S, P});
-    double* val = values.mutable_data();
-    double* bnd = bounds.mutable_data();
     std::vector<long long> hs, hk;
     std::vector<double> hn, hp;
+    double* val_out = values.mutable_data();
+    double* bnd_out = bounds.mutable_data();
+    const double* low = have_lower ? lower.data() : nullptr;
     {
       py::gil_scoped_release release;
-      Scratch scratch(shapes_.size());
-      auto& [world, centre, placed] = scratch;
-      coal::DistanceResult result;
-      for (py::ssize_t s = 0; s < S; ++s) {
-        sphere_centres(J, s, centre, placed);
-        for (py::ssize_t k = 0; k < P; ++k) {
-          const py::ssize_t at = s * P + k;
-          double bound = -std::numeric_limits<double>::infinity();
-          const auto [a, b] = pairs_[k];
-          if (cull) {
-            bound = sphere_bound(centre, k);
-            if (have_lower) bound = std::fmax(bound, low[at]);
-          }
-          val[at] = activation;
-          bnd[at] = bound;
-          if (!(bound < activation)) continue;
-          place(J, s, a, world, placed);
-          place(J, s, b, world, placed);
-          if (cull && box_culling_) {
-            const double gap = box_gap(world[a], a, world[b], b);
-            if (gap > bound) bnd[at] = bound = gap;
-            if (!(bound < activation)) continue;
-          }
-          result.clear();
-          const double d = functors_[k](world[a], world[b], requests_[k], result);
-          bnd[at] = std::isnan(d) ? -std::numeric_limits<double>::infinity() : d;
-          if (d >= activation) continue;
-          val[at] = d;
-          hs.push_back(s);
-          hk.push_back(k);
-          for (int c = 0; c < 3; ++c) {
-            hn.push_back(result.normal[c]);
-            hp.push_back(result.nearest_points[0][c]);
-          }
-        }
-      }
+      query(J, low, activation, val_out, bnd_out, hs, hk, hn, hp);
     }
     const py::ssize_t h = (py::ssize_t)hs.size();
     IndexArray hit_s(h), hit_k(h);
@@ -245,6 +209,107 @@ class BatchDistance {
     std::copy(hn.begin(), hn.end(), normals.mutable_data());
     std::copy(hp.begin(), hp.end(), points.mutable_data());
     return py::make_tuple(values, bounds, hit_s, hit_k, normals, points);
+  }
+
+  // `evaluate` followed by an exponential barrier of every pair, for the
+  // optimiser's constraints (SignedDistances.barrier_hits): joint placements
+  // (S, M, 4, 4), world-frame joint Jacobians (S, 6, N), lower bounds as in
+  // `evaluate`, then per pair and sample the clearance (S, P) [m] and the
+  // barrier's value at the activation distance (S, P), the constants c1, c2
+  // [m] and scale, the deepest credible distance per pair (P,) [m] (deeper
+  // EPA answers are garbage: the distance is clipped there and the pair gets
+  // no gradient) and the joints between each pair's bodies (P, N) (+1 on the
+  // second body's chain, -1 on the first's). With m = d - clearance the
+  // barrier is -c1 (1 - exp(-m / c2)) for m >= 0 and its tangent -(c1/c2) m
+  // below; pairs at or beyond `activation` take the given value. Returns
+  // (values (S, P) times scale, bounds (S, P) as in `evaluate`, and for the
+  // queried pairs below `activation`: samples (H,), pairs (H,) and gradients
+  // (H, N), the barrier's slope times d(n . p)/dq, times scale).
+  py::tuple evaluate_barrier(Array joints, Array jacobians, Array lower, double activation,
+                             Array clearance, Array at_activation, double c1, double c2,
+                             double scale, Array floor, Array chain) {
+    const auto J = joint_view(joints);
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
+    if (jacobians.ndim() != 3 || jacobians.shape(0) != S || jacobians.shape(1) != 6)
+      throw std::invalid_argument("jacobians must have shape (S, 6, N)");
+    const py::ssize_t N = jacobians.shape(2);
+    if (clearance.ndim() != 2 || clearance.shape(0) != S || clearance.shape(1) != P ||
+        at_activation.ndim() != 2 || at_activation.shape(0) != S || at_activation.shape(1) != P)
+      throw std::invalid_argument("clearance and at_activation must have shape (S, P)");
+    if (floor.size() != P || chain.ndim() != 2 || chain.shape(0) != P || chain.shape(1) != N)
+      throw std::invalid_argument("floor must have shape (P,) and chain (P, N)");
+    const bool have_lower = lower.size() > 0;
+    if (have_lower && (lower.ndim() != 2 || lower.shape(0) != S || lower.shape(1) != P))
+      throw std::invalid_argument("lower bounds must have shape (S, P)");
+    Array values({S, P}), bounds({S, P});
+    std::vector<long long> hs, hk;
+    std::vector<double> hn, hp;
+    double* val_out = values.mutable_data();
+    double* bnd_out = bounds.mutable_data();
+    const double* low = have_lower ? lower.data() : nullptr;
+    {
+      py::gil_scoped_release release;
+      query(J, low, activation, val_out, bnd_out, hs, hk, hn, hp);
+    }
+    double* val = values.mutable_data();
+    const double* clear = clearance.data();
+    const double* inactive = at_activation.data();
+    const double* deepest = floor.data();
+    const double* jac = jacobians.data();
+    const double* mask = chain.data();
+    const double ratio = c1 / c2;
+    std::vector<double> slope(S * P, 0.0);
+    std::vector<char> bogus(S * P, 0);
+    for (py::ssize_t at = 0; at < S * P; ++at) {
+      double d = val[at];
+      if (!(d >= deepest[at % P])) {  // NaN too
+        d = deepest[at % P];
+        bogus[at] = 1;
+      }
+      if (!(d < activation)) {
+        val[at] = inactive[at] * scale;
+        continue;
+      }
+      const double m = d - clear[at];
+      if (m >= 0) {
+        const double e = std::exp(-m / c2);
+        val[at] = (-c1 * (1.0 - e)) * scale;
+        slope[at] = -ratio * e;
+      } else {
+        val[at] = (-ratio * m) * scale;
+        slope[at] = -ratio;
+      }
+    }
+    std::vector<long long> out_s, out_k;
+    std::vector<double> grads;
+    out_s.reserve(hs.size());
+    out_k.reserve(hs.size());
+    grads.reserve(hs.size() * N);
+    for (size_t h = 0; h < hs.size(); ++h) {
+      const py::ssize_t s = hs[h], k = hk[h], at = s * P + k;
+      if (bogus[at]) continue;
+      const double* n = &hn[3 * h];
+      const double* p = &hp[3 * h];
+      // d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang.
+      const double c[3] = {p[1] * n[2] - p[2] * n[1], p[2] * n[0] - p[0] * n[2],
+                           p[0] * n[1] - p[1] * n[0]};
+      const double* Js = jac + s * 6 * N;
+      const double weight = slope[at] * scale;
+      for (py::ssize_t j = 0; j < N; ++j) {
+        const double row = (n[0] * Js[j] + n[1] * Js[N + j] + n[2] * Js[2 * N + j]) +
+                           (c[0] * Js[3 * N + j] + c[1] * Js[4 * N + j] + c[2] * Js[5 * N + j]);
+        grads.push_back(weight * (row * mask[k * N + j]));
+      }
+      out_s.push_back(s);
+      out_k.push_back(k);
+    }
+    const py::ssize_t H = (py::ssize_t)out_s.size();
+    IndexArray hit_s(H), hit_k(H);
+    Array gradients({H, N});
+    std::copy(out_s.begin(), out_s.end(), hit_s.mutable_data());
+    std::copy(out_k.begin(), out_k.end(), hit_k.mutable_data());
+    std::copy(grads.begin(), grads.end(), gradients.mutable_data());
+    return py::make_tuple(values, bounds, hit_s, hit_k, gradients);
   }
 
   // Certified lower bounds for the verifier (CollisionWorld.clearance_bounds_many):
@@ -351,6 +416,51 @@ class BatchDistance {
     std::vector<double> centre;
     std::vector<char> placed;
   };
+
+  // The loop of `evaluate` (no Python objects: runs without the GIL).
+  template <typename View>
+  void query(const View& J, const double* low, double activation, double* val, double* bnd,
+             std::vector<long long>& hs, std::vector<long long>& hk, std::vector<double>& hn,
+             std::vector<double>& hp) {
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
+    const bool cull = std::isfinite(activation);
+    Scratch scratch(shapes_.size());
+    auto& [world, centre, placed] = scratch;
+    coal::DistanceResult result;
+    for (py::ssize_t s = 0; s < S; ++s) {
+      sphere_centres(J, s, centre, placed);
+      for (py::ssize_t k = 0; k < P; ++k) {
+        const py::ssize_t at = s * P + k;
+        double bound = -std::numeric_limits<double>::infinity();
+        const auto [a, b] = pairs_[k];
+        if (cull) {
+          bound = sphere_bound(centre, k);
+          if (low != nullptr) bound = std::fmax(bound, low[at]);
+        }
+        val[at] = activation;
+        bnd[at] = bound;
+        if (!(bound < activation)) continue;
+        place(J, s, a, world, placed);
+        place(J, s, b, world, placed);
+        if (cull && box_culling_) {
+          const double gap = box_gap(world[a], a, world[b], b);
+          if (gap > bound) bnd[at] = bound = gap;
+          if (!(bound < activation)) continue;
+        }
+        result.clear();
+        const double d = functors_[k](world[a], world[b], requests_[k], result);
+        bnd[at] = std::isnan(d) ? -std::numeric_limits<double>::infinity() : d;
+        if (d >= activation) continue;
+        val[at] = d;
+        hs.push_back(s);
+        hk.push_back(k);
+        for (int c = 0; c < 3; ++c) {
+          hn.push_back(result.normal[c]);
+          hp.push_back(result.nearest_points[0][c]);
+        }
+      }
+    }
+  }
 
   // Checked view of joint placements (S, M, 4, 4) for the culling calls.
   py::detail::unchecked_reference<double, 4> joint_view(const Array& joints) const {
@@ -503,6 +613,7 @@ PYBIND11_MODULE(_coal_batch, m) {
       .def("distances", &BatchDistance::distances)
       .def("set_culling", &BatchDistance::set_culling)
       .def("evaluate", &BatchDistance::evaluate)
+      .def("evaluate_barrier", &BatchDistance::evaluate_barrier)
       .def("clearance", &BatchDistance::clearance)
       .def("first_collision", &BatchDistance::first_collision, py::arg("joints"),
            py::arg("exact") = false)

@@ -261,3 +261,69 @@ class SignedDistances:
         ``d(q_now) >= d(q_then) - |q_now - q_then| @ pair_lever``.
         """
         return bounds - np.abs(np.asarray(qs_now) - np.asarray(qs_then)) @ self.geometry.pair_lever
+
+
+def barrier_hits(
+    geometry: CollisionModel,
+    qs: np.ndarray,
+    activation_distance: float,
+    clearance: np.ndarray,
+    at_activation: np.ndarray,
+    c1: float,
+    c2: float,
+    scale: float,
+    lower_bounds: np.ndarray | None = None,
+    bounds_out: np.ndarray | None = None,
+) -> tuple[np.ndarray, tuple] | None:
+    """An exponential barrier of every pair's distance and its sparse gradients, in C++.
+
+    The optimiser's constraints in one compiled call (when the extensions
+    are built; None otherwise): :meth:`SignedDistances.distance_hits` of
+    ``geometry`` followed by, with
+    ``m = d - clearance``, ``B(m) = -c1 (1 - exp(-m / c2))`` for
+    ``m >= 0`` and its tangent ``-(c1 / c2) m`` below, times ``scale``.
+
+    Args:
+        qs: Configurations, shape (S, N).
+        activation_distance: As in :meth:`SignedDistances.distance_hits` [m]; pairs at or
+            beyond it take ``at_activation`` (times ``scale``) and no
+            gradient.
+        clearance: Per sample and pair (S, P) [m].
+        at_activation: The barrier at the activation distance (S, P).
+        c1: Depth of the barrier.
+        c2: Its length [m].
+        scale: Factor on values and gradients.
+        lower_bounds: As in :meth:`SignedDistances.distance_hits`.
+        bounds_out: As in :meth:`SignedDistances.distance_hits`.
+
+    Returns:
+        ``(values (S, P), (samples (H,), pairs (H,), gradients (H, N)))``
+        for the pairs queried below the activation distance, or None
+        without the extensions. The same values and gradients as the
+        barrier applied to :meth:`SignedDistances.distance_hits` (up to rounding).
+    """
+    batch, kernel = geometry.batch, geometry.kernel
+    if batch is None or kernel is None:
+        return None
+    qs = np.atleast_2d(np.asarray(qs, dtype=float))
+    placements, jacobians = kernel.joint_placements_and_jacobians(qs, geometry.moving_list)
+    chain = np.ascontiguousarray(geometry.pair_mask[1] - geometry.pair_mask[0], dtype=float)
+    # EPA occasionally returns garbage depths (seen: -1.8e308 on Panda
+    # hulls): no overlap is deeper than the bounding spheres' diameters.
+    floor = np.ascontiguousarray(-2.0 * geometry.pair_radius, dtype=float)
+    values, cheap, hit_s, hit_k, grads = batch.evaluate_barrier(
+        placements,
+        jacobians,
+        np.empty((0, 0)) if lower_bounds is None else lower_bounds,
+        float(activation_distance),
+        clearance,
+        at_activation,
+        float(c1),
+        float(c2),
+        float(scale),
+        floor,
+        chain,
+    )
+    if bounds_out is not None:
+        bounds_out[...] = cheap
+    return values, (hit_s, hit_k, grads)

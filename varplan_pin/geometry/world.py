@@ -32,7 +32,7 @@ from varplan_pin.geometry.collision_model import (
     CollisionModel,
     PairInfo,
 )
-from varplan_pin.geometry.distances import SignedDistances
+from varplan_pin.geometry.distances import SignedDistances, barrier_hits
 from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.workspace import Workspace
 from varplan_pin.robots.robot import Robot
@@ -216,6 +216,35 @@ class CollisionWorld:
         """Distances (S, P) [m] and sparse gradients; see :meth:`SignedDistances.distance_hits`."""
         return self.signed_distances.distance_hits(
             qs, activation_distance, gradient, lower_bounds, bounds_out
+        )
+
+    def barrier_hits(
+        self,
+        qs: np.ndarray,
+        activation_distance: float,
+        clearance: np.ndarray,
+        at_activation: np.ndarray,
+        c1: float,
+        c2: float,
+        scale: float,
+        lower_bounds: np.ndarray | None = None,
+        bounds_out: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, tuple] | None:
+        """The distances' barrier, compiled, or None.
+
+        See :func:`varplan_pin.geometry.distances.barrier_hits`.
+        """
+        return barrier_hits(
+            self.geometry,
+            qs,
+            activation_distance,
+            clearance,
+            at_activation,
+            c1,
+            c2,
+            scale,
+            lower_bounds,
+            bounds_out,
         )
 
     def propagated_bounds(

@@ -511,11 +511,28 @@ class Problem:
                         self._last_bounds[1], self._last_bounds[0], qs
                     )
                 bounds = np.empty((len(qs), self.world.num_pairs))
-                dist, hits = self.world.distance_hits(
-                    qs, o.activation, True, lower_bounds=lower, bounds_out=bounds
+                # The barrier and its gradients in one compiled call where the
+                # extensions are built; else from the distances, in numpy.
+                inactive, clearance = self._inactive_penalty((len(qs), self.world.num_pairs))
+                scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
+                barrier = self.world.barrier_hits(
+                    qs,
+                    o.activation,
+                    clearance,
+                    inactive,
+                    o.penalty_c1,
+                    o.penalty_c2,
+                    scale,
+                    lower_bounds=lower,
+                    bounds_out=bounds,
                 )
+                if barrier is None:
+                    dist, hits = self.world.distance_hits(
+                        qs, o.activation, True, lower_bounds=lower, bounds_out=bounds
+                    )
+                    barrier = self._barrier(dist, hits)
                 self._last_bounds = (qs, bounds)
-                raw = self._remember("distances", x, 1, (dist, hits))
+                raw = self._remember("distances", x, 1, barrier)
             return self._distance_constraints(*raw, gradient, x, qs)
         g, dg = penalty(margin, o.penalty_c1, o.penalty_c2)
         # The paper's measure is already dimensionless (distances / lengths).
@@ -527,42 +544,49 @@ class Problem:
         jacobian = ConstraintJacobian(self.sample_basis, dg[:, :, None] * point_grads)
         return self._remember("inequalities", x, 2, (g.ravel(), jacobian))
 
-    def _distance_constraints(
-        self, dist: np.ndarray, hits, gradient: bool, x: np.ndarray, qs: np.ndarray
-    ):
-        """The signed-distance measure's ``g`` and sparse Jacobian from :meth:`distance_hits`.
+    def _barrier(self, dist: np.ndarray, hits: tuple) -> tuple[np.ndarray, tuple]:
+        """The obstacle constraints of the pairs (S, P) and their sparse gradients.
 
+        From :meth:`CollisionWorld.distance_hits`: the same values as
+        :meth:`CollisionWorld.barrier_hits` computes in one compiled call.
         Pairs at the activation distance have one penalty value per pair
         (computed once, :meth:`_inactive_penalty`); the penalty is evaluated
-        at the others only. The same values as the penalty of every entry.
+        at the others only.
         """
         o = self.options
         scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
-        num_pairs = dist.shape[1]
-        # The values (and the penalty's slopes) are kept for the point: a
-        # line search asks for a trial's value, then for its derivatives.
-        kept = self._recall("penalties", x, 1)
-        if kept is None:
-            inactive, clearance = self._inactive_penalty(dist.shape)
-            g = inactive.copy()
-            act_s, act_k = np.nonzero(dist < o.activation)
-            value, slope = penalty(
-                dist[act_s, act_k] - clearance[act_s, act_k], o.penalty_c1, o.penalty_c2
-            )
-            g[act_s, act_k] = value
-            g *= scale
-            path = [c.values_and_gradients(self.robot, qs) for c in self.path_constraints]
-            if path:
-                g = np.hstack([g, np.column_stack([values for values, _ in path])])
-            kept = self._remember("penalties", x, 1, (g, act_s, act_k, slope, path))
-        g, act_s, act_k, slope, path = kept
-        if not gradient:
-            return self._remember("inequalities", x, 1, (g.ravel(), None))
+        inactive, clearance = self._inactive_penalty(dist.shape)
+        g = inactive.copy()
+        act_s, act_k = np.nonzero(dist < o.activation)
+        value, slope = penalty(
+            dist[act_s, act_k] - clearance[act_s, act_k], o.penalty_c1, o.penalty_c2
+        )
+        g[act_s, act_k] = value
+        g *= scale
         hit_s, hit_k, rows = hits
         slopes = np.zeros(dist.shape)
         slopes[act_s, act_k] = slope
         weights = slopes[hit_s, hit_k] * scale
-        grads = weights[:, None] * rows
+        return g, (hit_s, hit_k, weights[:, None] * rows)
+
+    def _distance_constraints(
+        self, g: np.ndarray, hits: tuple, gradient: bool, x: np.ndarray, qs: np.ndarray
+    ):
+        """The signed-distance measure's ``g`` and sparse Jacobian: the pairs'
+        barrier (:meth:`_barrier`), then one column per path constraint."""
+        num_pairs = g.shape[1]
+        # The path constraints' values are kept for the point: a line search
+        # asks for a trial's value, then for its derivatives.
+        kept = self._recall("path_constraints", x, 1)
+        if kept is None:
+            path = [c.values_and_gradients(self.robot, qs) for c in self.path_constraints]
+            if path:
+                g = np.hstack([g, np.column_stack([values for values, _ in path])])
+            kept = self._remember("path_constraints", x, 1, (g, path))
+        g, path = kept
+        if not gradient:
+            return self._remember("inequalities", x, 1, (g.ravel(), None))
+        hit_s, hit_k, grads = hits
         if path:
             every = np.arange(len(qs))
             hit_s = np.concatenate([hit_s, *[every] * len(path)])
