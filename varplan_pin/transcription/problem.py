@@ -461,21 +461,24 @@ class Problem:
         for label, end, q, w, offset in blocks:
             if end.is_linear:
                 continue  # a linear residual has no curvature
-            # sum_m w_m D[i, m, j]; symmetrised, so its orientation does not matter.
-            hess = np.tensordot(w, self._residual_hessians(label, end, q), axes=(0, 1))
+            # sum_m w_m D[i, m, j], one product with the (m, n n) form.
+            hess = (w @ self._residual_hessians(label, end, q)).reshape(n, n)
             out[offset : offset + n, offset : offset + n] = 0.5 * (hess + hess.T)
         return out
 
     def _residual_hessians(self, label: str, end: EndCondition, q: np.ndarray) -> np.ndarray:
-        """``D[i] = d J / d q_i`` of ``end``'s scaled residual Jacobian near ``q``, (n, m, n)."""
+        """``D[i] = d J / d q_i`` of ``end``'s scaled residual Jacobian near ``q``,
+        as the (m, n n) matrix of entries ``D[i, m, j]`` at ``(m, i n + j)``."""
         cached = self._curvature.get(label)
         if cached is not None and np.max(np.abs(cached[0] - q)) <= CURVATURE_REUSE:
             return cached[1]
         step = 1e-6
         scale = end.residual_scale(self.length_scale)[:, None]
         derivatives = end.jacobian_differences(self.robot, q, step) * scale / (2 * step)
-        self._curvature[label] = (np.array(q, dtype=float, copy=True), derivatives)
-        return derivatives
+        n, m, _ = derivatives.shape
+        matrix = np.ascontiguousarray(derivatives.transpose(1, 0, 2).reshape(m, n * n))
+        self._curvature[label] = (np.array(q, dtype=float, copy=True), matrix)
+        return matrix
 
     # ------------------------------------------------------------- inequalities
     def inequalities(
