@@ -239,3 +239,24 @@ def test_reported_minimum_is_the_exact_clearance_at_its_configuration():
     np.testing.assert_allclose(np.min(result.min_distance), np.min(exact), atol=1e-7)
     assert np.all(result.min_distance <= exact + 1e-7)  # still lower bounds
     assert np.all(result.min_distance >= loose)
+
+
+@given(
+    st.lists(
+        st.tuples(st.floats(0.0, 1.0), st.floats(1e-9, 0.5), st.integers(2, 64)),
+        min_size=1,
+        max_size=20,
+    )
+)
+def test_refinement_points_are_the_interior_of_equal_splits(intervals):
+    """The verifier's refinement points: for every interval, the interior
+    points of ``np.linspace`` over it, bit for bit and in order."""
+    from varplan_pin.geometry.verification import _interior_points
+
+    lo = np.array([a for a, _, _ in intervals])
+    hi = lo + np.array([w for _, w, _ in intervals])
+    pieces = np.array([k for _, _, k in intervals])
+    expected = np.concatenate(
+        [np.linspace(a, b, k + 1)[1:-1] for a, b, k in zip(lo, hi, pieces, strict=True)]
+    )
+    np.testing.assert_array_equal(_interior_points(lo, hi, pieces), expected)

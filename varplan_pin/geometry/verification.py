@@ -265,6 +265,18 @@ def certify_path_constraint(
     return s_all, margins, violated, complete
 
 
+def _interior_points(lo: np.ndarray, hi: np.ndarray, pieces: np.ndarray) -> np.ndarray:
+    """The points that cut each ``[lo_i, hi_i]`` into ``pieces_i`` equal parts, in order.
+
+    The values of ``np.linspace(lo_i, hi_i, pieces_i + 1)[1:-1]`` (the same
+    arithmetic, ``j * step + lo_i``), for all intervals at once.
+    """
+    inner = pieces - 1
+    first = np.repeat(np.cumsum(inner) - inner, inner)
+    index = np.arange(int(inner.sum())) - first + 1
+    return index * np.repeat((hi - lo) / pieces, inner) + np.repeat(lo, inner)
+
+
 def verify_path(
     world: CollisionWorld,
     path: BSplinePath,
@@ -341,9 +353,7 @@ def verify_path(
         ratio = np.max(need[open_] / np.maximum(slack[open_], 1e-12), axis=1)
         pieces = np.clip(np.ceil(1.1 * ratio), 2, 64).astype(int)
         lo, hi = a[open_], b[open_]
-        new = np.concatenate(
-            [np.linspace(x, y, k + 1)[1:-1] for x, y, k in zip(lo, hi, pieces, strict=True)]
-        )
+        new = _interior_points(lo, hi, pieces)
         new_q, new_bounds, new_bad = check(new, float(np.min((hi - lo) / pieces)))
         order = np.argsort(np.concatenate([s_all, new]), kind="stable")
         s_all = np.concatenate([s_all, new])[order]
