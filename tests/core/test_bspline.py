@@ -292,3 +292,14 @@ def test_control_points_are_stored_as_float():
     path = BSplinePath([[0, 1], [1, 2], [2, 3], [3, 4]], 4)
     assert path.control_points.dtype == np.float64
     np.testing.assert_allclose(path(1.0), [3.0, 4.0])
+
+
+@given(st.integers(4, 20), st.integers(2, 5), st.integers(0, 2), st.integers(2, 400))
+def test_uniform_samples_equal_the_path_on_linspace(m, k, derivative, count):
+    """``path.uniform(count)`` (a basis computed once per size) is the path
+    at ``np.linspace(0, 1, count)``, bit for bit."""
+    assume(m >= k and derivative < k)
+    points = np.random.default_rng(m * 31 + k).normal(size=(m, 3))
+    path = BSplinePath(points, k)
+    grid = np.linspace(0.0, 1.0, count)
+    np.testing.assert_array_equal(path.uniform(count, derivative), path(grid, derivative))

@@ -12,7 +12,7 @@ recursion) rather than a hand-written recursion.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -62,6 +62,20 @@ def basis_matrix(
     return np.nan_to_num(values)
 
 
+@lru_cache(maxsize=16)
+def uniform_basis(
+    count: int, num_control_points: int, order: int, derivative: int = 0
+) -> np.ndarray:
+    """:func:`basis_matrix` at ``np.linspace(0, 1, count)``, computed once (read-only).
+
+    Every plan samples its path on the same dense grid (the lengths, the
+    benchmark's checks); the basis depends on the sizes only.
+    """
+    basis = basis_matrix(np.linspace(0.0, 1.0, count), num_control_points, order, derivative)
+    basis.flags.writeable = False
+    return basis
+
+
 def gauss_legendre_nodes(num_control_points: int, order: int) -> tuple[np.ndarray, np.ndarray]:
     """Quadrature nodes and weights on [0, 1], exact for the action integral.
 
@@ -107,6 +121,11 @@ class BSplinePath:
     @cached_property
     def knots(self) -> np.ndarray:
         return open_uniform_knots(self.num_control_points, self.order)
+
+    def uniform(self, count: int, derivative: int = 0) -> np.ndarray:
+        """``d^m q / ds^m`` at ``np.linspace(0, 1, count)``, shape (count, N)."""
+        basis = uniform_basis(count, self.num_control_points, self.order, derivative)
+        return basis @ self.control_points
 
     def __call__(self, s: np.ndarray | float, derivative: int = 0) -> np.ndarray:
         """Evaluate ``d^m q / ds^m`` at ``s``; shape (S, N) for array ``s``."""

@@ -705,7 +705,7 @@ def _result(
     path = BSplinePath(p, options.order)
     ver = best.verification
     tighten_minimum(world, ver)  # the reported clearance, not a cheap bound
-    fine = path(np.linspace(0.0, 1.0, FINE_SAMPLES))
+    fine = path.uniform(FINE_SAMPLES)
     kappa_s = np.linspace(0.0, 1.0, 201)
     kappa = curvature(path, kappa_s)
     metrics = {
