@@ -374,11 +374,33 @@ def test_model_hessian_settles_the_free_problem_in_a_few_iterations(planar):
     planner = scene.planner()
     free = planner.problem(scene.start, scene.goal, with_obstacles=False)
     x0 = np.tile(np.full(free.num_joints, 0.3), free.num_control_points)  # a curled arm
-    model = solve(free, x0)
+    model = solve(free, x0, proximal=0.0)  # the model alone, without step control
     lbfgs = solve(free, x0, hessian="lbfgs")
     assert model.converged and lbfgs.converged
     assert 5 * model.iterations < lbfgs.iterations
     assert model.extra["callback_calls"]["hess"] >= model.iterations
+
+
+def test_proximal_term_shortens_the_steps_and_keeps_the_solution(planar, x_near):
+    """The proximal term is a model term only: Ipopt's first step is shorter
+    with it, and the free problem ends at the same minimum (to Ipopt's
+    tolerance ``tol=1e-3``: the damped iterates converge more slowly)."""
+    scene, problem = planar
+
+    def first_step(proximal):
+        out = solve(problem, x_near, proximal=proximal, **{"ipopt.max_iter": 1})
+        return float(np.max(np.abs(out.x - x_near)))
+
+    assert first_step(30.0) < 0.5 * first_step(0.0)
+    free = scene.planner().problem(scene.start, scene.goal, with_obstacles=False)
+    x0 = np.tile(np.full(free.num_joints, 0.3), free.num_control_points)
+    plain, damped = solve(free, x0, proximal=0.0), solve(free, x0)
+    assert plain.converged and damped.converged
+    assert damped.primal_residual < 1e-6
+    assert (
+        abs(free.objective(damped.x)[0] - free.objective(plain.x)[0])
+        < 0.01 * free.objective(plain.x)[0]
+    )
 
 
 # ------------------------------------------------------------ budgets and warm starts

@@ -50,6 +50,13 @@ class EndCandidates:
     best_error: float = 0.0
 
 
+def _near_any(q: np.ndarray, found: list[np.ndarray], tolerance: float) -> bool:
+    """Whether some configuration of ``found`` is within ``tolerance`` of ``q`` in every joint."""
+    if not found:
+        return False
+    return bool(np.min(np.max(np.abs(np.asarray(found) - q), axis=1)) < tolerance)
+
+
 def end_candidates(
     robot: Robot,
     world: CollisionWorld,
@@ -134,7 +141,7 @@ def end_candidates(
                 around=seeds[0] if near_round else None,
             )
         for q in batch:
-            if any(np.max(np.abs(q - f)) < 1e-3 for f in found):
+            if _near_any(q, found, 1e-3):
                 continue
             is_free = free_at(q)
             if is_free and seeds:
@@ -144,7 +151,7 @@ def end_candidates(
                 # Starts on one branch slide to the same nearest solution:
                 # keep one of them, so that the candidates differ.
                 slid += 1
-                if any(np.max(np.abs(q - f)) < SAME_SOLUTION for f in found):
+                if _near_any(q, found, SAME_SOLUTION):
                     continue
             if is_free or len(found) - sum(free) < count:
                 found.append(q)

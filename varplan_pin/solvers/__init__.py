@@ -121,6 +121,12 @@ register_backend(
                 choices=("model", "lbfgs"),
                 doc="the problem's model Hessian (default) or Ipopt's L-BFGS",
             ),
+            "proximal": OptionSpec(
+                "float",
+                nonnegative=True,
+                doc="proximal term of the model Hessian, in units of the action's "
+                "largest curvature (default 1; 0: none)",
+            ),
             "max_outer": OptionSpec("int", doc="accepted for other backends' sake, ignored"),
             "lam_g0": _multipliers,
             "lam_x0": _multipliers,

@@ -62,6 +62,7 @@ class OptionSpec:
         kind: One of :data:`KINDS`.
         choices: Allowed values, if restricted.
         positive: Numbers must be > 0.
+        nonnegative: Numbers must be >= 0.
         nullable: None is accepted too.
         doc: One line on what it does.
     """
@@ -69,6 +70,7 @@ class OptionSpec:
     kind: str
     choices: tuple[Any, ...] | None = None
     positive: bool = False
+    nonnegative: bool = False
     nullable: bool = False
     doc: str = ""
 
@@ -85,6 +87,8 @@ class OptionSpec:
                 return "expected a finite number"
             if self.positive and value <= 0:
                 return f"expected {EXPECTED[self.kind]} > 0"
+            if self.nonnegative and value < 0:
+                return f"expected {EXPECTED[self.kind]} >= 0"
         return None
 
 

@@ -59,7 +59,8 @@ Options. Keyword arguments of :func:`solve` are:
   ``ipopt_options`` and both win over this backend's defaults;
 * ``nlpsol_options``: a mapping of CasADi ``nlpsol`` options (not Ipopt's);
 * this backend's own ``verbose``, ``aggregation``, ``ks_distance``,
-  ``hessian`` (``"model"`` or ``"lbfgs"``), and ``lam_g0``, ``lam_x0``
+  ``hessian`` (``"model"`` or ``"lbfgs"``), ``proximal`` (>= 0), and
+  ``lam_g0``, ``lam_x0``
   (initial multipliers, as :func:`warm_start_options` gives them).
 
 Any other keyword is an error, except ``max_outer`` (an augmented-Lagrangian
@@ -68,7 +69,12 @@ accepted and ignored, and recorded in ``extra["ignored_options"]``.
 
 Defaults given to Ipopt (each can be overridden as above):
 
-* ``hessian_approximation=exact`` with the model Hessian (or
+* ``hessian_approximation=exact`` with the model Hessian plus a proximal
+  term on its diagonal: ``proximal`` (default :data:`DEFAULT_PROXIMAL`)
+  times the action's largest curvature at the start, then doubled after a
+  step longer than :data:`PROXIMAL_STEP` and halved after a short one. It
+  keeps the steps where the distances' linearisation holds; a model term
+  only, so the solutions are those of the problem (or
   ``limited-memory`` with ``limited_memory_initialization=constant`` and
   ``limited_memory_init_val`` the action's largest curvature,
   :func:`lbfgs_seed`, with ``hessian="lbfgs"``);
@@ -142,6 +148,17 @@ LBFGS_IPOPT = {
     "hessian_approximation": "limited-memory",
     "limited_memory_initialization": "constant",
 }
+
+# The model Hessian's proximal term, in units of the action's largest
+# curvature (lbfgs_seed), adapted to the steps (_Hessian._adapt_proximal):
+# without it Ipopt's steps move joints by radians across obstacles that the
+# distances' linearisation does not see (the AL backend bounds its steps by a
+# trust region instead). MotionBenchMaker table_under_pick:3 (pose): 12 solves
+# without it, one of 68 iterations with it, the AL backend's path length.
+# Started at 3 (1 and 10 gave longer tails on the MotionBenchMaker set).
+DEFAULT_PROXIMAL = 3.0
+PROXIMAL_STEP = 0.25  # [rad] the step the weight aims at (the AL backend's max_step)
+PROXIMAL_RANGE = (0.01, 10.0)  # the weight's bounds, times its start
 
 # Options of other backends that callers pass generically (see module docstring).
 IGNORED = ("max_outer",)
@@ -444,10 +461,16 @@ class _Hessian(ca.Callback):
     part enters through Ipopt's barrier terms.
     """
 
-    def __init__(self, name: str, evaluator: _Evaluator):
+    def __init__(self, name: str, evaluator: _Evaluator, proximal: float = 0.0):
         ca.Callback.__init__(self)
         self.evaluator = evaluator
         problem = evaluator.problem
+        # The proximal weight: starts at ``proximal`` and follows the steps
+        # Ipopt took (the difference of the points of consecutive Hessian
+        # calls, one an iteration), as a trust radius would.
+        self.proximal_unit = proximal
+        self.proximal = proximal
+        self.last_x: np.ndarray | None = None
         self.nx, self.ng = problem.num_variables, evaluator.num_g + problem.num_equalities
         self.ne = problem.num_equalities
         n = problem.num_joints
@@ -487,7 +510,25 @@ class _Hessian(ca.Callback):
             hess = hess + problem.equality_curvature(x, lam_h)
         if self.evaluator.aggregate:
             hess = hess + self.evaluator.aggregate_curvature(x, _vector(arg[3])[self.ne :])
+        if self.proximal_unit:
+            self._adapt_proximal(x)
+            hess.flat[:: self.nx + 1] += self.proximal
         return [ca.DM(self.sparsity, hess[self.rows, self.cols][self.perm])]
+
+    def _adapt_proximal(self, x: np.ndarray) -> None:
+        """Double the proximal weight after a step longer than PROXIMAL_STEP in
+        some joint, halve it after one shorter than a fifth of that, within
+        PROXIMAL_RANGE times its start: long steps cross obstacles that the
+        linearised distances do not see, and a weight that stays large makes
+        the convergence linear near the solution."""
+        if self.last_x is not None:
+            step = float(np.max(np.abs(x - self.last_x), initial=0.0))
+            low, high = (self.proximal_unit * f for f in PROXIMAL_RANGE)
+            if step > PROXIMAL_STEP:
+                self.proximal = min(high, 2.0 * self.proximal)
+            elif step < 0.2 * PROXIMAL_STEP:
+                self.proximal = max(low, 0.5 * self.proximal)
+        self.last_x = x
 
 
 # --------------------------------------------------------------------- solve
@@ -508,7 +549,7 @@ def lbfgs_seed(problem: Problem) -> float:
 
 def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]]:
     """``(backend, ipopt, nlpsol, ignored)`` from :func:`solve`'s keyword arguments."""
-    own = {"verbose", "aggregation", "ks_distance", "hessian", "lam_g0", "lam_x0"}
+    own = {"verbose", "aggregation", "ks_distance", "hessian", "proximal", "lam_g0", "lam_x0"}
     backend: dict[str, Any] = {}
     ipopt: dict[str, Any] = {}
     nlpsol: dict[str, Any] = {}
@@ -665,7 +706,11 @@ def solve(
 
     hessian = backend.get("hessian", "model")
     if hessian == "model":
-        model = _Hessian("hess_lag", evaluator)
+        # On the obstacle-free warm-ups too: there it keeps the settled ends
+        # near the guess (MotionBenchMaker pose, 10 a family: p95 2.9x the AL
+        # backend's with it, 4.1-4.4x without it on the warm-ups).
+        proximal = float(backend.get("proximal", DEFAULT_PROXIMAL)) * lbfgs_seed(problem)
+        model = _Hessian("hess_lag", evaluator, proximal)
         ipopt_opts.setdefault("hessian_approximation", "exact")
         nlpsol_opts.setdefault("hess_lag", model)
     solver = nlp_solver("ipopt", nlp, nlpsol_opts)
