@@ -43,6 +43,14 @@ def _stats(records: list[dict]) -> dict:
     }
 
 
+def _tree_name(tree: Path) -> str:
+    """The commit a base tree holds (``git rev-parse``), or its path."""
+    out = subprocess.run(
+        ["git", "-C", str(tree), "rev-parse", "--short", "HEAD"], capture_output=True, text=True
+    )
+    return out.stdout.strip() if out.returncode == 0 else f"the tree {tree}"
+
+
 def _require_extensions(name: str, tree: Path) -> None:
     """Stop unless every C++ source of ``tree``'s package has its built module.
 
@@ -164,7 +172,7 @@ def main() -> int:
     if args.page:
         from varplan_pin.bench.provenance import header
 
-        base_name = args.base or f"the tree {args.base_tree}"
+        base_name = args.base or _tree_name(args.base_tree)
         args.page.write_text(
             "# This version against a base, full MotionBenchMaker\n\n"
             + header(["python", "benchmarks/versus_base.py", *sys.argv[1:]])
