@@ -186,29 +186,15 @@ class BatchDistance {
   // NaN): their samples (H,), pairs (H,), normals (H, 3) and witness points
   // on the first body (H, 3)).
   py::tuple evaluate(Array joints, Array lower, double activation) {
-    const auto J = joint_view(joints);
-    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
-    const bool have_lower = lower.size() > 0;
-    if (have_lower && (lower.ndim() != 2 || lower.shape(0) != S || lower.shape(1) != P))
-      throw std::invalid_argument("lower bounds must have shape (S, P)");
-    Array values({S, P}), bounds({S, P});
-    std::vector<long long> hs, hk;
-    std::vector<double> hn, hp;
-    double* val_out = values.mutable_data();
-    double* bnd_out = bounds.mutable_data();
-    const double* low = have_lower ? lower.data() : nullptr;
-    {
-      py::gil_scoped_release release;
-      query(J, low, activation, val_out, bnd_out, hs, hk, hn, hp);
-    }
-    const py::ssize_t h = (py::ssize_t)hs.size();
+    Queried q = run_query(joint_view(joints), lower, activation);
+    const py::ssize_t h = (py::ssize_t)q.hs.size();
     IndexArray hit_s(h), hit_k(h);
     Array normals({h, (py::ssize_t)3}), points({h, (py::ssize_t)3});
-    std::copy(hs.begin(), hs.end(), hit_s.mutable_data());
-    std::copy(hk.begin(), hk.end(), hit_k.mutable_data());
-    std::copy(hn.begin(), hn.end(), normals.mutable_data());
-    std::copy(hp.begin(), hp.end(), points.mutable_data());
-    return py::make_tuple(values, bounds, hit_s, hit_k, normals, points);
+    std::copy(q.hs.begin(), q.hs.end(), hit_s.mutable_data());
+    std::copy(q.hk.begin(), q.hk.end(), hit_k.mutable_data());
+    std::copy(q.hn.begin(), q.hn.end(), normals.mutable_data());
+    std::copy(q.hp.begin(), q.hp.end(), points.mutable_data());
+    return py::make_tuple(q.values, q.bounds, hit_s, hit_k, normals, points);
   }
 
   // `evaluate` followed by an exponential barrier of every pair, for the
@@ -238,20 +224,9 @@ class BatchDistance {
       throw std::invalid_argument("clearance and at_activation must have shape (S, P)");
     if (floor.size() != P || chain.ndim() != 2 || chain.shape(0) != P || chain.shape(1) != N)
       throw std::invalid_argument("floor must have shape (P,) and chain (P, N)");
-    const bool have_lower = lower.size() > 0;
-    if (have_lower && (lower.ndim() != 2 || lower.shape(0) != S || lower.shape(1) != P))
-      throw std::invalid_argument("lower bounds must have shape (S, P)");
-    Array values({S, P}), bounds({S, P});
-    std::vector<long long> hs, hk;
-    std::vector<double> hn, hp;
-    double* val_out = values.mutable_data();
-    double* bnd_out = bounds.mutable_data();
-    const double* low = have_lower ? lower.data() : nullptr;
-    {
-      py::gil_scoped_release release;
-      query(J, low, activation, val_out, bnd_out, hs, hk, hn, hp);
-    }
-    double* val = values.mutable_data();
+    Queried q = run_query(J, lower, activation);
+    const auto& [values, bounds, hs, hk, hn, hp] = q;
+    double* val = q.values.mutable_data();
     const double* clear = clearance.data();
     const double* inactive = at_activation.data();
     const double* deepest = floor.data();
@@ -416,6 +391,33 @@ class BatchDistance {
     std::vector<double> centre;
     std::vector<char> placed;
   };
+
+  // What `query` found: values and bounds (S, P), and the queried pairs
+  // below the activation distance (samples, pairs, normals, witness points).
+  struct Queried {
+    Array values, bounds;
+    std::vector<long long> hs, hk;
+    std::vector<double> hn, hp;
+  };
+
+  // `query` on checked inputs, without the GIL: the shared part of
+  // `evaluate` and `evaluate_barrier`.
+  template <typename View>
+  Queried run_query(const View& J, const Array& lower, double activation) {
+    const py::ssize_t S = J.shape(0), P = (py::ssize_t)pairs_.size();
+    const bool have_lower = lower.size() > 0;
+    if (have_lower && (lower.ndim() != 2 || lower.shape(0) != S || lower.shape(1) != P))
+      throw std::invalid_argument("lower bounds must have shape (S, P)");
+    Queried q{Array({S, P}), Array({S, P}), {}, {}, {}, {}};
+    double* val = q.values.mutable_data();
+    double* bnd = q.bounds.mutable_data();
+    const double* low = have_lower ? lower.data() : nullptr;
+    {
+      py::gil_scoped_release release;
+      query(J, low, activation, val, bnd, q.hs, q.hk, q.hn, q.hp);
+    }
+    return q;
+  }
 
   // The loop of `evaluate` (no Python objects: runs without the GIL).
   template <typename View>

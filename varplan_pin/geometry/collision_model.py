@@ -312,8 +312,13 @@ class CollisionModel:
         ngeoms = self.opt_model.ngeoms
         self.all_pairs_map = np.zeros((ngeoms, ngeoms), dtype=bool)
         self.all_pairs_map[a, b] = True
-        # Support masks of each pair's two bodies, (2, P, nv).
+        # Support masks of each pair's two bodies, (2, P, nv), and the joints
+        # between them (+1 on the second body's chain, -1 on the first's).
         self.pair_mask = self.support_mask[self.parent_joint[self.pairs.T]]
+        self.pair_chain = np.ascontiguousarray(self.pair_mask[1] - self.pair_mask[0], dtype=float)
+        # EPA occasionally returns garbage depths (seen: -1.8e308 on Panda
+        # hulls): no overlap is deeper than the bounding spheres' diameters.
+        self.pair_floor = np.ascontiguousarray(-2.0 * self.pair_radius, dtype=float)
         self.any_disabled = any(g.disableCollision for g in self.opt_model.geometryObjects)
         # Geometry placements in their parent joint's frame (the world for
         # obstacles), homogeneous (G, 4, 4), for the batched queries.

@@ -148,9 +148,7 @@ class SignedDistances:
                 jacobians[s] = np.asarray(sample_data[s][0].J).reshape(6, nv)
         if bounds_out is not None:
             bounds_out[...] = cheap
-        # EPA occasionally returns garbage depths (seen: -1.8e308 on Panda
-        # hulls): no overlap is deeper than the bounding spheres' diameters.
-        floor = -2.0 * geometry.pair_radius
+        floor = geometry.pair_floor  # deeper EPA answers are garbage
         bogus = ~(values >= floor)
         if np.any(bogus):
             values = np.where(bogus, floor, values)
@@ -167,7 +165,7 @@ class SignedDistances:
         row = np.einsum("ki,kin->kn", normals, jac[:, :3]) + np.einsum(
             "ki,kin->kn", cross3(points, normals), jac[:, 3:]
         )
-        rows = row * (geometry.pair_mask[1][hit_k] - geometry.pair_mask[0][hit_k])
+        rows = row * geometry.pair_chain[hit_k]
         return values, (hit_s, hit_k, rows)
 
     def _python_distances(
@@ -307,10 +305,6 @@ def barrier_hits(
         return None
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
     placements, jacobians = kernel.joint_placements_and_jacobians(qs, geometry.moving_list)
-    chain = np.ascontiguousarray(geometry.pair_mask[1] - geometry.pair_mask[0], dtype=float)
-    # EPA occasionally returns garbage depths (seen: -1.8e308 on Panda
-    # hulls): no overlap is deeper than the bounding spheres' diameters.
-    floor = np.ascontiguousarray(-2.0 * geometry.pair_radius, dtype=float)
     values, cheap, hit_s, hit_k, grads = batch.evaluate_barrier(
         placements,
         jacobians,
@@ -321,8 +315,8 @@ def barrier_hits(
         float(c1),
         float(c2),
         float(scale),
-        floor,
-        chain,
+        geometry.pair_floor,
+        geometry.pair_chain,
     )
     if bounds_out is not None:
         bounds_out[...] = cheap

@@ -218,34 +218,13 @@ class CollisionWorld:
             qs, activation_distance, gradient, lower_bounds, bounds_out
         )
 
-    def barrier_hits(
-        self,
-        qs: np.ndarray,
-        activation_distance: float,
-        clearance: np.ndarray,
-        at_activation: np.ndarray,
-        c1: float,
-        c2: float,
-        scale: float,
-        lower_bounds: np.ndarray | None = None,
-        bounds_out: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, tuple] | None:
-        """The distances' barrier, compiled, or None.
+    def barrier_hits(self, qs: np.ndarray, *args, **kwargs) -> tuple[np.ndarray, tuple] | None:
+        """The distances' barrier in one compiled call, or None without the extensions.
 
-        See :func:`varplan_pin.geometry.distances.barrier_hits`.
+        The arguments after ``qs`` are those of
+        :func:`varplan_pin.geometry.distances.barrier_hits`.
         """
-        return barrier_hits(
-            self.geometry,
-            qs,
-            activation_distance,
-            clearance,
-            at_activation,
-            c1,
-            c2,
-            scale,
-            lower_bounds,
-            bounds_out,
-        )
+        return barrier_hits(self.geometry, qs, *args, **kwargs)
 
     def propagated_bounds(
         self, bounds: np.ndarray, qs_then: np.ndarray, qs_now: np.ndarray

@@ -290,6 +290,8 @@ class Problem:
         m, n = self.num_control_points, self.num_joints
         j, a, b = np.meshgrid(np.arange(n), np.arange(m), np.arange(m), indexing="ij")
         self._slope_block_index = ((a * n + j) * m * n + b * n + j).ravel()
+        # Obstacle constraints in units of the penalty's depth per length scale.
+        self._distance_scale = options.penalty_c2 / (options.penalty_c1 * self.length_scale)
         self._end_scales = (
             self.start.residual_scale(self.length_scale),
             self.goal.residual_scale(self.length_scale),
@@ -517,7 +519,6 @@ class Problem:
                 # The barrier and its gradients in one compiled call where the
                 # extensions are built; else from the distances, in numpy.
                 inactive, clearance = self._inactive_penalty((len(qs), self.world.num_pairs))
-                scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
                 barrier = self.world.barrier_hits(
                     qs,
                     o.activation,
@@ -525,7 +526,7 @@ class Problem:
                     inactive,
                     o.penalty_c1,
                     o.penalty_c2,
-                    scale,
+                    self._distance_scale,
                     lower_bounds=lower,
                     bounds_out=bounds,
                 )
@@ -557,7 +558,7 @@ class Problem:
         at the others only.
         """
         o = self.options
-        scale = o.penalty_c2 / (o.penalty_c1 * self.length_scale)
+        scale = self._distance_scale
         inactive, clearance = self._inactive_penalty(dist.shape)
         g = inactive.copy()
         act_s, act_k = np.nonzero(dist < o.activation)
@@ -580,13 +581,14 @@ class Problem:
         num_pairs = g.shape[1]
         # The path constraints' values are kept for the point: a line search
         # asks for a trial's value, then for its derivatives.
-        kept = self._recall("path_constraints", x, 1)
-        if kept is None:
-            path = [c.values_and_gradients(self.robot, qs) for c in self.path_constraints]
-            if path:
+        path: list = []
+        if self.path_constraints:
+            kept = self._recall("path_constraints", x, 1)
+            if kept is None:
+                path = [c.values_and_gradients(self.robot, qs) for c in self.path_constraints]
                 g = np.hstack([g, np.column_stack([values for values, _ in path])])
-            kept = self._remember("path_constraints", x, 1, (g, path))
-        g, path = kept
+                kept = self._remember("path_constraints", x, 1, (g, path))
+            g, path = kept
         if not gradient:
             return self._remember("inequalities", x, 1, (g.ravel(), None))
         hit_s, hit_k, grads = hits
