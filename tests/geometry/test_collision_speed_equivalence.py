@@ -256,6 +256,22 @@ def test_any_in_collision_equals_in_collision_on_every_prefix(setups, which, chu
 
 
 @pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_first_collision_function_answers_as_first_in_collision(setups, which):
+    """The bound check of the RRT's edges gives the first colliding configuration too."""
+    world = fresh_world(setups, which)
+    first_in_collision = world.first_collision_function()
+    qs = sample_configurations(setups, which, 28, 120)
+    single = np.array([world.in_collision(q) for q in qs])
+    assert 0 < single.sum() < len(qs)
+    rng = np.random.default_rng(4)
+    for _ in range(40):
+        begin = int(rng.integers(0, len(qs)))
+        block = qs[begin : begin + int(rng.integers(1, 25))]
+        hits = np.flatnonzero(single[begin : begin + len(block)])
+        assert first_in_collision(block) == (int(hits[0]) if hits.size else -1)
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
 def test_witness_points_are_a_signed_distance_apart_along_the_normal(setups, which):
     """``p2 = p1 + d n`` for separated and penetrating pairs alike: the distance
     gradient uses one witness point for both bodies because of it."""

@@ -8,6 +8,8 @@ configuration they flag is confirmed on the exact geometry.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pinocchio as pin
 
@@ -132,6 +134,27 @@ class BroadPhase:
         em, ed = self.geometry.exact_model, self.workspace.exact_data
         pin.updateGeometryPlacements(model, data, em, ed)
         return any(collide(em, ed, k) for k in touching)
+
+    def first_collision_function(self) -> Callable[[np.ndarray], int]:
+        """:meth:`first_in_collision` as a function of ``qs`` (S, N) alone, for repeated calls.
+
+        The same answers; with the extensions it is the two compiled calls
+        (kinematics, then hulls and meshes) without the checks around them:
+        the RRT's edge checks call it thousands of times a plan. Take it anew
+        after the geometry's batch is rebuilt
+        (:meth:`~varplan_pin.geometry.world.CollisionWorld.reset_warm_starts`).
+        """
+        batch, kernel = self.geometry.batch, self.geometry.kernel
+        if not (self._usable() and batch is not None and kernel is not None):
+            return self.first_in_collision
+        moving = self.geometry.moving_list
+        placements, first_collision = kernel.joint_placements, batch.first_collision
+
+        def first(qs: np.ndarray) -> int:
+            hit = first_collision(placements(qs, moving), True)
+            return -1 if hit < 0 else int(hit)
+
+        return first
 
     def any_in_collision(self, qs: np.ndarray, chunk: int = 1) -> bool:
         """True if any configuration of ``qs`` (S, N) collides, in the order given.

@@ -20,6 +20,8 @@ The methods and attributes below delegate to them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pinocchio as pin
 
@@ -190,6 +192,11 @@ class CollisionWorld:
     def first_in_collision(self, qs: np.ndarray, chunk: int = 1) -> int:
         """First colliding configuration or -1; see :meth:`BroadPhase.first_in_collision`."""
         return self.broad_phase.first_in_collision(qs, chunk)
+
+    def first_collision_function(self) -> Callable[[np.ndarray], int]:
+        """:meth:`first_in_collision` for repeated calls; see
+        :meth:`BroadPhase.first_collision_function`."""
+        return self.broad_phase.first_collision_function()
 
     # -------------------------------------------------------------- distances
     def distances(

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -25,15 +26,25 @@ except ImportError:  # not built (no compiler at install time)
 EDGE_STEP = 0.02  # [rad] default resolution of edge checks
 
 
-def edge_free(world: CollisionWorld, a: np.ndarray, b: np.ndarray, edge_step: float) -> bool:
+def edge_free(
+    world: CollisionWorld,
+    a: np.ndarray,
+    b: np.ndarray,
+    edge_step: float,
+    first_in_collision: Callable[[np.ndarray], int] | None = None,
+) -> bool:
     """True if configurations ``edge_step`` [rad] apart along ``a -> b`` are collision-free.
 
     The far end first, then by bisection (coarse to fine): a colliding edge
     is usually rejected after a few checks instead of a walk from ``a``.
+    ``first_in_collision`` is ``world``'s check
+    (:meth:`~varplan_pin.geometry.world.CollisionWorld.first_collision_function`)
+    taken once by callers that check many edges.
     """
     steps = int(np.ceil(np.max(np.abs(b - a)) / edge_step))
     t = _bisection_order(steps)
-    return not world.any_in_collision(a + t[:, None] * (b - a))
+    check = world.first_in_collision if first_in_collision is None else first_in_collision
+    return check(a + t[:, None] * (b - a)) < 0
 
 
 @functools.lru_cache(maxsize=256)
@@ -96,7 +107,13 @@ def rrt_connect(
     samples = _draw_samples(rng, lower, upper, max_samples)
     search = _rrt_connect_python if _rrt is None or pure_python() else _rrt.rrt_connect
     path, used, _ = search(
-        q_start, q_goal, samples, max_extension, edge_step, world.first_in_collision, time_limit
+        q_start,
+        q_goal,
+        samples,
+        max_extension,
+        edge_step,
+        world.first_collision_function(),
+        time_limit,
     )
     _advance(rng, samples, used)
     return None if path is None else list(np.asarray(path))
@@ -240,16 +257,30 @@ def shortcut(
     iterations: int = 100,
     edge_step: float = 0.02,
 ) -> list[np.ndarray]:
-    """Random shortcutting: replace sub-paths by straight collision-free edges."""
+    """Random shortcutting: replace sub-paths by straight collision-free edges.
+
+    An edge found blocked is not checked again (most draws on a short path
+    repeat one): the same draws, the same path, without the repeated
+    collision checks.
+    """
     path = list(path)
+    # Vertices are kept (never copied) as the path shrinks, so their ids name
+    # an edge for as long as the path holds them.
+    blocked: set[tuple[int, int]] = set()
+    first_in_collision = world.first_collision_function()
     for _ in range(iterations):
         if len(path) < 3:
             break
         i, j = sorted(rng.choice(len(path), size=2, replace=False))
         if j - i < 2:
             continue
-        if edge_free(world, path[i], path[j], edge_step):
+        edge = (id(path[i]), id(path[j]))
+        if edge in blocked:
+            continue
+        if edge_free(world, path[i], path[j], edge_step, first_in_collision):
             path = path[: i + 1] + path[j:]
+        else:
+            blocked.add(edge)
     return path
 
 
