@@ -265,8 +265,9 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
 
 def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypatch):
     """The first seeding RRT gets FIRST_SEED_SAMPLES; when it finds nothing, the
-    straight line stands in with FALLBACK_EVALUATIONS, and later seeds get
-    SEED_SAMPLES, doubled for every seed that found nothing before."""
+    straight line stands in with FALLBACK_EVALUATIONS (LATER_FALLBACK_EVALUATIONS
+    for later seeds), and later seeds get SEED_SAMPLES, doubled for every seed
+    that found nothing before."""
     from varplan_pin.planning import planner
 
     scene = load_scene(SCENES[0].parent / "shelves.yaml")
@@ -285,6 +286,7 @@ def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypa
     plan(scene, seed=0, initial_guess="auto", max_restarts=3, time_limit=30)
     assert samples[0] == planner.FIRST_SEED_SAMPLES < planner.SEED_SAMPLES
     assert budgets[0] == planner.FALLBACK_EVALUATIONS
+    assert budgets[1] == planner.LATER_FALLBACK_EVALUATIONS
     assert len(samples) >= 3  # every attempt seeds first here, and every seed fails
     for failed_before, count in enumerate(samples[1:], start=1):
         doublings = min(failed_before, planner.MAX_SEED_DOUBLINGS)
@@ -368,7 +370,7 @@ def test_a_settled_line_is_solved_again_only_with_a_larger_budget(monkeypatch):
     result = plan(scene, seed=0, max_restarts=6, initial_guess="auto")
     assert not result.found
     budgets = [b for _, b in solved]
-    assert budgets[:2] == [planner.FALLBACK_EVALUATIONS, planner.LINE_EVALUATIONS]
+    assert budgets[:2] == [planner.FALLBACK_EVALUATIONS, planner.LATER_FALLBACK_EVALUATIONS]
     for i, (a, budget_a) in enumerate(solved):
         for b, budget_b in solved[i + 1 :]:
             assert np.max(np.abs(a - b)) >= planner.SAME_GUESS or budget_b > budget_a

@@ -306,7 +306,7 @@ def _plan(
         problem, free_problem = problems.get(
             start.member_of(robot, guess[0]), goal.member_of(robot, guess[-1])
         )
-        line_budget = _line_budget(options, backend, after_failed_seed and attempt_index == 0)
+        line_budget = _line_budget(options, backend, after_failed_seed, attempt_index == 0)
         if not seeded:
             # Continuation: settle the free ends without obstacles first.
             # Only a warm start: a few outer iterations are enough.
@@ -421,15 +421,18 @@ SAME_GUESS = 1e-3
 SEED_EDGE_STEP = 0.04
 # The first attempt's seeding RRT gets fewer random samples than later ones,
 # and the straight line that replaces it when it fails a smaller evaluation
-# budget (later attempts keep the full budgets: some cage problems need a
-# full-budget line after every RRT failed). In cages the RRT often needs many
-# samples or fails, while the line then solves in a few dozen evaluations
-# with a shorter path; where the line does not, the next attempt seeds again
-# with the full budget. Smaller first budgets lose cage problems. Chosen on
-# the MotionBenchMaker set; see docs/benchmarks.md.
+# budget; a line replacing a later seed gets twice that (some cage problems,
+# config goals, need 250-320 evaluations on a line after every RRT failed).
+# In cages the RRT often needs many samples or fails, while the line then
+# solves in a few dozen evaluations with a shorter path; where the line does
+# not, the next attempt seeds again with more samples. Smaller first budgets
+# lose cage problems; on shelves, a line that needs more than 400 has not
+# been seen to succeed (bookshelf_tall:31, pose: 751 evaluations, then a
+# collision). Chosen on the MotionBenchMaker set; see docs/benchmarks.md.
 FIRST_SEED_SAMPLES = 600
 FALLBACK_EVALUATIONS = 200
-LINE_EVALUATIONS = 800  # the other straight-line attempts
+LATER_FALLBACK_EVALUATIONS = 400
+LINE_EVALUATIONS = 800  # a line tried for its own sake (e.g. a collision-free one)
 SEED_SAMPLES = 2000  # later attempts
 # Each seeding RRT-Connect that found no path doubles the samples of the next
 # (up to 2000 * 2^5): narrow passages need more, and the time limit is the
@@ -465,19 +468,24 @@ def _refined(problem: Problem, violated_s: np.ndarray) -> Problem:
 
 
 def _line_budget(
-    options: PlannerOptions, backend: Backend, replaces_first_seed: bool
+    options: PlannerOptions, backend: Backend, replaces_seed: bool, first: bool
 ) -> float | int:
     """Evaluation budget of a first solve from a straight-line guess.
 
-    :data:`FALLBACK_EVALUATIONS` for the line standing in for a first seed
-    that was not found, :data:`LINE_EVALUATIONS` otherwise; the backend's
-    evaluation-budget option in the solver options overrides both (infinite
-    for backends that declare no such budget). A backend's
+    For a line standing in for a seed that RRT-Connect did not find,
+    :data:`FALLBACK_EVALUATIONS` in the first attempt and
+    :data:`LATER_FALLBACK_EVALUATIONS` in later ones; :data:`LINE_EVALUATIONS`
+    for a line tried for its own sake (e.g. a collision-free one). The
+    backend's evaluation-budget option in the solver options overrides all
+    three (infinite for backends that declare no such budget). A backend's
     ``budget_cap`` bounds the defaults (not a value the options set).
     """
     if backend.evaluation_budget is None:
         return np.inf
-    default = FALLBACK_EVALUATIONS if replaces_first_seed else LINE_EVALUATIONS
+    if replaces_seed:
+        default = FALLBACK_EVALUATIONS if first else LATER_FALLBACK_EVALUATIONS
+    else:
+        default = LINE_EVALUATIONS
     if backend.budget_cap is not None:
         default = min(default, backend.budget_cap)
     return options.solver_options.get(backend.evaluation_budget, default)
