@@ -77,3 +77,59 @@ def test_gives_up_after_its_samples():
     reference = np.random.default_rng(1)
     reference.random((3, len(q_start)))
     assert rng.random() == reference.random()
+
+
+def _free_configurations(world, near: np.ndarray, count: int, seed: int) -> np.ndarray:
+    """``count`` collision-free configurations within 0.5 rad of ``near``."""
+    rng = np.random.default_rng(seed)
+    robot = world.robot
+    found = []
+    while len(found) < count:
+        q = np.clip(near + rng.uniform(-0.5, 0.5, near.size), robot.lower, robot.upper)
+        if not world.in_collision(q):
+            found.append(q)
+    return np.array(found)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_several_roots_join_one_start_and_one_goal_root(monkeypatch, compiled):
+    """With several roots a tree, the path runs from one start root to one goal
+    root over free edges; the extension and the fallback take the same steps."""
+    if compiled and sampling._rrt is None:
+        pytest.skip("extension _rrt not built")
+    if not compiled:
+        monkeypatch.setattr(sampling, "_rrt", None)
+    world, q_start, q_goal = _panda_world()
+    goals = np.vstack([q_goal, _free_configurations(world, q_goal, 3, seed=7)])
+    starts = np.vstack([q_start, _free_configurations(world, q_start, 2, seed=8)])
+    path, rng = _run(world, starts, goals, seed=2, max_samples=8000)
+    assert path is not None
+    assert any(np.array_equal(path[0], q) for q in starts)
+    assert any(np.array_equal(path[-1], q) for q in goals)
+    for a, b in zip(path, path[1:], strict=False):
+        assert sampling.edge_free(world, a, b, 0.04)
+    monkeypatch.undo()
+    if compiled:  # the fallback from the same generator state: the same path
+        monkeypatch.setattr(sampling, "_rrt", None)
+        python, rng_python = _run(world, starts, goals, seed=2, max_samples=8000)
+        assert len(python) == len(path)
+        for a, b in zip(path, python, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert rng.random() == rng_python.random()
+
+
+def test_colliding_roots_are_dropped():
+    world, q_start, q_goal = _panda_world()
+    robot = world.robot
+    rng = np.random.default_rng(0)
+    colliding = next(
+        q for q in (robot.random_configuration(rng) for _ in range(500)) if world.in_collision(q)
+    )
+    with_colliding, _ = _run(
+        world, q_start, np.vstack([colliding, q_goal]), seed=1, max_samples=8000
+    )
+    alone, _ = _run(world, q_start, q_goal, seed=1, max_samples=8000)
+    assert with_colliding is not None and len(with_colliding) == len(alone)
+    np.testing.assert_array_equal(with_colliding[-1], q_goal)
+    path, _ = _run(world, q_start, colliding[None], seed=1, max_samples=8000)
+    assert path is None

@@ -50,7 +50,9 @@ std::vector<double> bisection_order(long long steps) {
 }
 
 struct Tree {
-  explicit Tree(const double* root, int n) : n(n), nodes(root, root + n), parents{-1} {}
+  // `count` roots, node-major (parents -1).
+  Tree(const double* roots, long long count, int n)
+      : n(n), nodes(roots, roots + count * n), parents(count, -1) {}
   int n;
   std::vector<double> nodes;  // node-major, n joints each
   std::vector<long long> parents;
@@ -143,12 +145,18 @@ std::vector<long long> branch(const Tree& tree, long long i) {
   return out;
 }
 
-// Returns (path (K, N) or None, samples used, edge checks).
+// Rows of a root array: a vector (N,) is one root, a matrix (K, N) K roots.
+long long roots_of(const Array& q) { return q.ndim() == 1 ? 1 : (long long)q.shape(0); }
+
+// Returns (path (K, N) or None, samples used, edge checks). q_start and q_goal
+// are the roots of their trees: one configuration (N,) or several (K, N).
 py::tuple rrt_connect(Array q_start, Array q_goal, Array samples, double max_extension,
                       double edge_step, py::function first_in_collision, double time_limit) {
-  if (q_start.ndim() != 1 || q_goal.ndim() != 1 || q_start.shape(0) != q_goal.shape(0))
-    throw std::invalid_argument("q_start and q_goal must be vectors of one size");
-  const int n = (int)q_start.shape(0);
+  if (q_start.ndim() < 1 || q_start.ndim() > 2 || q_goal.ndim() < 1 || q_goal.ndim() > 2 ||
+      q_start.shape(q_start.ndim() - 1) != q_goal.shape(q_goal.ndim() - 1) ||
+      roots_of(q_start) < 1 || roots_of(q_goal) < 1)
+    throw std::invalid_argument("q_start and q_goal must be (N,) or (K, N) of one N, K >= 1");
+  const int n = (int)q_start.shape(q_start.ndim() - 1);
   if (samples.ndim() != 2 || samples.shape(1) != n)
     throw std::invalid_argument("samples must have shape (S, N)");
   if (!(max_extension > 0.0) || !(edge_step > 0.0))
@@ -156,7 +164,8 @@ py::tuple rrt_connect(Array q_start, Array q_goal, Array samples, double max_ext
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                             std::chrono::duration<double>(std::max(0.0, time_limit)));
-  Tree start_tree(q_start.data(), n), goal_tree(q_goal.data(), n);
+  Tree start_tree(q_start.data(), roots_of(q_start), n);
+  Tree goal_tree(q_goal.data(), roots_of(q_goal), n);
   Tree* a = &start_tree;
   Tree* b = &goal_tree;
   Search search(n, max_extension, edge_step, std::move(first_in_collision));

@@ -299,6 +299,7 @@ def _plan(
             rng,
             attempt_deadline,
             SEED_SAMPLES * 2 ** min(failed_seeds, MAX_SEED_DOUBLINGS),
+            every_root=failed_seeds > 0,
         )
         failed_seeds += after_failed_seed
         guess_time += time.perf_counter() - t_guess
@@ -558,6 +559,7 @@ def _initial_guess(
     rng: np.random.Generator,
     deadline: float,
     seed_samples: int = SEED_SAMPLES,
+    every_root: bool = False,
 ) -> tuple[np.ndarray, bool, bool]:
     """The guess of one attempt, whether it is a feasible (seeded) one, and
     whether it is the straight line standing in for a seed RRT-Connect did
@@ -566,13 +568,19 @@ def _initial_guess(
     Attempt 0 is the given guess or the straight joint-space line between the
     best IK pair (least joint movement, collision-free ends). Odd attempts
     seed from RRT-Connect between an IK pair (a feasible guess for cluttered
-    scenes); even ones perturb the straight line of another pair.
+    scenes); even ones perturb the straight line of another pair. With
+    ``every_root`` (after a seed was not found) the RRT's trees grow from
+    the ends of every pair the attempts cycle through (the four best, mutually
+    distinct), the attempt's pair first: the pair's configuration may sit in
+    a pocket that another IK solution of the same end avoids. Only those:
+    the other candidates' paths are longer.
     """
     robot = world.robot
     m = options.num_control_points
     if attempt_index == 0 and initial_control_points is not None:
         return np.asarray(initial_control_points, dtype=float), True, False
-    i, j = pairs[(attempt_index // 2) % min(len(pairs), 4)]
+    tried = pairs[: min(len(pairs), 4)]  # the pairs the attempts cycle through
+    i, j = tried[(attempt_index // 2) % len(tried)]
     q_start, q_goal = starts.configurations[i], goals.configurations[j]
     sample_first = attempt_index % 2 == 1
     if options.initial_guess == "auto" and attempt_index % 2 == 0:
@@ -583,8 +591,8 @@ def _initial_guess(
         budget = max(0.0, deadline - time.perf_counter())
         path = rrt_connect(
             world,
-            q_start,
-            q_goal,
+            _roots(starts, [i, *(a for a, _ in tried)]) if every_root else q_start,
+            _roots(goals, [j, *(b for _, b in tried)]) if every_root else q_goal,
             robot.lower,
             robot.upper,
             rng,
@@ -599,6 +607,12 @@ def _initial_guess(
     scale = 0.0 if attempt_index == 0 else 0.1 * attempt_index
     line = interpolate(q_start, q_goal, m)
     return perturbed(line, rng, scale, robot.lower, robot.upper), False, sample_first
+
+
+def _roots(candidates: EndCandidates, indices: list[int]) -> np.ndarray:
+    """The collision-free candidates ``indices`` (first occurrences, in order), (K, N)."""
+    chosen = [k for k in dict.fromkeys(indices) if candidates.collision_free[k]]
+    return np.array([candidates.configurations[k] for k in chosen])
 
 
 def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates, label: str) -> str:

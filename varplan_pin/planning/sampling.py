@@ -87,6 +87,12 @@ def rrt_connect(
 ) -> list[np.ndarray] | None:
     """A collision-free joint-space polyline from ``q_start`` to ``q_goal``, or None.
 
+    ``q_start`` and ``q_goal`` are one configuration (N,) or several (K, N):
+    the roots of the start and goal trees (a path then joins one of each;
+    colliding roots are dropped). Several roots are what the planner gives a
+    search after one between a single pair failed: the pair's configuration
+    may sit in a pocket that another IK solution of the same end avoids.
+
     The search runs in the compiled extension ``varplan_pin.planning._rrt``
     when it is built (and ``VARPLAN_PURE_PYTHON`` is not set), else in Python;
     both take the same steps on the same samples and return the same path.
@@ -98,17 +104,17 @@ def rrt_connect(
         max_samples: Give up after this many random samples (deterministic).
         time_limit: Give up after this many seconds (safety net).
     """
-    q_start = np.asarray(q_start, dtype=float)
-    q_goal = np.asarray(q_goal, dtype=float)
-    if world.in_collision(q_start) or world.in_collision(q_goal):
+    starts = _free_roots(world, q_start)
+    goals = _free_roots(world, q_goal)
+    if not len(starts) or not len(goals):
         return None
-    if edge_free(world, q_start, q_goal, edge_step):
-        return [q_start, q_goal]
+    if edge_free(world, starts[0], goals[0], edge_step):
+        return [starts[0], goals[0]]
     samples = _draw_samples(rng, lower, upper, max_samples)
     search = _rrt_connect_python if _rrt is None or pure_python() else _rrt.rrt_connect
     path, used, _ = search(
-        q_start,
-        q_goal,
+        starts[0] if len(starts) == 1 else starts,
+        goals[0] if len(goals) == 1 else goals,
         samples,
         max_extension,
         edge_step,
@@ -117,6 +123,12 @@ def rrt_connect(
     )
     _advance(rng, samples, used)
     return None if path is None else list(np.asarray(path))
+
+
+def _free_roots(world: CollisionWorld, q: np.ndarray) -> np.ndarray:
+    """The collision-free rows of ``q`` (N,) or (K, N), as (K', N)."""
+    roots = np.atleast_2d(np.asarray(q, dtype=float))
+    return roots[[not world.in_collision(root) for root in roots]]
 
 
 def _draw_samples(
@@ -157,6 +169,8 @@ def _rrt_connect_python(
     """RRT-Connect over the rows of ``samples``: (path or None, samples used, edge checks).
 
     The fallback of the extension ``_rrt.rrt_connect``, step for step.
+    ``q_start`` and ``q_goal`` are one configuration (N,) or several (K, N),
+    the roots of their tree.
     """
     deadline = time.perf_counter() + time_limit
     start_tree = _Tree(q_start)
@@ -222,11 +236,12 @@ class _Tree:
     instead of over many short ones; the same numbers, a few times faster.
     """
 
-    def __init__(self, root: np.ndarray):
-        self._columns = np.empty((root.size, 16))
-        self._columns[:, 0] = root
+    def __init__(self, roots: np.ndarray):
+        roots = np.atleast_2d(roots)  # one root a row
+        self._columns = np.empty((roots.shape[1], max(16, len(roots))))
+        self._columns[:, : len(roots)] = roots.T
         self._scratch = np.empty_like(self._columns)
-        self.parents = [-1]
+        self.parents = [-1] * len(roots)
 
     def __len__(self) -> int:
         return len(self.parents)
