@@ -47,6 +47,12 @@ if TYPE_CHECKING:
 
 MULTIPLIER_CAP = 1e8
 INNER_WINDOW = 4  # inner iterations over which ``inner_rtol`` measures the decrease
+# Converged inner solves at the largest penalty that did not halve the
+# infeasibility before a run stops as stuck. One: on the MotionBenchMaker set
+# (both goal modes) a second such solve almost never got feasible, and
+# stopping at the first saves 3.5 % of all evaluations (the median path
+# length the same, every plan still verified; see docs/benchmarks.md).
+STUCK_AT_MAX = 1
 
 
 class _Deadline(Exception):
@@ -288,7 +294,7 @@ def solve(
                 # stop such runs idle to max_outer with one inner step per
                 # outer iteration.
                 at_max += 1
-                if at_max >= 2:
+                if at_max >= STUCK_AT_MAX:
                     status, message = "infeasible", "stuck at an infeasible point"
                     break
             penalty = min(penalty * penalty_growth, penalty_max)
