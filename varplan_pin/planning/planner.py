@@ -610,8 +610,12 @@ def _initial_guess(
 
 
 def _roots(candidates: EndCandidates, indices: list[int]) -> np.ndarray:
-    """The collision-free candidates ``indices`` (first occurrences, in order), (K, N)."""
-    chosen = [k for k in dict.fromkeys(indices) if candidates.collision_free[k]]
+    """The collision-free candidates ``indices`` (first occurrences, in order), (K, N).
+
+    The first index alone if none is collision-free (the search then finds
+    nothing, as it would from that pair).
+    """
+    chosen = [k for k in dict.fromkeys(indices) if candidates.collision_free[k]] or indices[:1]
     return np.array([candidates.configurations[k] for k in chosen])
 
 
