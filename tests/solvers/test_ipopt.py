@@ -307,6 +307,31 @@ def test_plan_with_ipopt_finds_a_verified_path(planar):
     assert result.metrics["path_length"] <= 1.2 * result.metrics["optimal_length"]
 
 
+def test_copy_free_buffers_give_what_the_dm_interface_gives(planar, x_near):
+    """CasADi calls the callbacks through their nonzero buffers (eval_buffer);
+    values, Jacobians and the model Hessian equal the DM interface's (eval)."""
+    from varplan_pin.solvers.ipopt_ import _Hessian
+
+    _, problem = planar
+    evaluator, functions = build(problem)
+    x = ca.DM(x_near)
+    for name, function in functions.items():
+        assert function.has_eval_buffer()
+        np.testing.assert_array_equal(function(x).full(), function.eval([x])[0].full())
+        jacobian = function.jacobian()  # CasADi's Jacobian: our _Jacobian callback
+        through_buffers = jacobian(x, ca.DM(function.size, 1))
+        direct = function.jacobian_value(x_near)
+        assert through_buffers.sparsity() == direct.sparsity(), name
+        np.testing.assert_array_equal(through_buffers.full(), direct.full())
+    ng = problem.num_equalities + evaluator.num_g
+    lam = np.linspace(0.1, 1.0, ng)
+    hess = _Hessian("hess_buffers", evaluator, proximal=2.0)
+    args = [x, ca.DM(0, 1), ca.DM(1.5), ca.DM(lam)]
+    through_buffers = hess(*args).full()
+    hess.last_x = None  # the proximal weight adapts to steps: start both alike
+    np.testing.assert_array_equal(through_buffers, hess.eval(args)[0].full())
+
+
 # ------------------------------------------------------------ model Hessian
 def _hessian_at(evaluator, x, lam_f, lam_g):
     from varplan_pin.solvers.ipopt_ import _Hessian

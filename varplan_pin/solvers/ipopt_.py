@@ -343,8 +343,24 @@ def _sum_by_sample(samples: np.ndarray, rows: np.ndarray, num_samples: int) -> n
 
 
 # ----------------------------------------------------------------- callbacks
+# Every callback answers through CasADi's copy-free interface (eval_buffer):
+# the inputs and outputs are the nonzero buffers, read and written in place.
+# Building a DM from a numpy array costs about 0.1-0.3 us an element, several
+# milliseconds an Ipopt iteration on the MotionBenchMaker problems. ``eval``
+# stays for callers that ask for DMs.
 def _vector(arg: ca.DM) -> np.ndarray:
     return np.asarray(arg.full(), dtype=float).ravel()
+
+
+def _read(buffer) -> np.ndarray:
+    """A copy of an input buffer (CasADi reuses its memory after the call)."""
+    return np.frombuffer(buffer, dtype=np.float64).copy()
+
+
+def _write(buffer, values: np.ndarray) -> int:
+    """``values`` into an output buffer; 0 (success) for CasADi."""
+    np.frombuffer(buffer, dtype=np.float64)[:] = values
+    return 0
 
 
 class _Jacobian(ca.Callback):
@@ -375,6 +391,12 @@ class _Jacobian(ca.Callback):
 
     def eval(self, arg):
         return [self.parent.jacobian_value(_vector(arg[0]))]
+
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg, res) -> int:
+        return _write(res[0], self.parent.jacobian_nonzeros(_read(arg[0])))
 
 
 class _Function(ca.Callback):
@@ -413,10 +435,18 @@ class _Function(ca.Callback):
         return ca.Sparsity.dense(self.size, 1)
 
     def eval(self, arg):
-        point = self.evaluator.at(_vector(arg[0]))
+        return [ca.DM(self._value(_vector(arg[0])))]
+
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg, res) -> int:
+        return _write(res[0], self._value(_read(arg[0])))
+
+    def _value(self, x: np.ndarray) -> np.ndarray:
+        point = self.evaluator.at(x)
         self.evaluator.calls[self.kind] += 1
-        value = {"f": point.f, "h": point.h, "g": point.g}[self.kind]
-        return [ca.DM(np.atleast_1d(value))]
+        return np.atleast_1d({"f": point.f, "h": point.h, "g": point.g}[self.kind])
 
     def jacobian_sparsity(self) -> ca.Sparsity:
         if self.kind == "f":
@@ -426,12 +456,15 @@ class _Function(ca.Callback):
         return self.evaluator.g_sparsity
 
     def jacobian_value(self, x: np.ndarray) -> ca.DM:
+        return ca.DM(self.jacobian_sparsity(), self.jacobian_nonzeros(x))
+
+    def jacobian_nonzeros(self, x: np.ndarray) -> np.ndarray:
+        """The Jacobian's nonzeros at ``x``, in the order of :meth:`jacobian_sparsity`."""
         point = self.evaluator.at(x)
         self.evaluator.calls["grad_f" if self.kind == "f" else "jac_" + self.kind] += 1
         if self.kind == "f":
-            return ca.DM(point.grad.reshape(1, -1))
-        values = point.h_jac_values if self.kind == "h" else point.g_jac_values
-        return ca.DM(self.jacobian_sparsity(), values)
+            return point.grad  # dense (1, nx): column-major is the gradient's order
+        return point.h_jac_values if self.kind == "h" else point.g_jac_values
 
     def has_jac_sparsity(self, oind: int, iind: int) -> bool:
         return True
@@ -500,20 +533,30 @@ class _Hessian(ca.Callback):
         return self.sparsity
 
     def eval(self, arg):
-        x = _vector(arg[0])
-        lam_f = float(_vector(arg[2])[0])
-        lam_h = _vector(arg[3])[: self.ne]
+        values = self._nonzeros(_vector(arg[0]), float(_vector(arg[2])[0]), _vector(arg[3]))
+        return [ca.DM(self.sparsity, values)]
+
+    def has_eval_buffer(self) -> bool:
+        return True
+
+    def eval_buffer(self, arg, res) -> int:
+        values = self._nonzeros(_read(arg[0]), float(_read(arg[2])[0]), _read(arg[3]))
+        return _write(res[0], values)
+
+    def _nonzeros(self, x: np.ndarray, lam_f: float, lam_g: np.ndarray) -> np.ndarray:
+        """The upper triangle's nonzeros at ``x``, in the order of ``self.sparsity``."""
+        lam_h = lam_g[: self.ne]
         problem = self.evaluator.problem
         self.evaluator.calls["hess"] += 1
         hess = lam_f * problem.objective_hessian(x)
         if np.any(lam_h):
             hess = hess + problem.equality_curvature(x, lam_h)
         if self.evaluator.aggregate:
-            hess = hess + self.evaluator.aggregate_curvature(x, _vector(arg[3])[self.ne :])
+            hess = hess + self.evaluator.aggregate_curvature(x, lam_g[self.ne :])
         if self.proximal_unit:
             self._adapt_proximal(x)
             hess.flat[:: self.nx + 1] += self.proximal
-        return [ca.DM(self.sparsity, hess[self.rows, self.cols][self.perm])]
+        return hess[self.rows, self.cols][self.perm]
 
     def _adapt_proximal(self, x: np.ndarray) -> None:
         """Double the proximal weight after a step longer than PROXIMAL_STEP in
