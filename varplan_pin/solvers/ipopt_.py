@@ -158,7 +158,10 @@ LBFGS_IPOPT = {
 # Started at 3 (1 and 10 gave longer tails on the MotionBenchMaker set).
 DEFAULT_PROXIMAL = 3.0
 PROXIMAL_STEP = 0.25  # [rad] the step the weight aims at (the AL backend's max_step)
-PROXIMAL_RANGE = (0.01, 10.0)  # the weight's bounds, times its start
+# The weight's bounds, times its start. No lower bound without obstacles:
+# held at a hundredth of its start, the obstacle-free warm-up on the paper's
+# planar scene crawled through 120 iterations (35 without the floor).
+PROXIMAL_RANGE = (0.01, 10.0)
 
 # Options of other backends that callers pass generically (see module docstring).
 IGNORED = ("max_outer",)
@@ -567,8 +570,13 @@ class _Hessian(ca.Callback):
         if self.last_x is not None:
             step = float(np.max(np.abs(x - self.last_x), initial=0.0))
             low, high = (self.proximal_unit * f for f in PROXIMAL_RANGE)
-            if step > PROXIMAL_STEP:
-                self.proximal = min(high, 2.0 * self.proximal)
+            if not self.evaluator.problem.with_obstacles:
+                # Nothing to jump across: the weight may fade entirely, and
+                # the warm-up converges fast instead of linearly at the floor.
+                low = 0.0
+            if step > PROXIMAL_STEP:  # from the floor at least, were it faded below
+                floor = self.proximal_unit * PROXIMAL_RANGE[0]
+                self.proximal = min(high, max(floor, 2.0 * self.proximal))
             elif step < 0.2 * PROXIMAL_STEP:
                 self.proximal = max(low, 0.5 * self.proximal)
         self.last_x = x
