@@ -236,8 +236,10 @@ def test_in_collision_equals_full_exact_check(setups, which):
 @pytest.mark.parametrize("which", ["spatial", "panda"])
 @pytest.mark.parametrize("chunk", [1, 3])
 def test_any_in_collision_equals_in_collision_on_every_prefix(setups, which, chunk):
-    """The batched check answers ``any(in_collision)`` for batches of every length."""
+    """The batched check answers ``any(in_collision)`` for batches of every length,
+    and so does the bound check of the RRT's edges (``first_collision_function``)."""
     world = fresh_world(setups, which)
+    first_in_collision = world.first_collision_function()
     qs = sample_configurations(setups, which, 27, 120)
     single = np.array([world.in_collision(q) for q in qs])
     assert 0 < single.sum() < len(qs)
@@ -251,24 +253,9 @@ def test_any_in_collision_equals_in_collision_on_every_prefix(setups, which, chu
         hits = np.flatnonzero(single[begin : begin + length])
         first = int(hits[0]) if hits.size else -1
         assert world.first_in_collision(block, chunk=chunk) == first
+        assert first_in_collision(block) == first
     free = qs[~single]
     assert not world.any_in_collision(free, chunk=chunk)
-
-
-@pytest.mark.parametrize("which", ["spatial", "panda"])
-def test_first_collision_function_answers_as_first_in_collision(setups, which):
-    """The bound check of the RRT's edges gives the first colliding configuration too."""
-    world = fresh_world(setups, which)
-    first_in_collision = world.first_collision_function()
-    qs = sample_configurations(setups, which, 28, 120)
-    single = np.array([world.in_collision(q) for q in qs])
-    assert 0 < single.sum() < len(qs)
-    rng = np.random.default_rng(4)
-    for _ in range(40):
-        begin = int(rng.integers(0, len(qs)))
-        block = qs[begin : begin + int(rng.integers(1, 25))]
-        hits = np.flatnonzero(single[begin : begin + len(block)])
-        assert first_in_collision(block) == (int(hits[0]) if hits.size else -1)
 
 
 @pytest.mark.parametrize("which", ["spatial", "panda"])

@@ -25,19 +25,26 @@ def _run(world, q_start, q_goal, seed: int, max_samples: int):
     return path, rng
 
 
-@pytest.mark.skipif(sampling._rrt is None, reason="extension _rrt not built")
-@pytest.mark.parametrize("spec", ["bookshelf_small:32", "box:30"])
-def test_extension_takes_the_python_steps(monkeypatch, spec):
-    world, q_start, q_goal = _panda_world(spec)
-    compiled, rng_compiled = _run(world, q_start, q_goal, seed=3, max_samples=8000)
-    monkeypatch.setattr(sampling, "_rrt", None)
-    python, rng_python = _run(world, q_start, q_goal, seed=3, max_samples=8000)
+def _same_steps(monkeypatch, world, q_start, q_goal, seed: int) -> list[np.ndarray]:
+    """The extension's path, checked equal to the Python fallback's, bit for bit."""
+    compiled, rng_compiled = _run(world, q_start, q_goal, seed=seed, max_samples=8000)
+    with monkeypatch.context() as patch:
+        patch.setattr(sampling, "_rrt", None)
+        python, rng_python = _run(world, q_start, q_goal, seed=seed, max_samples=8000)
     assert compiled is not None and python is not None
     assert len(compiled) == len(python)
     for a, b in zip(compiled, python, strict=True):
         np.testing.assert_array_equal(a, b)
     # Both leave the generator at the same state: what follows does not change.
     assert rng_compiled.random() == rng_python.random()
+    return compiled
+
+
+@pytest.mark.skipif(sampling._rrt is None, reason="extension _rrt not built")
+@pytest.mark.parametrize("spec", ["bookshelf_small:32", "box:30"])
+def test_extension_takes_the_python_steps(monkeypatch, spec):
+    world, q_start, q_goal = _panda_world(spec)
+    _same_steps(monkeypatch, world, q_start, q_goal, seed=3)
 
 
 def test_path_joins_the_ends_with_free_edges():
@@ -91,31 +98,18 @@ def _free_configurations(world, near: np.ndarray, count: int, seed: int) -> np.n
     return np.array(found)
 
 
-@pytest.mark.parametrize("compiled", [True, False])
-def test_several_roots_join_one_start_and_one_goal_root(monkeypatch, compiled):
+@pytest.mark.skipif(sampling._rrt is None, reason="extension _rrt not built")
+def test_several_roots_join_one_start_and_one_goal_root(monkeypatch):
     """With several roots a tree, the path runs from one start root to one goal
     root over free edges; the extension and the fallback take the same steps."""
-    if compiled and sampling._rrt is None:
-        pytest.skip("extension _rrt not built")
-    if not compiled:
-        monkeypatch.setattr(sampling, "_rrt", None)
     world, q_start, q_goal = _panda_world()
     goals = np.vstack([q_goal, _free_configurations(world, q_goal, 3, seed=7)])
     starts = np.vstack([q_start, _free_configurations(world, q_start, 2, seed=8)])
-    path, rng = _run(world, starts, goals, seed=2, max_samples=8000)
-    assert path is not None
+    path = _same_steps(monkeypatch, world, starts, goals, seed=2)
     assert any(np.array_equal(path[0], q) for q in starts)
     assert any(np.array_equal(path[-1], q) for q in goals)
     for a, b in zip(path, path[1:], strict=False):
         assert sampling.edge_free(world, a, b, 0.04)
-    monkeypatch.undo()
-    if compiled:  # the fallback from the same generator state: the same path
-        monkeypatch.setattr(sampling, "_rrt", None)
-        python, rng_python = _run(world, starts, goals, seed=2, max_samples=8000)
-        assert len(python) == len(path)
-        for a, b in zip(path, python, strict=True):
-            np.testing.assert_array_equal(a, b)
-        assert rng.random() == rng_python.random()
 
 
 def test_colliding_roots_are_dropped():

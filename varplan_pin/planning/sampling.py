@@ -113,8 +113,8 @@ def rrt_connect(
     samples = _draw_samples(rng, lower, upper, max_samples)
     search = _rrt_connect_python if _rrt is None or pure_python() else _rrt.rrt_connect
     path, used, _ = search(
-        starts[0] if len(starts) == 1 else starts,
-        goals[0] if len(goals) == 1 else goals,
+        starts,
+        goals,
         samples,
         max_extension,
         edge_step,
