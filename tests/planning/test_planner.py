@@ -273,7 +273,7 @@ def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypa
     scene = load_scene(SCENES[0].parent / "shelves.yaml")
     samples, budgets = [], []
     monkeypatch.setattr(
-        planner, "rrt_connect", lambda *a, **k: samples.append(k["max_samples"]) or None
+        planner.ConnectSearch, "grow", lambda self, rng, count, **k: samples.append(count) or None
     )
     monkeypatch.setattr(planner, "edge_free", lambda *a, **k: False)  # the line collides
 
@@ -313,7 +313,7 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
 
     real_verify = planner._verify
     spy_on_solves(monkeypatch, spy)
-    monkeypatch.setattr(planner, "rrt_connect", lambda *a, **k: None)  # lines only
+    monkeypatch.setattr(planner.ConnectSearch, "grow", lambda *a, **k: None)  # lines only
     monkeypatch.setattr(
         planner, "_verify", lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False)
     )
@@ -345,35 +345,63 @@ def test_pairs_rank_collision_free_ends_first_then_the_shortest_line():
     assert ranked_pairs(start, goals) == [(0, 1), (0, 0), (0, 2)]
 
 
-def test_a_settled_line_is_solved_again_only_with_a_larger_budget(monkeypatch):
-    """The line standing in for a failed first seed has a small budget: the same
-    guess later, with the full budget, is a different solve and runs."""
+def _line_solves(monkeypatch, fallback_evaluations: int) -> list[tuple]:
+    """(guess, budget, status) of the line solves with obstacles of a planar plan
+    whose every seed fails and whose every answer is rejected."""
     import dataclasses
 
     from varplan_pin.planning import planner
 
     scene, _ = _planar_line()
-    solved = []  # (guess, budget) of the line solves with obstacles
+    solved = []
 
     def spy(solve, problem, x0, *args, **kwargs):
+        out = solve(problem, x0, *args, **kwargs)
         if problem.with_obstacles:
-            solved.append((problem.control_points(x0), kwargs.get("max_evaluations")))
-        return solve(problem, x0, *args, **kwargs)
+            samples = len(problem.sample_params)
+            solved.append((problem.control_points(x0), kwargs.get("max_evaluations"), out.status))
+            solved[-1] += (samples,)
+        return out
 
     real_verify = planner._verify
     spy_on_solves(monkeypatch, spy)
-    monkeypatch.setattr(planner, "rrt_connect", lambda *a, **k: None)
+    monkeypatch.setattr(planner, "FALLBACK_EVALUATIONS", fallback_evaluations)
+    monkeypatch.setattr(planner.ConnectSearch, "grow", lambda *a, **k: None)
     monkeypatch.setattr(planner, "edge_free", lambda *a, **k: False)  # seeds are wanted
     monkeypatch.setattr(
         planner, "_verify", lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False)
     )
     result = plan(scene, seed=0, max_restarts=6, initial_guess="auto")
     assert not result.found
-    budgets = [b for _, b in solved]
-    assert budgets[:2] == [planner.FALLBACK_EVALUATIONS, planner.LATER_FALLBACK_EVALUATIONS]
-    for i, (a, budget_a) in enumerate(solved):
-        for b, budget_b in solved[i + 1 :]:
-            assert np.max(np.abs(a - b)) >= planner.SAME_GUESS or budget_b > budget_a
+    first = min(samples for *_, samples in solved)  # refinements have more samples
+    return [entry[:3] for entry in solved if entry[3] == first]
+
+
+def test_a_line_stopped_by_its_budget_is_solved_again_with_a_larger_one(monkeypatch):
+    """The line standing in for a failed first seed has a small budget: when
+    that budget stopped it, the same guess later, with the larger budget, is a
+    different solve and runs."""
+    from varplan_pin.planning import planner
+
+    solved = _line_solves(monkeypatch, fallback_evaluations=3)
+    assert [b for _, b, _ in solved[:2]] == [3, planner.LATER_FALLBACK_EVALUATIONS]
+    assert solved[0][2] == "max_evaluations"
+    for i, (a, budget_a, status_a) in enumerate(solved):
+        for b, budget_b, _ in solved[i + 1 :]:
+            same = np.max(np.abs(a - b)) < planner.SAME_GUESS
+            assert not same or (budget_b > budget_a and status_a == "max_evaluations")
+
+
+def test_a_line_that_stopped_before_its_budget_is_not_solved_again(monkeypatch):
+    """A line solve that converged (or got stuck) before its budget would retrace
+    the same iterations with a larger one: no line guess is solved twice."""
+    from varplan_pin.planning import planner
+
+    solved = _line_solves(monkeypatch, fallback_evaluations=planner.FALLBACK_EVALUATIONS)
+    assert solved and all(status in planner.BUDGET_FREE_STOPS for _, _, status in solved)
+    for i, (a, _, _) in enumerate(solved):
+        for b, _, _ in solved[i + 1 :]:
+            assert np.max(np.abs(a - b)) >= planner.SAME_GUESS
 
 
 @settings(max_examples=60, deadline=None)

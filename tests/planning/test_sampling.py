@@ -127,3 +127,53 @@ def test_colliding_roots_are_dropped():
     np.testing.assert_array_equal(with_colliding[-1], q_goal)
     path, _ = _run(world, q_start, colliding[None], seed=1, max_samples=8000)
     assert path is None
+
+
+def _grown_in_steps(world, q_start, q_goal, seed: int, counts: list[int]):
+    """The path of one search grown by ``counts`` samples in turn (None after all
+    but the last), its samples used, and the generator after."""
+    rng = np.random.default_rng(seed)
+    robot = world.robot
+    search = sampling.ConnectSearch(
+        world, q_start, q_goal, robot.lower, robot.upper, edge_step=0.04
+    )
+    for count in counts[:-1]:
+        assert search.grow(rng, count, time_limit=600.0) is None
+    return search.grow(rng, counts[-1], time_limit=600.0), search.samples_used, rng
+
+
+@pytest.mark.parametrize("pure_python", [False, True])
+def test_a_search_grown_in_steps_takes_the_steps_of_one_search(monkeypatch, pure_python):
+    """A failed search grown further (what later seeding attempts do) finds the
+    path one search with all those samples finds, and leaves the generator at
+    the same state; in the extension and in the fallback."""
+    if pure_python:
+        monkeypatch.setattr(sampling, "_rrt", None)
+    elif sampling._rrt is None:
+        pytest.skip("extension _rrt not built")
+    world, q_start, q_goal = _panda_world("box:30")
+    at_once, used, rng_once = _grown_in_steps(world, q_start, q_goal, seed=3, counts=[8000])
+    stepped, used_stepped, rng_stepped = _grown_in_steps(
+        world, q_start, q_goal, seed=3, counts=[5, 20, 8000]
+    )
+    assert at_once is not None and stepped is not None
+    assert used == used_stepped > 25
+    assert len(at_once) == len(stepped)
+    for a, b in zip(at_once, stepped, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert rng_once.random() == rng_stepped.random()
+
+
+def test_a_found_path_is_kept():
+    """Growing a search that found its path returns that path and draws nothing."""
+    world, q_start, q_goal = _panda_world()
+    robot = world.robot
+    rng = np.random.default_rng(1)
+    search = sampling.ConnectSearch(
+        world, q_start, q_goal, robot.lower, robot.upper, edge_step=0.04
+    )
+    path = search.grow(rng, 8000, time_limit=600.0)
+    assert path is not None
+    after = rng.bit_generator.state
+    assert search.grow(rng, 8000, time_limit=600.0) is path
+    assert rng.bit_generator.state == after

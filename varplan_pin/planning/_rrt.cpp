@@ -4,8 +4,8 @@
 // Python loop in sampling.py (`_rrt_connect_python`), which stays as the
 // fallback: nearest node in the infinity norm (the first of ties), steering
 // by at most `max_extension` in every joint, edges checked at configurations
-// `edge_step` apart (the far end first, then by bisection), the random
-// samples given by the caller. The trees, the nearest-node queries and the
+// `edge_step` apart (the far end first, then by bisection), the smaller tree
+// extended by each sample, the random samples given by the caller. The trees, the nearest-node queries and the
 // loop run here; each edge's configurations go to the caller's
 // `first_in_collision` (one call an edge, the exact-geometry check). Built
 // with -ffp-contract=off so that the arithmetic rounds as numpy's does.
@@ -50,9 +50,9 @@ std::vector<double> bisection_order(long long steps) {
 }
 
 struct Tree {
-  // `count` roots, node-major (parents -1).
-  Tree(const double* roots, long long count, int n)
-      : n(n), nodes(roots, roots + count * n), parents(count, -1) {}
+  // `count` nodes, node-major, and their parents (-1 at a root).
+  Tree(const double* nodes, const long long* parents, long long count, int n)
+      : n(n), nodes(nodes, nodes + count * n), parents(parents, parents + count) {}
   int n;
   std::vector<double> nodes;  // node-major, n joints each
   std::vector<long long> parents;
@@ -145,18 +145,44 @@ std::vector<long long> branch(const Tree& tree, long long i) {
   return out;
 }
 
-// Rows of a root array: a vector (N,) is one root, a matrix (K, N) K roots.
-long long roots_of(const Array& q) { return q.ndim() == 1 ? 1 : (long long)q.shape(0); }
+// Rows of a node array: a vector (N,) is one node, a matrix (K, N) K nodes.
+long long rows_of(const Array& q) { return q.ndim() == 1 ? 1 : (long long)q.shape(0); }
 
-// Returns (path (K, N) or None, samples used, edge checks). q_start and q_goal
-// are the roots of their trees: one configuration (N,) or several (K, N).
-py::tuple rrt_connect(Array q_start, Array q_goal, Array samples, double max_extension,
-                      double edge_step, py::function first_in_collision, double time_limit) {
-  if (q_start.ndim() < 1 || q_start.ndim() > 2 || q_goal.ndim() < 1 || q_goal.ndim() > 2 ||
-      q_start.shape(q_start.ndim() - 1) != q_goal.shape(q_goal.ndim() - 1) ||
-      roots_of(q_start) < 1 || roots_of(q_goal) < 1)
-    throw std::invalid_argument("q_start and q_goal must be (N,) or (K, N) of one N, K >= 1");
-  const int n = (int)q_start.shape(q_start.ndim() - 1);
+using Parents = py::array_t<long long, py::array::c_style | py::array::forcecast>;
+
+Tree make_tree(const Array& nodes, const Parents& parents, int n) {
+  const long long count = rows_of(nodes);
+  if (parents.ndim() != 1 || parents.shape(0) != count)
+    throw std::invalid_argument("a tree needs one parent a node");
+  const long long* p = parents.data();
+  for (long long i = 0; i < count; ++i)
+    if (p[i] < -1 || p[i] >= i) throw std::invalid_argument("a parent must come before its node");
+  return Tree(nodes.data(), p, count, n);
+}
+
+py::tuple export_tree(const Tree& tree) {
+  Array nodes({(py::ssize_t)tree.size(), (py::ssize_t)tree.n});
+  std::copy(tree.nodes.begin(), tree.nodes.end(), nodes.mutable_data());
+  Parents parents({(py::ssize_t)tree.size()});
+  std::copy(tree.parents.begin(), tree.parents.end(), parents.mutable_data());
+  return py::make_tuple(nodes, parents);
+}
+
+// Grows the start and goal trees (nodes (K, N) or (N,), parents (K,), -1 at
+// the roots) over the rows of `samples`: each sample extends the smaller tree
+// (the start tree on a tie), which the other then tries to connect to.
+// Returns (path (P, N) or None, samples used, edge checks,
+// start tree, goal tree), a tree as (nodes, parents): a search that found
+// nothing goes on from them with further samples.
+py::tuple rrt_connect(Array start_nodes, Parents start_parents, Array goal_nodes,
+                      Parents goal_parents, Array samples, double max_extension, double edge_step,
+                      py::function first_in_collision, double time_limit) {
+  if (start_nodes.ndim() < 1 || start_nodes.ndim() > 2 || goal_nodes.ndim() < 1 ||
+      goal_nodes.ndim() > 2 ||
+      start_nodes.shape(start_nodes.ndim() - 1) != goal_nodes.shape(goal_nodes.ndim() - 1) ||
+      rows_of(start_nodes) < 1 || rows_of(goal_nodes) < 1)
+    throw std::invalid_argument("the tree nodes must be (N,) or (K, N) of one N, K >= 1");
+  const int n = (int)start_nodes.shape(start_nodes.ndim() - 1);
   if (samples.ndim() != 2 || samples.shape(1) != n)
     throw std::invalid_argument("samples must have shape (S, N)");
   if (!(max_extension > 0.0) || !(edge_step > 0.0))
@@ -164,10 +190,8 @@ py::tuple rrt_connect(Array q_start, Array q_goal, Array samples, double max_ext
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                             std::chrono::duration<double>(std::max(0.0, time_limit)));
-  Tree start_tree(q_start.data(), roots_of(q_start), n);
-  Tree goal_tree(q_goal.data(), roots_of(q_goal), n);
-  Tree* a = &start_tree;
-  Tree* b = &goal_tree;
+  Tree start_tree = make_tree(start_nodes, start_parents, n);
+  Tree goal_tree = make_tree(goal_nodes, goal_parents, n);
   Search search(n, max_extension, edge_step, std::move(first_in_collision));
   const double* s = samples.data();
   const long long count = samples.shape(0);
@@ -176,6 +200,11 @@ py::tuple rrt_connect(Array q_start, Array q_goal, Array samples, double max_ext
     if (std::chrono::steady_clock::now() > deadline) break;
     used = k + 1;
     const double* target = s + k * n;
+    // The smaller tree extends: a tree in a narrow pocket (a grasp inside a
+    // cage) then gets the samples it needs instead of every other one.
+    const bool start_smaller = start_tree.size() <= goal_tree.size();
+    Tree* a = start_smaller ? &start_tree : &goal_tree;
+    Tree* b = start_smaller ? &goal_tree : &start_tree;
     if (search.extend(*a, target) != kTrapped) {
       if (search.connect(*b, a->node(a->size() - 1)) == kReached) {
         const std::vector<long long> from_a = branch(*a, a->size() - 1);
@@ -189,19 +218,21 @@ py::tuple rrt_connect(Array q_start, Array q_goal, Array samples, double max_ext
         auto out = path.mutable_unchecked<2>();
         for (size_t i = 0; i < rows.size(); ++i)
           for (int j = 0; j < n; ++j) out(i, j) = rows[i][j];
-        return py::make_tuple(path, used, search.edge_checks);
+        return py::make_tuple(path, used, search.edge_checks, export_tree(start_tree),
+                              export_tree(goal_tree));
       }
     }
-    std::swap(a, b);
   }
-  return py::make_tuple(py::none(), used, search.edge_checks);
+  return py::make_tuple(py::none(), used, search.edge_checks, export_tree(start_tree),
+                        export_tree(goal_tree));
 }
 
 }  // namespace
 
 PYBIND11_MODULE(_rrt, m) {
   m.doc() = "RRT-Connect in joint space (see varplan_pin.planning.sampling).";
-  m.def("rrt_connect", &rrt_connect, py::arg("q_start"), py::arg("q_goal"), py::arg("samples"),
+  m.def("rrt_connect", &rrt_connect, py::arg("start_nodes"), py::arg("start_parents"),
+        py::arg("goal_nodes"), py::arg("goal_parents"), py::arg("samples"),
         py::arg("max_extension"), py::arg("edge_step"), py::arg("first_in_collision"),
         py::arg("time_limit"));
 }

@@ -46,7 +46,7 @@ from varplan_pin.planning.initial_guess import (
     spread_out,
 )
 from varplan_pin.planning.result import Result
-from varplan_pin.planning.sampling import edge_free, fit_control_points, rrt_connect, shortcut
+from varplan_pin.planning.sampling import ConnectSearch, edge_free, fit_control_points, shortcut
 from varplan_pin.robots.robot import Robot
 from varplan_pin.solvers import Backend, get_backend
 from varplan_pin.solvers.solution import SolverOutput
@@ -278,6 +278,7 @@ def _plan(
     # differs); SKIPPED_INDICES bounds the loop.
     attempt_index = -1
     failed_seeds = 0  # seeding RRTs that found nothing (each doubles the next one's samples)
+    searches: dict = {}  # those RRTs, by root sets: a later seed between them goes on
     while len(attempts) <= options.max_restarts:
         attempt_index += 1
         if time.perf_counter() > deadline or attempt_index > SKIPPED_INDICES * (
@@ -300,6 +301,7 @@ def _plan(
             attempt_deadline,
             SEED_SAMPLES * 2 ** min(failed_seeds, MAX_SEED_DOUBLINGS),
             every_root=failed_seeds > 0,
+            searches=searches,
         )
         failed_seeds += after_failed_seed
         guess_time += time.perf_counter() - t_guess
@@ -317,14 +319,17 @@ def _plan(
             solves.append(free)
             guess = free_problem.control_points(free.x)
             if any(
-                np.max(np.abs(guess - line)) < SAME_GUESS and line_budget <= tried
+                np.max(np.abs(guess - line)) < SAME_GUESS and line_budget <= tried[0]
                 for line, tried in tried_lines
             ):
                 # The free solve settled a perturbed line where an earlier one
                 # went: the same solve, with no larger budget, would fail the
                 # same way.
                 continue
-            tried_lines.append((guess, line_budget))
+            # [budget that would change the answer]: the line's budget, or
+            # infinite once its solve stopped on something else (below).
+            line_tried = [line_budget]
+            tried_lines.append((guess, line_tried))
         attempt_problem = problem
         seed_guess = guess
         warm: dict = {}
@@ -345,6 +350,10 @@ def _plan(
             output = solve(attempt_problem, guess.ravel(), attempt_deadline, **solver_options)
             solver_time += output.wall_time
             solves.append(output)
+            if not seeded and not refinement and output.status in BUDGET_FREE_STOPS:
+                # Converged or stuck before its budget: a larger one would
+                # retrace the same iterations (the budget only stops them).
+                line_tried[0] = np.inf
             t_verify = time.perf_counter()
             attempt = _verify(attempt_problem, world, output, options, deadline)
             attempt.problem = attempt_problem
@@ -403,6 +412,9 @@ def _plan(
 
 
 MAX_REFINEMENTS = 3
+# Solver stops that an evaluation budget does not move: the same solve with
+# a larger budget ends at the same point.
+BUDGET_FREE_STOPS = ("converged", "infeasible")
 # Largest obstacle-constraint value (penalty units) at a free end that counts
 # as clear: the augmented Lagrangian's default ``ineq_tol`` (its option
 # overrides it).
@@ -411,9 +423,10 @@ SKIPPED_INDICES = 3  # attempt indices at most per allowed attempt (see _plan)
 # [rad] A line guess (after its obstacle-free warm-up) this close to an
 # earlier one in every control point is not solved again: perturbed lines
 # often settle on the same guess and would fail identically. A larger budget
-# than the earlier solve's makes it another solve: in config mode every line
-# settles on the same straight line, and some cage problems need the full
-# line budget after the fallback's smaller one failed.
+# than the earlier solve's makes it another solve, if that one stopped on its
+# budget: in config mode every line settles on the same straight line, and
+# some cage problems need the full line budget after the fallback's smaller
+# one failed.
 SAME_GUESS = 1e-3
 # [rad] Edge resolution of the seeds' validity checks. Twice the sampling
 # module's default: a seed only has to be on the right side of the obstacles
@@ -560,6 +573,7 @@ def _initial_guess(
     deadline: float,
     seed_samples: int = SEED_SAMPLES,
     every_root: bool = False,
+    searches: dict | None = None,
 ) -> tuple[np.ndarray, bool, bool]:
     """The guess of one attempt, whether it is a feasible (seeded) one, and
     whether it is the straight line standing in for a seed RRT-Connect did
@@ -573,7 +587,10 @@ def _initial_guess(
     the ends of every pair the attempts cycle through (the four best, mutually
     distinct), the attempt's pair first: the pair's configuration may sit in
     a pocket that another IK solution of the same end avoids. Only those:
-    the other candidates' paths are longer.
+    the other candidates' paths are longer. ``searches`` holds the searches
+    that found nothing, by their root sets: a seed between the same roots
+    grows their trees further (found paths are not reused: a later attempt
+    wants another seed).
     """
     robot = world.robot
     m = options.num_control_points
@@ -589,17 +606,19 @@ def _initial_guess(
         sample_first = not edge_free(world, q_start, q_goal, SEED_EDGE_STEP)
     if sample_first:
         budget = max(0.0, deadline - time.perf_counter())
-        path = rrt_connect(
-            world,
-            _roots(starts, [i, *(a for a, _ in tried)]) if every_root else q_start,
-            _roots(goals, [j, *(b for _, b in tried)]) if every_root else q_goal,
-            robot.lower,
-            robot.upper,
-            rng,
-            edge_step=SEED_EDGE_STEP,
-            max_samples=FIRST_SEED_SAMPLES if attempt_index == 0 else seed_samples,
-            time_limit=budget,
+        start_roots = _roots(starts, [i, *(a for a, _ in tried)]) if every_root else q_start
+        goal_roots = _roots(goals, [j, *(b for _, b in tried)]) if every_root else q_goal
+        key = (_root_set(start_roots), _root_set(goal_roots))
+        search = searches.pop(key, None) if searches is not None else None
+        if search is None:
+            search = ConnectSearch(
+                world, start_roots, goal_roots, robot.lower, robot.upper, edge_step=SEED_EDGE_STEP
+            )
+        path = search.grow(
+            rng, FIRST_SEED_SAMPLES if attempt_index == 0 else seed_samples, time_limit=budget
         )
+        if path is None and searches is not None:
+            searches[key] = search  # the next seed between these roots goes on from its trees
         if path is not None:
             path = shortcut(world, path, rng, edge_step=SEED_EDGE_STEP)
             fitted = fit_control_points(path, m, options.order)
@@ -607,6 +626,11 @@ def _initial_guess(
     scale = 0.0 if attempt_index == 0 else 0.1 * attempt_index
     line = interpolate(q_start, q_goal, m)
     return perturbed(line, rng, scale, robot.lower, robot.upper), False, sample_first
+
+
+def _root_set(roots: np.ndarray) -> frozenset[bytes]:
+    """The rows of ``roots`` (N,) or (K, N) as a set (a search's key: its roots in any order)."""
+    return frozenset(row.tobytes() for row in np.atleast_2d(np.asarray(roots, dtype=float)))
 
 
 def _roots(candidates: EndCandidates, indices: list[int]) -> np.ndarray:

@@ -87,16 +87,7 @@ def rrt_connect(
 ) -> list[np.ndarray] | None:
     """A collision-free joint-space polyline from ``q_start`` to ``q_goal``, or None.
 
-    ``q_start`` and ``q_goal`` are one configuration (N,) or several (K, N):
-    the roots of the start and goal trees (a path then joins one of each;
-    colliding roots are dropped). Several roots are what the planner gives a
-    search after one between a single pair failed: the pair's configuration
-    may sit in a pocket that another IK solution of the same end avoids.
-
-    The search runs in the compiled extension ``varplan_pin.planning._rrt``
-    when it is built (and ``VARPLAN_PURE_PYTHON`` is not set), else in Python;
-    both take the same steps on the same samples and return the same path.
-    ``rng`` advances by the samples used, as if each had been drawn in turn.
+    One :class:`ConnectSearch` grown once; see there.
 
     Args:
         max_extension: Largest step of one extension (infinity norm) [rad].
@@ -104,25 +95,101 @@ def rrt_connect(
         max_samples: Give up after this many random samples (deterministic).
         time_limit: Give up after this many seconds (safety net).
     """
-    starts = _free_roots(world, q_start)
-    goals = _free_roots(world, q_goal)
-    if not len(starts) or not len(goals):
-        return None
-    if edge_free(world, starts[0], goals[0], edge_step):
-        return [starts[0], goals[0]]
-    samples = _draw_samples(rng, lower, upper, max_samples)
-    search = _rrt_connect_python if _rrt is None or pure_python() else _rrt.rrt_connect
-    path, used, _ = search(
-        starts,
-        goals,
-        samples,
-        max_extension,
-        edge_step,
-        world.first_collision_function(),
-        time_limit,
+    search = ConnectSearch(
+        world, q_start, q_goal, lower, upper, max_extension=max_extension, edge_step=edge_step
     )
-    _advance(rng, samples, used)
-    return None if path is None else list(np.asarray(path))
+    return search.grow(rng, max_samples, time_limit)
+
+
+class ConnectSearch:
+    """RRT-Connect in joint space whose trees persist: a search that found
+    nothing can be grown further with more samples.
+
+    ``q_start`` and ``q_goal`` are one configuration (N,) or several (K, N):
+    the roots of the start and goal trees (a path then joins one of each;
+    colliding roots are dropped). Each sample extends the smaller tree (the
+    start tree on a tie), which the other then tries to connect to: a tree
+    in a narrow pocket (a grasp inside a cage, a shelf) gets the samples it
+    needs instead of every other one, and the larger tree in the open is
+    not grown further than it has to be. Several roots are what the planner gives a
+    search after one between a single pair failed: the pair's configuration
+    may sit in a pocket that another IK solution of the same end avoids.
+
+    Growing a search that failed after ``m`` samples by ``k`` more takes the
+    steps one search with ``m + k`` samples takes: the planner's later
+    seeding attempts go on from the trees of the earlier ones instead of
+    regrowing them.
+
+    The search runs in the compiled extension ``varplan_pin.planning._rrt``
+    when it is built (and ``VARPLAN_PURE_PYTHON`` is not set), else in Python;
+    both take the same steps on the same samples and return the same path.
+
+    Args:
+        max_extension: Largest step of one extension (infinity norm) [rad].
+        edge_step: Resolution of edge checks [rad].
+    """
+
+    def __init__(
+        self,
+        world: CollisionWorld,
+        q_start: np.ndarray,
+        q_goal: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        *,
+        max_extension: float = 0.3,
+        edge_step: float = 0.02,
+    ):
+        self._world = world
+        self._lower, self._upper = lower, upper
+        self._max_extension, self._edge_step = max_extension, edge_step
+        starts, goals = _free_roots(world, q_start), _free_roots(world, q_goal)
+        self._trees = [(starts, np.full(len(starts), -1)), (goals, np.full(len(goals), -1))]
+        self._samples_used = 0
+        self.path: list[np.ndarray] | None = None
+        self._open = bool(len(starts) and len(goals))  # roots on both sides
+        if self._open and edge_free(world, starts[0], goals[0], edge_step):
+            self.path = [starts[0], goals[0]]
+
+    @property
+    def samples_used(self) -> int:
+        """Random samples drawn by all growths so far."""
+        return self._samples_used
+
+    def grow(
+        self, rng: np.random.Generator, max_samples: int, time_limit: float = 5.0
+    ) -> list[np.ndarray] | None:
+        """The path (once found, the same one), or None after ``max_samples`` more samples.
+
+        ``rng`` advances by the samples used, as if each had been drawn in turn.
+
+        Args:
+            rng: Source of the uniform samples in the joint box.
+            max_samples: Give up after this many further samples (deterministic).
+            time_limit: Give up after this many seconds (safety net).
+        """
+        if self.path is not None or not self._open:
+            return self.path
+        samples = _draw_samples(rng, self._lower, self._upper, max_samples)
+        search = _rrt_connect_python if _rrt is None or pure_python() else _rrt.rrt_connect
+        (starts, start_parents), (goals, goal_parents) = self._trees
+        path, used, _, start_tree, goal_tree = search(
+            starts,
+            start_parents,
+            goals,
+            goal_parents,
+            samples,
+            self._max_extension,
+            self._edge_step,
+            self._world.first_collision_function(),
+            time_limit,
+        )
+        _advance(rng, samples, used)
+        self._samples_used += used
+        self._trees = [start_tree, goal_tree]
+        if path is not None:
+            self.path = list(np.asarray(path))
+        return self.path
 
 
 def _free_roots(world: CollisionWorld, q: np.ndarray) -> np.ndarray:
@@ -158,23 +225,26 @@ def _advance(rng: np.random.Generator, samples: np.ndarray, used: int) -> None:
 
 
 def _rrt_connect_python(
-    q_start: np.ndarray,
-    q_goal: np.ndarray,
+    start_nodes: np.ndarray,
+    start_parents: np.ndarray,
+    goal_nodes: np.ndarray,
+    goal_parents: np.ndarray,
     samples: np.ndarray,
     max_extension: float,
     edge_step: float,
     first_in_collision,
     time_limit: float,
-) -> tuple[np.ndarray | None, int, int]:
-    """RRT-Connect over the rows of ``samples``: (path or None, samples used, edge checks).
+) -> tuple:
+    """RRT-Connect over the rows of ``samples``: (path or None, samples used,
+    edge checks, start tree, goal tree), a tree as (nodes, parents).
 
-    The fallback of the extension ``_rrt.rrt_connect``, step for step.
-    ``q_start`` and ``q_goal`` are one configuration (N,) or several (K, N),
-    the roots of their tree.
+    The fallback of the extension ``_rrt.rrt_connect``, step for step. The
+    trees given (nodes (K, N) or (N,), parents (K,), -1 at the roots) grow:
+    each sample extends the smaller one (the start tree on a tie).
     """
     deadline = time.perf_counter() + time_limit
-    start_tree = _Tree(q_start)
-    trees = [start_tree, _Tree(q_goal)]
+    start_tree = _Tree(start_nodes, start_parents)
+    goal_tree = _Tree(goal_nodes, goal_parents)
     checks = 0
 
     def free(a, b):
@@ -211,19 +281,24 @@ def _rrt_connect_python(
         return out
 
     used = 0
+    path = None
     for k in range(len(samples)):
         if time.perf_counter() > deadline:
             break
         used = k + 1
-        a, b = trees
+        a, b = (
+            (start_tree, goal_tree)
+            if len(start_tree) <= len(goal_tree)
+            else (goal_tree, start_tree)
+        )
         if extend(a, samples[k]) != "trapped":
             if connect(b, a.node(len(a) - 1)) == "reached":
                 path = branch(a, len(a) - 1)[::-1] + branch(b, len(b) - 1)[1:]
                 if a is not start_tree:
                     path = path[::-1]
-                return np.array(path), used, checks
-        trees.reverse()
-    return None, used, checks
+                path = np.array(path)
+                break
+    return path, used, checks, start_tree.export(), goal_tree.export()
 
 
 class _Tree:
@@ -236,12 +311,16 @@ class _Tree:
     instead of over many short ones; the same numbers, a few times faster.
     """
 
-    def __init__(self, roots: np.ndarray):
-        roots = np.atleast_2d(roots)  # one root a row
-        self._columns = np.empty((roots.shape[1], max(16, len(roots))))
-        self._columns[:, : len(roots)] = roots.T
+    def __init__(self, nodes: np.ndarray, parents: np.ndarray):
+        nodes = np.atleast_2d(nodes)  # one node a row
+        self._columns = np.empty((nodes.shape[1], max(16, len(nodes))))
+        self._columns[:, : len(nodes)] = nodes.T
         self._scratch = np.empty_like(self._columns)
-        self.parents = [-1] * len(roots)
+        self.parents = [int(p) for p in parents]
+
+    def export(self) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes (K, N), parents (K,)), what the constructor takes."""
+        return self._columns[:, : len(self)].T.copy(), np.array(self.parents, dtype=np.int64)
 
     def __len__(self) -> int:
         return len(self.parents)
