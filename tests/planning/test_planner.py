@@ -443,3 +443,35 @@ def test_spread_out_puts_distinct_pairs_first_and_keeps_every_pair(seed, n_start
     assert spread[: len(greedy)] == greedy
     rest = spread[len(greedy) :]
     assert rest == [p for p in pairs if p not in greedy]
+
+
+@pytest.mark.parametrize("name", ["al", "ipopt"])
+def test_line_budgets_keep_their_shares_under_a_backend_cap(name):
+    """A backend whose budget is capped below LINE_EVALUATIONS gets the three line
+    budgets scaled together (the cap is the line's); the options' value is final."""
+    from varplan_pin.core.options import PlannerOptions
+    from varplan_pin.planning import planner
+    from varplan_pin.solvers import get_backend
+
+    backend = get_backend(name)
+    options = PlannerOptions()
+    budgets = [
+        planner._line_budget(options, backend, replaces_seed, first)
+        for replaces_seed, first in ((True, True), (True, False), (False, True))
+    ]
+    if backend.budget_cap is None:
+        assert budgets == [
+            planner.FALLBACK_EVALUATIONS,
+            planner.LATER_FALLBACK_EVALUATIONS,
+            planner.LINE_EVALUATIONS,
+        ]
+    else:
+        assert budgets[-1] == backend.budget_cap
+        shares = np.array(budgets) / backend.budget_cap
+        expected = (
+            np.array([planner.FALLBACK_EVALUATIONS, planner.LATER_FALLBACK_EVALUATIONS])
+            / planner.LINE_EVALUATIONS
+        )
+        np.testing.assert_allclose(shares[:2], expected, atol=1.0 / backend.budget_cap)
+    given_options = PlannerOptions(solver_options={backend.evaluation_budget: 7})
+    assert planner._line_budget(given_options, backend, True, True) == 7

@@ -491,8 +491,13 @@ def _line_budget(
     :data:`LATER_FALLBACK_EVALUATIONS` in later ones; :data:`LINE_EVALUATIONS`
     for a line tried for its own sake (e.g. a collision-free one). The
     backend's evaluation-budget option in the solver options overrides all
-    three (infinite for backends that declare no such budget). A backend's
-    ``budget_cap`` bounds the defaults (not a value the options set).
+    three (infinite for backends that declare no such budget). A backend
+    with a ``budget_cap`` below :data:`LINE_EVALUATIONS` gets the three
+    scaled down together, so that the cap is the line's and the stand-ins
+    keep their shares of it (Ipopt, capped at 120 iterations: 30, 60 and
+    120): a stand-in line that does not converge soon is on the wrong side
+    of an obstacle whatever the solver, and the seeded attempt after it is
+    the one that succeeds. The options' value is not scaled.
     """
     if backend.evaluation_budget is None:
         return np.inf
@@ -500,8 +505,8 @@ def _line_budget(
         default = FALLBACK_EVALUATIONS if first else LATER_FALLBACK_EVALUATIONS
     else:
         default = LINE_EVALUATIONS
-    if backend.budget_cap is not None:
-        default = min(default, backend.budget_cap)
+    if backend.budget_cap is not None and backend.budget_cap < LINE_EVALUATIONS:
+        default = max(1, round(default * backend.budget_cap / LINE_EVALUATIONS))
     return options.solver_options.get(backend.evaluation_budget, default)
 
 

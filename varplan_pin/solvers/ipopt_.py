@@ -168,6 +168,13 @@ IGNORED = ("max_outer",)
 CACHE_SIZE = 4
 # Push off the bounds of a warm start on a refined problem (see warm_start_options).
 WARM_PUSH = 1e-6
+# Barrier parameter of a warm start on a refined problem, held monotone: the
+# new samples start violated with zero multipliers, the adaptive update reads
+# the poor complementarity there as a call for a large barrier (up to 2 on
+# the paper's bars scene), and the re-solve leaves the previous answer for
+# the middle of the free space (objective 3.6 -> 24 -> 440 over three
+# refinements) instead of settling the new samples.
+WARM_MU = 1e-5
 
 
 # ---------------------------------------------------------------- evaluation
@@ -816,9 +823,9 @@ def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput
     the old samples' (aggregated) obstacle rows keep theirs, the new samples
     start at zero, the end rows and the bounds keep theirs. The warm start's
     push off the bounds is small (:data:`WARM_PUSH`), so that the re-solve
-    starts at the previous answer. (The adaptive barrier update sets the
-    barrier parameter from the complementarity there; ``mu_init`` changes
-    nothing.)
+    starts at the previous answer, and the barrier parameter is held
+    monotone from :data:`WARM_MU` (the adaptive update would raise it on
+    the new samples' poor complementarity and leave that answer).
     """
     extra = output.extra
     lam_g = np.asarray(extra.get("lam_g", ()), dtype=float)
@@ -837,4 +844,6 @@ def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput
         "ipopt.warm_start_init_point": "yes",
         "ipopt.warm_start_bound_push": WARM_PUSH,
         "ipopt.warm_start_mult_bound_push": WARM_PUSH,
+        "ipopt.mu_strategy": "monotone",
+        "ipopt.mu_init": WARM_MU,
     }
