@@ -475,3 +475,28 @@ def test_line_budgets_keep_their_shares_under_a_backend_cap(name):
         np.testing.assert_allclose(shares[:2], expected, atol=1.0 / backend.budget_cap)
     given_options = PlannerOptions(solver_options={backend.evaluation_budget: 7})
     assert planner._line_budget(given_options, backend, True, True) == 7
+
+
+def test_a_refinement_that_did_not_converge_is_not_refined_again(monkeypatch):
+    """An unconverged refined re-solve ends its attempt: the next solve starts a
+    new attempt (as many samples as the first), it does not refine further."""
+    scene = load_scene(SCENES[0].parent / "shelves.yaml")
+    solves = []  # (samples, converged) of the solves with obstacles
+
+    def spy(solve, problem, x0, *args, **kwargs):
+        out = solve(problem, x0, *args, **kwargs)
+        if problem.with_obstacles:
+            solves.append((len(problem.sample_params), out.converged))
+        return out
+
+    spy_on_solves(monkeypatch, spy)
+    result = plan(scene, seed=1)
+    assert result.found
+    first = solves[0][0]
+    unconverged_refinements = [
+        i for i, (samples, converged) in enumerate(solves) if samples > first and not converged
+    ]
+    assert unconverged_refinements  # the case under test happens on this scene and seed
+    for i in unconverged_refinements:
+        if i + 1 < len(solves):
+            assert solves[i + 1][0] == first

@@ -444,6 +444,24 @@ def test_iteration_budget_stops_a_solve(planar, x_near):
     assert out.iterations == 3 and out.status == "max_iterations"
 
 
+@pytest.mark.parametrize("factor", [0.5, 1e6])
+def test_a_solve_whose_objective_passes_the_bound_is_abandoned(planar, x_near, factor):
+    """``abandon_above``: Ipopt stops once the objective exceeds the factor times
+    its start (below 1 at once), and a bound never reached changes nothing."""
+    _, problem = planar
+    free = get_backend("ipopt").solve(problem, x_near, **{"ipopt.max_iter": 20})
+    watched = get_backend("ipopt").solve(
+        problem, x_near, abandon_above=factor, **{"ipopt.max_iter": 20}
+    )
+    if factor < 1:
+        assert watched.status == "abandoned" and not watched.converged
+        assert watched.iterations <= 1
+        assert "times its start" in watched.message
+    else:
+        assert watched.status == free.status and watched.iterations == free.iterations
+        np.testing.assert_allclose(watched.x, free.x, atol=1e-6)  # GJK warm starts differ
+
+
 def test_warm_start_keeps_the_old_samples_multipliers(planar):
     _, problem = planar
     backend = get_backend("ipopt")
@@ -460,6 +478,7 @@ def test_warm_start_keeps_the_old_samples_multipliers(planar):
     refined = problem.replaced(sample_params=np.concatenate([params, extra_s]))
     warm = backend.warm_start(problem, refined, previous)
     assert warm["ipopt.warm_start_init_point"] == "yes"
+    assert warm["abandon_above"] > 1 and warm["ipopt.mu_strategy"] == "monotone"
     lam = warm["lam_g0"]
     assert lam.size == ne + len(refined.sample_params)
     np.testing.assert_array_equal(lam[:ne], previous.extra["lam_g"][:ne])

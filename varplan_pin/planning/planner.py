@@ -380,6 +380,12 @@ def _plan(
                 # wrong side of an obstacle, not clipping one between samples:
                 # the next (RRT-seeded) attempt does better than refining it.
                 break
+            if refinement and not output.converged:
+                # A refined re-solve that did not converge has left the answer
+                # it refined (with Ipopt on the paper's bars scene the
+                # objective grew tenfold a refinement): refining it again
+                # rarely helps, and the next attempt, from a new seed, does.
+                break
             # Collisions between collision samples: add samples there, warm start.
             refined = _refined(attempt_problem, colliding)
             warm = backend.warm_start(attempt_problem, refined, output)

@@ -127,6 +127,12 @@ register_backend(
                 doc="proximal term of the model Hessian, in units of the action's "
                 "largest curvature (default 1; 0: none)",
             ),
+            "abandon_above": OptionSpec(
+                "float",
+                nonnegative=True,
+                doc="stop once the objective exceeds this many times its start "
+                "(status 'abandoned'; warm-started re-solves get 2)",
+            ),
             "max_outer": OptionSpec("int", doc="accepted for other backends' sake, ignored"),
             "lam_g0": _multipliers,
             "lam_x0": _multipliers,

@@ -59,8 +59,9 @@ Options. Keyword arguments of :func:`solve` are:
   ``ipopt_options`` and both win over this backend's defaults;
 * ``nlpsol_options``: a mapping of CasADi ``nlpsol`` options (not Ipopt's);
 * this backend's own ``verbose``, ``aggregation``, ``ks_distance``,
-  ``hessian`` (``"model"`` or ``"lbfgs"``), ``proximal`` (>= 0), and
-  ``lam_g0``, ``lam_x0``
+  ``hessian`` (``"model"`` or ``"lbfgs"``), ``proximal`` (>= 0),
+  ``abandon_above`` (stop, status ``"abandoned"``, once the objective
+  exceeds this many times its start), and ``lam_g0``, ``lam_x0``
   (initial multipliers, as :func:`warm_start_options` gives them).
 
 Any other keyword is an error, except ``max_outer`` (an augmented-Lagrangian
@@ -158,10 +159,15 @@ LBFGS_IPOPT = {
 # Started at 3 (1 and 10 gave longer tails on the MotionBenchMaker set).
 DEFAULT_PROXIMAL = 3.0
 PROXIMAL_STEP = 0.25  # [rad] the step the weight aims at (the AL backend's max_step)
-# The weight's bounds, times its start. No lower bound without obstacles:
-# held at a hundredth of its start, the obstacle-free warm-up on the paper's
-# planar scene crawled through 120 iterations (35 without the floor).
-PROXIMAL_RANGE = (0.01, 10.0)
+# The weight after a long step, at least, and at most, times its start. It
+# has no floor: held at a hundredth of its start, the seeded solves on the
+# paper's planar scene crawled to the 120-iteration cap (steps shrinking by
+# about 1 % an iteration) and its obstacle-free warm-up took 120 iterations
+# (35 without). A floor kept the paper's bars scene within reach while its
+# refined re-solves diverged; they are now abandoned (WARM_ABANDON) and end
+# their attempt, and without the floor bars plans in half the time.
+PROXIMAL_RESTART = 0.01
+PROXIMAL_MAX = 10.0
 
 # Options of other backends that callers pass generically (see module docstring).
 IGNORED = ("max_outer",)
@@ -175,6 +181,10 @@ WARM_PUSH = 1e-6
 # the middle of the free space (objective 3.6 -> 24 -> 440 over three
 # refinements) instead of settling the new samples.
 WARM_MU = 1e-5
+# A warm-started re-solve whose objective passes this many times its start
+# has left the answer it was to polish (bars: 3.6 -> 24 -> 440 over three
+# refinements): it is abandoned, and the planner's next attempt comes sooner.
+WARM_ABANDON = 2.0
 
 
 # ---------------------------------------------------------------- evaluation
@@ -570,22 +580,20 @@ class _Hessian(ca.Callback):
 
     def _adapt_proximal(self, x: np.ndarray) -> None:
         """Double the proximal weight after a step longer than PROXIMAL_STEP in
-        some joint, halve it after one shorter than a fifth of that, within
-        PROXIMAL_RANGE times its start: long steps cross obstacles that the
-        linearised distances do not see, and a weight that stays large makes
-        the convergence linear near the solution."""
+        some joint (from PROXIMAL_RESTART times its start at least, were it
+        faded below), up to PROXIMAL_MAX times its start; halve it after one
+        shorter than a fifth of that, with no floor: long steps cross
+        obstacles that the linearised distances do not see, and a weight
+        that stays large makes the convergence linear near the solution."""
         if self.last_x is not None:
             step = float(np.max(np.abs(x - self.last_x), initial=0.0))
-            low, high = (self.proximal_unit * f for f in PROXIMAL_RANGE)
-            if not self.evaluator.problem.with_obstacles:
-                # Nothing to jump across: the weight may fade entirely, and
-                # the warm-up converges fast instead of linearly at the floor.
-                low = 0.0
-            if step > PROXIMAL_STEP:  # from the floor at least, were it faded below
-                floor = self.proximal_unit * PROXIMAL_RANGE[0]
-                self.proximal = min(high, max(floor, 2.0 * self.proximal))
+            if step > PROXIMAL_STEP:
+                restart = self.proximal_unit * PROXIMAL_RESTART
+                self.proximal = min(
+                    self.proximal_unit * PROXIMAL_MAX, max(restart, 2.0 * self.proximal)
+                )
             elif step < 0.2 * PROXIMAL_STEP:
-                self.proximal = max(low, 0.5 * self.proximal)
+                self.proximal *= 0.5
         self.last_x = x
 
 
@@ -607,7 +615,16 @@ def lbfgs_seed(problem: Problem) -> float:
 
 def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]]:
     """``(backend, ipopt, nlpsol, ignored)`` from :func:`solve`'s keyword arguments."""
-    own = {"verbose", "aggregation", "ks_distance", "hessian", "proximal", "lam_g0", "lam_x0"}
+    own = {
+        "verbose",
+        "aggregation",
+        "ks_distance",
+        "hessian",
+        "proximal",
+        "lam_g0",
+        "lam_x0",
+        "abandon_above",
+    }
     backend: dict[str, Any] = {}
     ipopt: dict[str, Any] = {}
     nlpsol: dict[str, Any] = {}
@@ -771,6 +788,10 @@ def solve(
         model = _Hessian("hess_lag", evaluator, proximal)
         ipopt_opts.setdefault("hessian_approximation", "exact")
         nlpsol_opts.setdefault("hess_lag", model)
+    watch = None
+    if backend.get("abandon_above") is not None:
+        watch = _Watch("watch", problem.num_variables, len(lbg), float(backend["abandon_above"]))
+        nlpsol_opts.setdefault("iteration_callback", watch)
     solver = nlp_solver("ipopt", nlp, nlpsol_opts)
     start = {"x0": x_start, "lbx": lo, "ubx": hi, "lbg": lbg, "ubg": ubg}
     for key in ("lam_g0", "lam_x0"):
@@ -783,6 +804,9 @@ def solve(
     x_final = np.clip(_vector(sol["x"]), lo, hi)
     return_status = str(stats.get("return_status", "unknown"))
     status = STATUS.get(return_status, "failed")
+    if watch is not None and watch.tripped:
+        status = "abandoned"
+        return_status = f"objective above {watch.factor:g} times its start"
     converged = bool(stats.get("success", False))
     iterations = stats.get("iterations") or {}
     inf_du = iterations.get("inf_du") or []
@@ -816,6 +840,47 @@ def solve(
     )
 
 
+class _Watch(ca.Callback):
+    """Ipopt's iteration callback: asks it to stop once the objective exceeds
+    ``factor`` times its value at the first iterate."""
+
+    def __init__(self, name: str, nx: int, ng: int, factor: float):
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.factor = nx, ng, factor
+        self.first: float | None = None
+        self.tripped = False
+        self.construct(name, {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        f = float(arg[ca.nlpsol_out().index("f")])
+        if self.first is None:
+            self.first = f
+        self.tripped = f > self.factor * max(self.first, 1e-12)
+        return [1 if self.tripped else 0]
+
+
 def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
     """Options resuming ``output`` (a solve of ``previous``) on ``refined`` (more samples).
 
@@ -825,7 +890,9 @@ def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput
     push off the bounds is small (:data:`WARM_PUSH`), so that the re-solve
     starts at the previous answer, and the barrier parameter is held
     monotone from :data:`WARM_MU` (the adaptive update would raise it on
-    the new samples' poor complementarity and leave that answer).
+    the new samples' poor complementarity and leave that answer). A
+    re-solve whose objective passes :data:`WARM_ABANDON` times its start is
+    abandoned.
     """
     extra = output.extra
     lam_g = np.asarray(extra.get("lam_g", ()), dtype=float)
@@ -846,4 +913,5 @@ def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput
         "ipopt.warm_start_mult_bound_push": WARM_PUSH,
         "ipopt.mu_strategy": "monotone",
         "ipopt.mu_init": WARM_MU,
+        "abandon_above": WARM_ABANDON,
     }
