@@ -358,9 +358,9 @@ def _line_solves(monkeypatch, fallback_evaluations: int) -> list[tuple]:
     def spy(solve, problem, x0, *args, **kwargs):
         out = solve(problem, x0, *args, **kwargs)
         if problem.with_obstacles:
-            samples = len(problem.sample_params)
-            solved.append((problem.control_points(x0), kwargs.get("max_evaluations"), out.status))
-            solved[-1] += (samples,)
+            guess = problem.control_points(x0)
+            budget = kwargs.get("max_evaluations")
+            solved.append((guess, budget, out.status, len(problem.sample_params)))
         return out
 
     real_verify = planner._verify

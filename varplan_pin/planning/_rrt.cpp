@@ -5,8 +5,9 @@
 // fallback: nearest node in the infinity norm (the first of ties), steering
 // by at most `max_extension` in every joint, edges checked at configurations
 // `edge_step` apart (the far end first, then by bisection), the smaller tree
-// extended by each sample, the random samples given by the caller. The trees, the nearest-node queries and the
-// loop run here; each edge's configurations go to the caller's
+// extended by each sample, the random samples given by the caller. The
+// trees, the nearest-node queries and the loop run here; each edge's
+// configurations go to the caller's
 // `first_in_collision` (one call an edge, the exact-geometry check). Built
 // with -ffp-contract=off so that the arithmetic rounds as numpy's does.
 #include <pybind11/numpy.h>

@@ -278,7 +278,7 @@ def _plan(
     # differs); SKIPPED_INDICES bounds the loop.
     attempt_index = -1
     failed_seeds = 0  # seeding RRTs that found nothing (each doubles the next one's samples)
-    searches: dict = {}  # those RRTs, by root sets: a later seed between them goes on
+    searches: dict = {}  # those RRTs by root sets (a later seed between them goes on)
     while len(attempts) <= options.max_restarts:
         attempt_index += 1
         if time.perf_counter() > deadline or attempt_index > SKIPPED_INDICES * (
@@ -319,17 +319,14 @@ def _plan(
             solves.append(free)
             guess = free_problem.control_points(free.x)
             if any(
-                np.max(np.abs(guess - line)) < SAME_GUESS and line_budget <= tried[0]
+                np.max(np.abs(guess - line)) < SAME_GUESS and line_budget <= tried
                 for line, tried in tried_lines
             ):
                 # The free solve settled a perturbed line where an earlier one
                 # went: the same solve, with no larger budget, would fail the
                 # same way.
                 continue
-            # [budget that would change the answer]: the line's budget, or
-            # infinite once its solve stopped on something else (below).
-            line_tried = [line_budget]
-            tried_lines.append((guess, line_tried))
+            tried_lines.append((guess, line_budget))
         attempt_problem = problem
         seed_guess = guess
         warm: dict = {}
@@ -351,9 +348,9 @@ def _plan(
             solver_time += output.wall_time
             solves.append(output)
             if not seeded and not refinement and output.status in BUDGET_FREE_STOPS:
-                # Converged or stuck before its budget: a larger one would
-                # retrace the same iterations (the budget only stops them).
-                line_tried[0] = np.inf
+                # Converged or stuck before its budget: no larger one changes
+                # this solve (the budget only stops its iterations).
+                tried_lines[-1] = (tried_lines[-1][0], np.inf)
             t_verify = time.perf_counter()
             attempt = _verify(attempt_problem, world, output, options, deadline)
             attempt.problem = attempt_problem
@@ -604,6 +601,7 @@ def _initial_guess(
     wants another seed).
     """
     robot = world.robot
+    searches = {} if searches is None else searches
     m = options.num_control_points
     if attempt_index == 0 and initial_control_points is not None:
         return np.asarray(initial_control_points, dtype=float), True, False
@@ -620,15 +618,13 @@ def _initial_guess(
         start_roots = _roots(starts, [i, *(a for a, _ in tried)]) if every_root else q_start
         goal_roots = _roots(goals, [j, *(b for _, b in tried)]) if every_root else q_goal
         key = (_root_set(start_roots), _root_set(goal_roots))
-        search = searches.pop(key, None) if searches is not None else None
-        if search is None:
-            search = ConnectSearch(
-                world, start_roots, goal_roots, robot.lower, robot.upper, edge_step=SEED_EDGE_STEP
-            )
+        search = searches.pop(key, None) or ConnectSearch(
+            world, start_roots, goal_roots, robot.lower, robot.upper, edge_step=SEED_EDGE_STEP
+        )
         path = search.grow(
             rng, FIRST_SEED_SAMPLES if attempt_index == 0 else seed_samples, time_limit=budget
         )
-        if path is None and searches is not None:
+        if path is None:
             searches[key] = search  # the next seed between these roots goes on from its trees
         if path is not None:
             path = shortcut(world, path, rng, edge_step=SEED_EDGE_STEP)

@@ -111,9 +111,10 @@ class ConnectSearch:
     start tree on a tie), which the other then tries to connect to: a tree
     in a narrow pocket (a grasp inside a cage, a shelf) gets the samples it
     needs instead of every other one, and the larger tree in the open is
-    not grown further than it has to be. Several roots are what the planner gives a
-    search after one between a single pair failed: the pair's configuration
-    may sit in a pocket that another IK solution of the same end avoids.
+    not grown further than it has to be. Several roots are what the planner
+    gives a search after one between a single pair failed: the pair's
+    configuration may sit in a pocket that another IK solution of the same
+    end avoids.
 
     Growing a search that failed after ``m`` samples by ``k`` more takes the
     steps one search with ``m + k`` samples takes: the planner's later

@@ -182,8 +182,9 @@ WARM_PUSH = 1e-6
 # refinements) instead of settling the new samples.
 WARM_MU = 1e-5
 # A warm-started re-solve whose objective passes this many times its start
-# has left the answer it was to polish (bars: 3.6 -> 24 -> 440 over three
-# refinements): it is abandoned, and the planner's next attempt comes sooner.
+# has left the answer it was to polish (bars, with the barrier held: 4.3 ->
+# 65 -> 302 -> 345 over three refinements of 120 iterations each): it is
+# abandoned, and the planner's next attempt comes sooner.
 WARM_ABANDON = 2.0
 
 
@@ -840,6 +841,9 @@ def solve(
     )
 
 
+_OBJECTIVE_OUT = ca.nlpsol_out().index("f")  # where nlpsol's outputs give f
+
+
 class _Watch(ca.Callback):
     """Ipopt's iteration callback: asks it to stop once the objective exceeds
     ``factor`` times its value at the first iterate."""
@@ -874,7 +878,7 @@ class _Watch(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg):
-        f = float(arg[ca.nlpsol_out().index("f")])
+        f = float(arg[_OBJECTIVE_OUT])
         if self.first is None:
             self.first = f
         self.tripped = f > self.factor * max(self.first, 1e-12)
