@@ -19,6 +19,7 @@ modify it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import coal
 import numpy as np
@@ -111,6 +112,76 @@ def joint_levers(
     return lever
 
 
+def _bounding_sphere(shape) -> tuple[np.ndarray, float]:
+    """Centre (3,) in the shape's frame and radius [m] of the sphere around its local AABB."""
+    shape.computeLocalAABB()
+    lo, hi = np.asarray(shape.aabb_local.min_), np.asarray(shape.aabb_local.max_)
+    return 0.5 * (lo + hi), 0.5 * float(np.linalg.norm(hi - lo))
+
+
+@dataclass(frozen=True)
+class _RobotPart:
+    """What a collision model derives from the robot's own geometry, the same in every scene.
+
+    Attributes:
+        self_partners: For each robot geometry ``a``, the robot geometries
+            ``b > a`` it is checked against (the pairs not disabled).
+        support_mask: ``mask[j, v]``: 1 if velocity ``v`` moves joint ``j``'s body (J, nv).
+        local_centres: Bounding-sphere centres of the robot geometries (R, 3) [m].
+        radii: Their radii (R,) [m].
+        lever: :func:`joint_levers` of the robot geometries (nv, R) [m/rad].
+    """
+
+    self_partners: tuple[tuple[int, ...], ...]
+    support_mask: np.ndarray
+    local_centres: np.ndarray
+    radii: np.ndarray
+    lever: np.ndarray
+
+
+def _robot_part(
+    robot: Robot, opt_model: pin.GeometryModel, count: int, convex_hulls: bool
+) -> _RobotPart:
+    """The :class:`_RobotPart` of ``robot``, built once and kept in ``robot.geometry_cache``.
+
+    ``opt_model``'s first ``count`` geometries are the robot's (optimiser
+    geometry); the key holds their names, so a robot whose geometry changed
+    gets a new part.
+    """
+    geoms = list(opt_model.geometryObjects)[:count]
+    names = tuple(g.name for g in geoms)
+    key = ("collision_model", convex_hulls, names, frozenset(robot.disabled_pairs))
+    part = robot.geometry_cache.get(key)
+    if part is not None:
+        return part
+    partners = []
+    for a in range(count):
+        row = []
+        for b in range(a + 1, count):
+            pair = (names[a], names[b]) if names[a] <= names[b] else (names[b], names[a])
+            if pair not in robot.disabled_pairs:
+                row.append(b)
+        partners.append(tuple(row))
+    model = robot.model
+    # Joint-support masks: column c moves a body on joint j iff c supports j.
+    masks = np.zeros((model.njoints, model.nv))
+    for j in range(1, model.njoints):
+        for c in model.supports[j][1:]:
+            joint = model.joints[c]
+            masks[j, joint.idx_v : joint.idx_v + joint.nv] = 1.0
+    spheres = [_bounding_sphere(g.geometry) for g in geoms]
+    centres = np.array([c for c, _ in spheres]).reshape(-1, 3)
+    radii = np.array([r for _, r in spheres])
+    parents = np.array([g.parentJoint for g in geoms], dtype=int)
+    in_joint = np.array([g.placement.act(c) for g, c in zip(geoms, centres, strict=True)])
+    lever = joint_levers(model, parents, in_joint.reshape(-1, 3), radii)
+    for array in (masks, centres, radii, lever):
+        array.flags.writeable = False
+    part = _RobotPart(tuple(partners), masks, centres, radii, lever)
+    robot.geometry_cache[key] = part
+    return part
+
+
 @dataclass(frozen=True)
 class PairInfo:
     """One checked pair: geometry names and whether it is a self-collision pair."""
@@ -170,49 +241,34 @@ class CollisionModel:
                 target.addGeometryObject(
                     pin.GeometryObject(obstacle.name, 0, 0, obstacle.placement, obstacle.geometry())
                 )
+        robot_part = _robot_part(robot, self.opt_model, self.num_robot_geometries, convex_hulls)
         names = [g.name for g in self.exact_model.geometryObjects]
-        pairs: list[tuple[int, int]] = []
-        infos: list[PairInfo] = []
+        self._names = names
         nr = self.num_robot_geometries
-        for a in range(nr):
-            for b in range(a + 1, len(names)):
-                self_pair = b < nr
-                if self_pair:
-                    key = (names[a], names[b]) if names[a] <= names[b] else (names[b], names[a])
-                    if key in robot.disabled_pairs:
-                        continue
-                pairs.append((a, b))
-                infos.append(PairInfo(names[a], names[b], self_pair))
+        obstacle_columns = list(range(nr, len(names)))
+        pairs = [
+            (a, b) for a in range(nr) for b in [*robot_part.self_partners[a], *obstacle_columns]
+        ]
         for target in (self.exact_model, self.opt_model):
             for a, b in pairs:
                 target.addCollisionPair(pin.CollisionPair(a, b))
         self.pairs = np.array(pairs, dtype=int).reshape(-1, 2)
-        self.pair_info = infos
         self.parent_joint = np.array([g.parentJoint for g in self.opt_model.geometryObjects])
-        # Joint-support masks: column c moves a body on joint j iff c supports j.
-        nv = self.model.nv
-        masks = np.zeros((self.model.njoints, nv))
-        for j in range(1, self.model.njoints):
-            for c in self.model.supports[j][1:]:
-                joint = self.model.joints[c]
-                masks[j, joint.idx_v : joint.idx_v + joint.nv] = 1.0
-        self.support_mask = masks
+        self.support_mask = robot_part.support_mask
         # Bounding spheres in each geometry's frame, for culling far pairs.
-        centres, radii = [], []
-        for geom in self.opt_model.geometryObjects:
-            shape = geom.geometry
-            shape.computeLocalAABB()
-            lo, hi = np.asarray(shape.aabb_local.min_), np.asarray(shape.aabb_local.max_)
-            centres.append(0.5 * (lo + hi))
-            radii.append(0.5 * float(np.linalg.norm(hi - lo)))
-        self.local_centres = np.array(centres)
+        centres, radii = list(robot_part.local_centres), list(robot_part.radii)
+        for geom in list(self.opt_model.geometryObjects)[nr:]:
+            centre, radius = _bounding_sphere(geom.geometry)
+            centres.append(centre)
+            radii.append(radius)
+        self.local_centres = np.array(centres).reshape(-1, 3)
         self.radii = np.array(radii)
         self.pair_radius = self.radii[self.pairs[:, 0]] + self.radii[self.pairs[:, 1]]
         # Sphere centres in the parent joint's frame (robot) or the world (obstacles).
         geoms = list(self.opt_model.geometryObjects)
         self.centres_in_joint = np.array(
             [g.placement.act(c) for g, c in zip(geoms, self.local_centres, strict=True)]
-        )
+        ).reshape(-1, 3)
         self.moving_joints = np.unique(self.parent_joint[self.parent_joint > 0])
         # Obstacles do not move: bound them by world AABBs, much tighter than
         # spheres for boards and bars.
@@ -229,18 +285,17 @@ class CollisionModel:
             world = corners @ geom.placement.rotation.T + geom.placement.translation
             self.world_aabb_lo[i], self.world_aabb_hi[i] = world.min(axis=0), world.max(axis=0)
         self.obstacle_pair = self.parent_joint[self.pairs[:, 1]] == 0
-        self.lever = joint_levers(self.model, self.parent_joint, self.centres_in_joint, self.radii)
+        # Obstacles do not move: their columns of the levers are zero.
+        self.lever = np.zeros((self.model.nv, len(geoms)))
+        self.lever[:, :nr] = robot_part.lever
         self.pair_lever = self.lever[:, self.pairs[:, 0]] + self.lever[:, self.pairs[:, 1]]
         # Pairs whose exact geometry differs from the optimiser's (a mesh
         # replaced by its hull): only these need a BVH query near contact.
-        self.pair_has_mesh = np.array(
-            [
-                isinstance(self.exact_model.geometryObjects[int(a)].geometry, coal.BVHModelBase)
-                or isinstance(self.exact_model.geometryObjects[int(b)].geometry, coal.BVHModelBase)
-                for a, b in self.pairs
-            ],
+        is_mesh = np.array(
+            [isinstance(g.geometry, coal.BVHModelBase) for g in self.exact_model.geometryObjects],
             dtype=bool,
         )
+        self.pair_has_mesh = is_mesh[self.pairs[:, 0]] | is_mesh[self.pairs[:, 1]]
         self._init_fast_paths()
         self.build_batch()
         # Kinematics of whole batches in one C++ call when that extension is
@@ -325,6 +380,12 @@ class CollisionModel:
         self.geometry_placements = np.array(
             [g.placement.homogeneous for g in self.opt_model.geometryObjects]
         ).reshape(-1, 4, 4)
+
+    @cached_property
+    def pair_info(self) -> list[PairInfo]:
+        """Names of each pair's geometries, (P,) (built on first use: error messages)."""
+        names, nr = self._names, self.num_robot_geometries
+        return [PairInfo(names[a], names[b], b < nr) for a, b in self.pairs.tolist()]
 
     @property
     def num_pairs(self) -> int:

@@ -105,7 +105,26 @@ class Planner:
         self.robot = robot
         self.obstacles = list(obstacles)
         self.options = options or PlannerOptions()
-        self.world = CollisionWorld(robot, self.obstacles)
+        self._world = CollisionWorld(robot, self.obstacles)
+        self._world_queried = False
+
+    @property
+    def world(self) -> CollisionWorld:
+        """The collision world of the robot among the obstacles, built once."""
+        self._world_queried = True  # a caller may query it: the next plan resets it
+        return self._world
+
+    def _world_as_new(self) -> CollisionWorld:
+        """The world, answering the next queries as a newly built one would.
+
+        Coal warm-starts each pair's query from its last one, so every plan
+        starts from reset warm starts (answers independent of the queries
+        before); a world nothing has queried since it was built is new.
+        """
+        if self._world_queried:
+            self._world.reset_warm_starts()
+        self._world_queried = True
+        return self._world
 
     def problem(
         self,
@@ -222,8 +241,7 @@ def _plan(
     deadline = t0 + options.time_limit
     rng = np.random.default_rng(options.seed)
     robot = planner.robot
-    world = planner.world
-    world.reset_warm_starts()  # answers independent of the queries before
+    world = planner._world_as_new()  # answers independent of the queries before
     # One transcription per pair of members reached (a goal set has several);
     # a single condition's is built here, with the setup.
     if path_constraints and options.measure == "paper":

@@ -84,12 +84,16 @@ class Robot:
     batch_shape_cache: dict = field(default_factory=dict, repr=False, compare=False)
     # The compiled kinematics of the model (varplan_pin.kinematics.kernel).
     kernel_cache: dict = field(default_factory=dict, repr=False, compare=False)
+    # What the collision models derive from the robot's geometry alone (its
+    # self pairs, spheres and levers; varplan_pin.geometry.collision_model).
+    geometry_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["hull_cache"] = {}  # a cache does not travel (rebuilt on first use)
         state["batch_shape_cache"] = {}
         state["kernel_cache"] = {}
+        state["geometry_cache"] = {}
         return state
 
     def __post_init__(self) -> None:
@@ -162,6 +166,7 @@ class Robot:
         carrying.hull_cache = dict(self.hull_cache)
         carrying.batch_shape_cache = {}
         carrying.kernel_cache = {}
+        carrying.geometry_cache = {}
         carrying.data = self.model.createData()
         return carrying
 
