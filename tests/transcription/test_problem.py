@@ -544,6 +544,12 @@ def test_sparse_constraint_jacobian_equals_the_dense_one(seed, num_samples, num_
     np.testing.assert_allclose(sparse.rmatvec(v), dense.to_dense().T @ v, atol=1e-12)
     rows = rng.choice(num_samples * num_cols, size=min(4, num_samples * num_cols), replace=False)
     np.testing.assert_allclose(sparse.rows(rows), dense.rows(rows), atol=1e-13)
+    # The Gauss-Newton term of the rows with a positive weight (none, some or all).
+    for weights in (-np.ones_like(v), v, np.abs(v) + 1.0):
+        active = dense.to_dense()[weights > 0]
+        expected = active.T @ active
+        np.testing.assert_allclose(sparse.active_gram(weights), expected, atol=1e-12)
+        np.testing.assert_allclose(dense.active_gram(weights), expected, atol=1e-12)
 
 
 def test_distance_constraints_equal_the_penalty_of_every_pair(planar_scene, x_bent, monkeypatch):

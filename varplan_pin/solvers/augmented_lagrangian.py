@@ -177,10 +177,8 @@ def solve(
         # current multiplier estimate: without it Gauss-Newton stalls on the
         # free-end constraints once the multipliers grow.
         hess += problem.equality_curvature(xv, lam + penalty * h)
-        active = np.flatnonzero(shifted > 0)
-        if active.size:
-            rows = jg.rows(active)
-            hess += penalty * (rows.T @ rows)
+        if g.size:
+            hess += penalty * jg.active_gram(shifted)
         return float(value), grad, hess
 
     def merit(xv: np.ndarray) -> float:

@@ -77,6 +77,19 @@ class ConstraintJacobian:
         full = self.basis[s][:, :, None] * self.point_grads[s, c][:, None, :]
         return full.reshape(len(s), -1)
 
+    def active_gram(self, weights: np.ndarray) -> np.ndarray:
+        """``J_A^T J_A`` over the rows ``A`` where ``weights`` (S * C,) is positive, (M N, M N).
+
+        The Gauss-Newton term of the active constraints in an augmented
+        Lagrangian's Hessian.
+        """
+        active = np.flatnonzero(weights > 0)
+        if not active.size:
+            size = self.basis.shape[1] * self.point_grads.shape[2]
+            return np.zeros((size, size))
+        rows = self.rows(active)
+        return rows.T @ rows
+
     def hits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every entry as ``(samples (H,), columns (H,), point gradients (H, N))``."""
         s, c, n = self.point_grads.shape
@@ -128,6 +141,20 @@ class SparseConstraintJacobian:
         point[found] = self.grads[at[found]]
         full = self.basis[indices // self.num_cols][:, :, None] * point[:, None, :]
         return full.reshape(len(indices), -1)
+
+    def active_gram(self, weights: np.ndarray) -> np.ndarray:
+        """``J_A^T J_A`` over the rows ``A`` where ``weights`` (S * C,) is positive, (M N, M N).
+
+        From the active rows that have a gradient only: the others are zero
+        and add nothing (no (S * C,) index map, no zero rows in the product).
+        """
+        at = self.hit_s * self.num_cols + self.hit_c
+        keep = np.flatnonzero(weights[at] > 0)
+        # Hits are in row order (sample, then column), as rows(A) would give them.
+        order = keep[np.argsort(at[keep], kind="stable")]
+        full = self.basis[self.hit_s[order]][:, :, None] * self.grads[order][:, None, :]
+        rows = full.reshape(len(order), self.basis.shape[1] * self.grads.shape[1])
+        return rows.T @ rows
 
     def hits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The nonzero entries as ``(samples (H,), columns (H,), point gradients (H, N))``."""
