@@ -101,6 +101,17 @@ def _extensions() -> list[Extension]:
         ),
         rrt,
     ]
+    # Needs pybind11 and Eigen only.
+    extensions.append(
+        Extension(
+            "varplan_pin.solvers._newton",
+            ["varplan_pin/solvers/_newton.cpp"],
+            include_dirs=include_dirs,
+            extra_compile_args=COMPILE_ARGS,
+            language="c++",
+            optional=True,
+        )
+    )
     if (prefix / "include" / "pinocchio").is_dir():
         extensions.append(
             Extension(

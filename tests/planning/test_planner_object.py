@@ -51,6 +51,35 @@ def test_queries_do_not_depend_on_their_order_mbm(goal_mode):
     _same(alone, again)
 
 
+@pytest.mark.parametrize("goal_mode", ["pose", "config"])
+def test_queries_on_the_world_before_the_first_plan_do_not_change_it(goal_mode):
+    """A plan answers as a new world would even when the caller queried it first."""
+    scene = problem_scene(get_problem("box", 1), goal_mode)
+    alone = scene.planner().plan(scene.start, scene.goal, seed=0)
+    planner = scene.planner()
+    q = np.array(get_problem("box", 2).start)
+    planner.world.distances(np.array([q, scene.start.fixed_configuration]))
+    _same(alone, planner.plan(scene.start, scene.goal, seed=0))
+
+
+def test_a_robot_builds_its_own_geometry_once_for_every_scene():
+    """Two scenes of one robot share its self pairs and levers; the pairs are the same."""
+    from varplan_pin.geometry.world import CollisionWorld
+
+    a = problem_scene(get_problem("box", 1), "pose")
+    b = problem_scene(get_problem("bookshelf_small", 1), "pose")
+    assert a.robot is b.robot
+    world_a = CollisionWorld(a.robot, a.obstacles)
+    cached = dict(a.robot.geometry_cache)
+    world_b = CollisionWorld(b.robot, b.obstacles)
+    assert a.robot.geometry_cache == cached  # reused, not rebuilt
+    nr = world_a.num_robot_geometries
+    self_a = world_a.pairs[world_a.pairs[:, 1] < nr]
+    self_b = world_b.pairs[world_b.pairs[:, 1] < nr]
+    np.testing.assert_array_equal(self_a, self_b)
+    assert world_b.num_pairs == len(self_b) + nr * (len(world_b.opt_model.geometryObjects) - nr)
+
+
 def test_a_scene_pickles_and_plans_the_same():
     scene = load_scene(PLANAR_SCENE)
     copy = pickle.loads(pickle.dumps(scene))

@@ -342,6 +342,7 @@ def test_cycling_feasible_iterates_end_at_the_best_one(planar3, monkeypatch):
         return iterates[min(len(calls) - 1, 3)], 5, True, "scripted"
 
     monkeypatch.setattr(augmented_lagrangian, "_projected_newton", scripted)
+    monkeypatch.setattr(augmented_lagrangian, "_newton", None)  # the Python loop is scripted
     out = solve(problem, line.ravel(), max_outer=10)
     assert out.converged and "best feasible" in out.message, out.message
     np.testing.assert_array_equal(out.x, iterates[0])

@@ -40,7 +40,13 @@ import numpy as np
 from scipy.linalg import lapack
 from scipy.optimize import minimize
 
+from varplan_pin.core.extensions import pure_python
 from varplan_pin.solvers.solution import SolverOutput
+
+try:
+    from varplan_pin.solvers import _newton
+except ImportError:  # not built (no compiler, or no Eigen headers, at install time)
+    _newton = None
 
 if TYPE_CHECKING:
     from varplan_pin.transcription.problem import Problem
@@ -53,6 +59,9 @@ INNER_WINDOW = 4  # inner iterations over which ``inner_rtol`` measures the decr
 # stopping at the first saves 3.5 % of all evaluations (the median path
 # length the same, every plan still verified; see docs/benchmarks.md).
 STUCK_AT_MAX = 1
+
+
+_NO_HITS = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 0)))
 
 
 class _Deadline(Exception):
@@ -193,6 +202,31 @@ def solve(
             f + lam @ h + 0.5 * penalty * (h @ h) + (shifted @ shifted - mu @ mu) / (2.0 * penalty)
         )
 
+    # The inner loop compiled, with the constraints asked of the problem
+    # (values at trial points; Jacobians and end curvature at accepted ones).
+    compiled = None
+    if inner == "newton" and _newton is not None and not pure_python():
+        compiled = _newton.Objective(**problem.objective_terms())
+
+    def values(xv: np.ndarray):
+        nonlocal evaluations
+        _check_budget()
+        evaluations += 1
+        h, _ = problem.equalities(xv, dense=True)
+        g, _ = problem.inequalities(xv, gradient=False)
+        return h, g
+
+    def derivatives(xv: np.ndarray, counted: bool):
+        nonlocal evaluations
+        if counted:
+            _check_budget()
+            evaluations += 1
+        h, jh = problem.equalities(xv, dense=True)
+        g, jg = problem.inequalities(xv)
+        hit_s, hit_c, grads = jg.hits() if g.size else _NO_HITS
+        curvature = problem.equality_curvature(xv, lam + penalty * h)
+        return h, jh, g, hit_s, hit_c, grads, curvature
+
     inner_ok = False
     stalled = at_max = no_gain = 0
     best_feasible: tuple[np.ndarray | None, float] = (None, np.inf)
@@ -200,7 +234,26 @@ def solve(
         # Loose early, tight once the multipliers settle.
         gtol = max(inner_gtol, first_inner_gtol * 0.1 ** (iteration - 1))
         try:
-            if inner == "newton":
+            if compiled is not None:
+                x, nit, inner_ok, inner_message = _newton.projected_newton(
+                    compiled,
+                    x,
+                    lo,
+                    hi,
+                    lam,
+                    mu,
+                    penalty,
+                    problem.sample_basis,
+                    max(problem.num_inequality_columns, 1),
+                    values,
+                    derivatives,
+                    inner_max_iterations,
+                    gtol,
+                    max_step,
+                    inner_rtol,
+                    INNER_WINDOW,
+                )
+            elif inner == "newton":
                 x, nit, inner_ok, inner_message = _projected_newton(
                     augmented, merit, x, lo, hi, inner_max_iterations, gtol, max_step, inner_rtol
                 )

@@ -416,6 +416,23 @@ class Problem:
             grad = grad + lam * g_phi
         return self._remember("objective", x, 1, (action, grad.ravel()))
 
+    def objective_terms(self) -> dict:
+        """What :meth:`objective` and :meth:`objective_hessian` compute from, for compiled solvers.
+
+        ``f = 1/2 sum_j w_j p_j^T A p_j + slope_weight Phi_s`` with ``A``
+        (``action``, (M, M)), the joint weights ``w`` (N,), and ``Phi_s`` from the
+        derivative basis at the quadrature nodes (``basis_d1``, (Q, M)), their
+        weights (Q,) and the smoothing ``eps`` [rad].
+        """
+        return {
+            "action": self.hessian_action,
+            "joint_weights": self.joint_weights,
+            "basis_d1": self.quad_basis_d1,
+            "quad_weights": self.quad_weights,
+            "slope_weight": float(self.options.slope_weight),
+            "eps": SLOPE_EPS,
+        }
+
     def objective_hessian(self, x: np.ndarray) -> np.ndarray:
         """Gauss-Newton approximation of the Hessian of ``f`` (exact for ``A``).
 

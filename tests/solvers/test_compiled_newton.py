@@ -1,0 +1,91 @@
+"""The compiled inner loop of the augmented Lagrangian against its Python form."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from varplan_pin.bench.mbm import get_problem, problem_scene
+from varplan_pin.scene import load_scene
+from varplan_pin.solvers import augmented_lagrangian as al
+from varplan_pin.solvers import get_backend
+
+pytestmark = pytest.mark.skipif(al._newton is None, reason="the _newton extension is not built")
+
+
+@pytest.fixture(scope="module")
+def mbm_problem():
+    """An obstacle problem of the benchmark, and a start near its planned path."""
+    scene = problem_scene(get_problem("box", 36), "pose")
+    planner = scene.planner()
+    problem = planner.problem(scene.start, scene.goal)
+    problem.near_path = np.asarray(planner.plan(scene.start, scene.goal, seed=0).control_points)
+    return problem
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), slope=st.sampled_from([0.0, 0.3, 2.0]))
+def test_compiled_objective_is_the_problems(mbm_problem, seed, slope):
+    """Value, gradient and Hessian model of the action plus slope deviation, to rounding."""
+    problem = mbm_problem
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(problem.lower, problem.upper)
+    terms = {**problem.objective_terms(), "slope_weight": slope}
+    objective = al._newton.Objective(**terms)
+    f, grad, hess = al._newton.objective_terms(objective, x)
+    saved = problem.options.slope_weight
+    object.__setattr__(problem.options, "slope_weight", slope)
+    problem._memo.clear()
+    try:
+        f_ref, grad_ref = problem.objective(x)
+        hess_ref = problem.objective_hessian(x)
+    finally:
+        object.__setattr__(problem.options, "slope_weight", saved)
+        problem._memo.clear()
+    assert f == pytest.approx(f_ref, rel=1e-12, abs=1e-12)
+    np.testing.assert_allclose(grad, grad_ref, rtol=1e-11, atol=1e-11)
+    np.testing.assert_allclose(hess, hess_ref, rtol=1e-11, atol=1e-11)
+
+
+def _both(problem, x0, options, monkeypatch):
+    """The backend's solve with the compiled loop, then with the Python one."""
+    out = []
+    for compiled in (al._newton, None):
+        monkeypatch.setattr(al, "_newton", compiled)
+        problem._memo.clear()
+        problem._last_bounds = None
+        problem._curvature.clear()
+        problem.world.geometry.build_batch()
+        out.append(al.solve(problem, x0, None, **options))
+    return out
+
+
+def test_compiled_loop_takes_the_python_loops_steps_on_a_benchmark_problem(
+    mbm_problem, monkeypatch
+):
+    """Same status and evaluation count, the same control points to rounding."""
+    problem = mbm_problem
+    bend = np.sin(np.linspace(0.0, np.pi, problem.num_control_points))[:, None]
+    x0 = (problem.near_path + 0.2 * bend).ravel()  # pushed into the obstacles and back
+    options = dict(get_backend("al").planner_defaults)
+    compiled, python = _both(problem, x0, options, monkeypatch)
+    assert compiled.status == python.status
+    assert compiled.function_evaluations == python.function_evaluations
+    assert compiled.iterations == python.iterations
+    np.testing.assert_allclose(compiled.x, python.x, atol=1e-6)
+
+
+def test_compiled_loop_on_a_paper_scene_with_free_ends(monkeypatch):
+    """Free ends (end curvature in the Hessian) and the paper's obstacles."""
+    scene = load_scene("paper:planar_three_obstacles")
+    planner = scene.planner()
+    problem = planner.problem(scene.start, scene.goal)
+    result = planner.plan(scene.start, scene.goal, seed=0)
+    x0 = np.asarray(result.control_points).ravel() + 0.01
+    options = dict(get_backend("al").planner_defaults)
+    compiled, python = _both(problem, x0, options, monkeypatch)
+    assert compiled.status == python.status
+    assert compiled.function_evaluations == python.function_evaluations
+    np.testing.assert_allclose(compiled.x, python.x, atol=1e-6)

@@ -1,0 +1,342 @@
+// The augmented Lagrangian's inner minimisation, compiled (see
+// varplan_pin/solvers/augmented_lagrangian.py, `_projected_newton`).
+//
+// The Python loop spends more time in its numpy calls on small arrays (a
+// dozen control points) than in the obstacle distances. Here the loop, the
+// objective (action plus slope deviation) with its Hessian model, and the
+// assembly of the augmented Lagrangian's value, gradient and Gauss-Newton
+// Hessian run in C++; the constraints stay with the Python problem, asked
+// through two callbacks per point (their values; their Jacobians with the
+// end conditions' curvature), so every end condition and distance measure
+// works unchanged. The steps, tests and constants are those of the Python
+// loop; the arithmetic is Eigen's, so iterates agree with it to rounding.
+#include <pybind11/eigen.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <Eigen/Cholesky>
+#include <Eigen/Dense>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace py = pybind11;
+using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Vector = Eigen::VectorXd;
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+using IndexArray = py::array_t<long long, py::array::c_style | py::array::forcecast>;
+
+namespace {
+
+Eigen::Map<const Matrix> matrix_of(const Array& a, const char* name) {
+  if (a.ndim() != 2) throw std::invalid_argument(std::string(name) + " must be 2-D");
+  return Eigen::Map<const Matrix>(a.data(), a.shape(0), a.shape(1));
+}
+
+Eigen::Map<const Vector> vector_of(const Array& a) {
+  return Eigen::Map<const Vector>(a.data(), a.size());
+}
+
+// f(P) = 1/2 sum_j w_j p_j^T A p_j + lambda Phi_s(P) (Problem.objective) and
+// its Gauss-Newton Hessian model (Problem.objective_hessian).
+class Objective {
+ public:
+  Objective(Array action, Array weights, Array basis_d1, Array quad_weights, double slope_weight,
+            double eps)
+      : A_(matrix_of(action, "action")),
+        w_(vector_of(weights)),
+        D1_(matrix_of(basis_d1, "basis_d1")),
+        qw_(vector_of(quad_weights)),
+        lambda_(slope_weight),
+        eps_(eps) {
+    M_ = A_.rows();
+    N_ = w_.size();
+    if (A_.cols() != M_ || D1_.cols() != M_ || qw_.size() != D1_.rows())
+      throw std::invalid_argument("objective matrices of inconsistent sizes");
+    slope_rows_ = D1_;
+    slope_rows_.col(M_ - 1).array() -= 1.0;
+    slope_rows_.col(0).array() += 1.0;
+  }
+
+  // Value and gradient (row-major control points, (M N,)).
+  double value_and_gradient(const Eigen::Ref<const Vector>& x, Vector& grad) const {
+    Eigen::Map<const Matrix> p(x.data(), M_, N_);
+    Matrix hp = A_ * p;
+    Matrix g = hp * w_.asDiagonal();
+    double action = 0.5 * (p.array() * g.array()).sum();
+    if (lambda_ > 0) {
+      Matrix r = slope_rows_ * p;  // D1 p - (p_last - p_first)
+      Matrix root = (r.array() * r.array() + eps_ * eps_).sqrt();
+      double phi = qw_.dot((root.array() - eps_).rowwise().sum().matrix());
+      Matrix dr = (r.array() / root.array()).colwise() * qw_.array();
+      Matrix g_phi = D1_.transpose() * dr;
+      Eigen::RowVectorXd total = dr.colwise().sum();
+      g_phi.row(M_ - 1) -= total;
+      g_phi.row(0) += total;
+      action += lambda_ * phi;
+      g += lambda_ * g_phi;
+    }
+    grad = Eigen::Map<const Vector>(g.data(), M_ * N_);
+    return action;
+  }
+
+  // Adds the Hessian model at x to hess (M N x M N).
+  void add_hessian(const Eigen::Ref<const Vector>& x, Matrix& hess) const {
+    Eigen::Map<const Matrix> p(x.data(), M_, N_);
+    for (Eigen::Index a = 0; a < M_; ++a)
+      for (Eigen::Index b = 0; b < M_; ++b)
+        for (Eigen::Index j = 0; j < N_; ++j) hess(a * N_ + j, b * N_ + j) += A_(a, b) * w_(j);
+    if (lambda_ <= 0) return;
+    Matrix r = slope_rows_ * p;
+    Matrix weights = (r.array() * r.array() + eps_ * eps_).sqrt().inverse().colwise() * qw_.array();
+    for (Eigen::Index j = 0; j < N_; ++j) {
+      // sum_q weights[q, j] c_q c_q^T, c_q the slope rows.
+      Matrix block = slope_rows_.transpose() * weights.col(j).asDiagonal() * slope_rows_;
+      for (Eigen::Index a = 0; a < M_; ++a)
+        for (Eigen::Index b = 0; b < M_; ++b) hess(a * N_ + j, b * N_ + j) += lambda_ * block(a, b);
+    }
+  }
+
+  Eigen::Index num_points() const { return M_; }
+  Eigen::Index num_joints() const { return N_; }
+
+ private:
+  Matrix A_;
+  Vector w_;
+  Matrix D1_;
+  Vector qw_;
+  double lambda_, eps_;
+  Matrix slope_rows_;
+  Eigen::Index M_ = 0, N_ = 0;
+};
+
+// The augmented Lagrangian of one outer iteration: multipliers, penalty and
+// the callbacks that give the constraints.
+struct Augmented {
+  const Objective& objective;
+  Vector lam, mu;
+  double penalty;
+  double mu_mu;
+  Matrix basis;  // (S, M): the samples' B-spline basis
+  long long num_cols;
+  // values(x) -> (h, g); counts one evaluation (and checks the budgets).
+  py::function values;
+  // derivatives(x, counted) -> (h, jh, g, hit_s, hit_c, grads, curvature).
+  py::function derivatives;
+
+  double merit(const Vector& x) const {
+    py::tuple out = values(py::array_t<double>(x.size(), x.data()));
+    Array h_a = out[0].cast<Array>(), g_a = out[1].cast<Array>();
+    auto h = vector_of(h_a);
+    auto g = vector_of(g_a);
+    Vector unused;
+    const double f = objective.value_and_gradient(x, unused);
+    double shifted = 0.0;
+    for (Eigen::Index i = 0; i < g.size(); ++i) {
+      const double s = std::max(0.0, mu(i) + penalty * g(i));
+      shifted += s * s;
+    }
+    return f + lam.dot(h) + 0.5 * penalty * h.dot(h) + (shifted - mu_mu) / (2.0 * penalty);
+  }
+
+  double full(const Vector& x, bool counted, Vector& grad, Matrix& hess) const {
+    py::tuple out = derivatives(py::array_t<double>(x.size(), x.data()), counted);
+    Array h_a = out[0].cast<Array>(), jh_a = out[1].cast<Array>(), g_a = out[2].cast<Array>();
+    IndexArray hs_a = out[3].cast<IndexArray>(), hc_a = out[4].cast<IndexArray>();
+    Array grads_a = out[5].cast<Array>(), curvature_a = out[6].cast<Array>();
+    auto h = vector_of(h_a);
+    auto g = vector_of(g_a);
+    const Eigen::Index nx = x.size();
+    const double f = objective.value_and_gradient(x, grad);
+    Vector shifted(g.size());
+    for (Eigen::Index i = 0; i < g.size(); ++i) shifted(i) = std::max(0.0, mu(i) + penalty * g(i));
+    const double value = f + lam.dot(h) + 0.5 * penalty * h.dot(h) +
+                         (shifted.squaredNorm() - mu_mu) / (2.0 * penalty);
+    hess.setZero(nx, nx);
+    objective.add_hessian(x, hess);
+    if (h.size()) {
+      Eigen::Map<const Matrix> jh(jh_a.data(), h.size(), nx);
+      grad += jh.transpose() * (lam + penalty * h);
+      hess.noalias() += penalty * (jh.transpose() * jh);
+      hess += matrix_of(curvature_a, "curvature");
+    }
+    // Obstacle rows: d g_{s,c} / d P_i = B[s, i] G_h for hit h = (s, c).
+    const Eigen::Index H = hs_a.size(), N = objective.num_joints(), M = objective.num_points();
+    if (H) {
+      const long long* hs = hs_a.data();
+      const long long* hc = hc_a.data();
+      Eigen::Map<const Matrix> G(grads_a.data(), H, N);
+      Matrix rows(H, nx);
+      Eigen::Index active = 0;
+      for (Eigen::Index k = 0; k < H; ++k) {
+        const double weight = shifted(hs[k] * num_cols + hc[k]);
+        if (weight == 0.0) continue;  // rmatvec adds 0 and the row is inactive
+        for (Eigen::Index i = 0; i < M; ++i) {
+          const double b = basis(hs[k], i);
+          for (Eigen::Index n = 0; n < N; ++n) {
+            grad(i * N + n) += b * weight * G(k, n);
+            rows(active, i * N + n) = b * G(k, n);
+          }
+        }
+        ++active;
+      }
+      if (active) {
+        auto used = rows.topRows(active);
+        hess.noalias() += penalty * (used.transpose() * used);
+      }
+    }
+    return value;
+  }
+};
+
+Vector clip(const Vector& v, const Vector& lo, const Vector& hi) {
+  return v.cwiseMax(lo).cwiseMin(hi);
+}
+
+}  // namespace
+
+// `_projected_newton` of augmented_lagrangian.py. Returns (x, iterations,
+// converged, message).
+py::tuple projected_newton(const Objective& objective, Array x0, Array lower, Array upper,
+                           Array lam, Array mu, double penalty, Array basis, long long num_cols,
+                           py::function values, py::function derivatives, int max_iterations,
+                           double gtol, double max_step, double rtol, int window) {
+  const Vector lo = vector_of(lower), hi = vector_of(upper);
+  Vector x = vector_of(x0);
+  const Eigen::Index nx = x.size();
+  if (lo.size() != nx || hi.size() != nx || nx != objective.num_points() * objective.num_joints())
+    throw std::invalid_argument("x, lower and upper must have the problem's size");
+  Augmented al{objective, vector_of(lam), vector_of(mu), penalty, 0.0,
+               matrix_of(basis, "basis"), num_cols, values, derivatives};
+  al.mu_mu = al.mu.squaredNorm();
+  auto result = [&](int iterations, bool converged, const char* message) {
+    return py::make_tuple(py::array_t<double>(x.size(), x.data()), iterations, converged,
+                          std::string(message));
+  };
+  double damping = 1e-8;
+  double radius = max_step;
+  Vector grad;
+  Matrix hess;
+  double value = al.full(x, true, grad, hess);
+  const double scale = std::max(1.0, hess.diagonal().cwiseAbs().maxCoeff());
+  std::vector<double> history{value};
+  Vector candidate(nx), next_grad;
+  Matrix next_hess;
+  for (int iteration = 0; iteration < max_iterations; ++iteration) {
+    const Vector projected = clip(x - grad, lo, hi) - x;
+    if (projected.cwiseAbs().maxCoeff() <= gtol)
+      return result(iteration, true, "projected gradient below tolerance");
+    std::vector<Eigen::Index> free;
+    for (Eigen::Index i = 0; i < nx; ++i) {
+      const bool at_bound = (x(i) <= lo(i) + 1e-12 && grad(i) > 0) ||
+                            (x(i) >= hi(i) - 1e-12 && grad(i) < 0);
+      if (!at_bound) free.push_back(i);
+    }
+    const Eigen::Index nf = (Eigen::Index)free.size();
+    bool accepted = false, evaluated = false;
+    double alpha = 1.0, longest = 0.0, next_value = 0.0;
+    for (int attempt = 0; attempt < 4; ++attempt) {
+      Matrix reduced(nf, nf);
+      Vector rhs(nf);
+      for (Eigen::Index a = 0; a < nf; ++a) {
+        rhs(a) = grad(free[a]);
+        for (Eigen::Index b = 0; b < nf; ++b) reduced(a, b) = hess(free[a], free[b]);
+        reduced(a, a) += damping * scale;
+      }
+      Eigen::LLT<Matrix> factor(reduced);
+      if (factor.info() != Eigen::Success) {
+        damping *= 10.0;
+        continue;
+      }
+      const Vector solution = factor.solve(rhs);
+      Vector step = Vector::Zero(nx);
+      for (Eigen::Index a = 0; a < nf; ++a) step(free[a]) = -solution(a);
+      longest = step.cwiseAbs().maxCoeff();
+      if (longest > radius) {
+        step *= radius / longest;
+        longest = radius;
+      }
+      const double predicted = -(grad.dot(step) + 0.5 * step.dot(hess * step));
+      if (predicted <= 1e-8 * std::max(1.0, std::abs(value)))
+        return result(iteration, true, "predicted decrease below tolerance");
+      alpha = 1.0;
+      for (int trial = 0; trial < 6; ++trial) {
+        candidate = clip(x + alpha * step, lo, hi);
+        const double decrease = grad.dot(candidate - x);
+        if (decrease >= 0) {
+          alpha *= 0.5;
+          continue;
+        }
+        const double trial_value = al.merit(candidate);
+        if (trial_value <= value + 1e-4 * decrease) {
+          accepted = evaluated = true;
+          next_value = al.full(candidate, false, next_grad, next_hess);
+          break;
+        }
+        const double slope = decrease / alpha;
+        const double excess = trial_value - value - decrease;
+        const double quadratic = excess > 0 ? -slope * alpha * alpha / (2.0 * excess) : 0.5 * alpha;
+        alpha = std::clamp(quadratic, 0.1 * alpha, 0.5 * alpha);
+      }
+      if (accepted) {
+        const double taken = alpha * longest;
+        radius = alpha == 1.0 ? std::min(max_step, 2.0 * taken) : std::max(taken, 1e-6);
+        break;
+      }
+      damping *= 10.0;
+    }
+    if (!accepted) {
+      // Fallback on a nonsmooth spot: projected steepest descent.
+      double a = std::min(1.0, max_step / std::max(grad.cwiseAbs().maxCoeff(), 1e-300));
+      for (int trial = 0; trial < 12; ++trial) {
+        candidate = clip(x - a * grad, lo, hi);
+        const double decrease = grad.dot(candidate - x);
+        if (decrease < 0 && al.merit(candidate) <= value + 1e-4 * decrease) {
+          accepted = true;
+          break;
+        }
+        a *= 0.25;
+      }
+    }
+    if (!accepted) return result(iteration, false, "line search failed");
+    x = candidate;
+    damping = std::max(1e-10, damping * 0.1);
+    if (!evaluated) next_value = al.full(x, true, next_grad, next_hess);
+    grad.swap(next_grad);
+    hess.swap(next_hess);
+    if (value - next_value <= 1e-8 * std::max(1.0, std::abs(value)))
+      return result(iteration + 1, true, "no further decrease");
+    value = next_value;
+    history.push_back(value);
+    const size_t w = (size_t)window;
+    if (rtol > 0 && history.size() > w &&
+        history[history.size() - 1 - w] - value <= rtol * std::max(1.0, std::abs(value)))
+      return result(iteration + 1, true, "relative decrease below inner_rtol");
+  }
+  return result(max_iterations, false, "iteration limit");
+}
+
+// The objective's value and gradient, and its Hessian model (for tests).
+py::tuple objective_terms(const Objective& objective, Array x) {
+  const Vector xv = vector_of(x);
+  Vector grad;
+  const double f = objective.value_and_gradient(xv, grad);
+  Matrix hess = Matrix::Zero(xv.size(), xv.size());
+  objective.add_hessian(xv, hess);
+  return py::make_tuple(f, grad, hess);
+}
+
+PYBIND11_MODULE(_newton, m) {
+  m.doc() = "The augmented Lagrangian's inner projected Newton loop, compiled.";
+  py::class_<Objective>(m, "Objective")
+      .def(py::init<Array, Array, Array, Array, double, double>(), py::arg("action"),
+           py::arg("joint_weights"), py::arg("basis_d1"), py::arg("quad_weights"),
+           py::arg("slope_weight"), py::arg("eps"));
+  m.def("projected_newton", &projected_newton);
+  m.def("objective_terms", &objective_terms);
+}
