@@ -1,4 +1,4 @@
-"""Build of the optional C++ extensions ``_coal_batch``, ``_pin_kernels`` and ``_rrt``.
+"""Build of the optional C++ extensions ``_coal_batch``, ``_pin_kernels``, ``_rrt``, ``_newton``.
 
 Everything else is declared in ``pyproject.toml``.
 
@@ -11,6 +11,8 @@ Everything else is declared in ``pyproject.toml``.
   ``libpinocchio_default``.
 - ``_rrt`` runs the seeding RRT-Connect's trees and loop (see
   ``varplan_pin/planning/_rrt.cpp``); it needs pybind11 only.
+- ``_newton`` runs the augmented Lagrangian's inner projected Newton loop
+  (see ``varplan_pin/solvers/_newton.cpp``); it needs pybind11 and Eigen.
 
 All are optional and independent: if one cannot be built, the install still
 succeeds and the package uses its Python path for that part (same answers,

@@ -195,3 +195,39 @@ def test_ik_solutions_from_starts_around_a_configuration_solve_the_end(panda):
     for q in found:
         assert np.linalg.norm(end.residual(panda, q)) < TOL
         assert panda.within_limits(q)
+
+
+class _WithoutBatch:
+    """The compiled kinematics without its batched IK (an extension built before it)."""
+
+    def __init__(self, kernel):
+        self._kernel = kernel
+
+    def __getattr__(self, name):
+        if name == "solve_ik_many":
+            raise AttributeError(name)
+        return getattr(self._kernel, name)
+
+
+@pytest.mark.parametrize("options", [{}, {"around": "ref"}, {"near": "ref"}, {"patient": True}])
+def test_batched_ik_starts_give_the_solutions_of_one_start_at_a_time(panda, monkeypatch, options):
+    """The starts drawn and solved at once give, bit for bit, the solutions (and
+    the generator state) of the loop that draws and solves them one by one."""
+    from varplan_pin.kinematics import ik
+    from varplan_pin.kinematics.kernel import kernel_for
+
+    kernel = kernel_for(panda)
+    if getattr(kernel, "solve_ik_many", None) is None:
+        pytest.skip("compiled kinematics not built")
+    q_ref = panda.random_configuration(np.random.default_rng(7))
+    end = Pose(panda.tool_placement(q_ref))
+    kwargs = {k: (q_ref if v == "ref" else v) for k, v in options.items()}
+    outputs = []
+    for patched in (False, True):
+        if patched:
+            monkeypatch.setattr(ik, "kernel_for", lambda robot: _WithoutBatch(kernel_for(robot)))
+        rng = np.random.default_rng(11)
+        found = ik.ik_solutions(panda, end, rng, count=4, attempts=4, **kwargs)
+        outputs.append(([q.tobytes() for q in found], rng.random()))
+    assert outputs[0] == outputs[1]
+    assert outputs[0][0]  # some start converged

@@ -77,6 +77,31 @@ class Kinematics {
     return py::make_tuple(to_array(q), converged, iterations);
   }
 
+  // `solve_ik` from each row of `starts` (K, nq), one after the other.
+  // Returns (solutions (K, nq), converged (K,)).
+  py::tuple solve_ik_many(int kind, int frame, Array target, Array starts, Array lower,
+                          Array upper, double tolerance, int max_iterations, double damping,
+                          int stall_iterations) {
+    const EndSpec end = end_target(kind, frame, target);
+    const Vector lo = vector_of(lower, "lower"), hi = vector_of(upper, "upper");
+    if (starts.ndim() != 2 || starts.shape(1) != core_.nq())
+      throw std::invalid_argument("starts must have shape (K, nq)");
+    const py::ssize_t count = starts.shape(0), nq = core_.nq();
+    py::array_t<double> out({count, nq});
+    py::array_t<bool> converged(count);
+    const double* in = starts.data();
+    double* data = out.mutable_data();
+    bool* ok = converged.mutable_data();
+    for (py::ssize_t k = 0; k < count; ++k) {
+      Vector q = Eigen::Map<const Vector>(in + k * nq, nq);
+      int iterations = 0;
+      ok[k] = core_.solve_ik(end, q, lo, hi, tolerance, max_iterations, damping,
+                             stall_iterations, iterations);
+      std::copy(q.data(), q.data() + nq, data + k * nq);
+    }
+    return py::make_tuple(out, converged);
+  }
+
   // The slide of varplan_pin.ik.closest_solution (see there): SQP steps on
   // min |q - reference|^2 s.t. h(q) = 0, capped at `max_step` per joint.
   // Returns every iterate, (K, nq).
@@ -182,6 +207,10 @@ PYBIND11_MODULE(_pin_kernels, m) {
            py::arg("frame"), py::arg("target"), py::arg("q"))
       .def("solve_ik", &Kinematics::solve_ik, py::arg("kind"), py::arg("frame"),
            py::arg("target"), py::arg("q0"), py::arg("lower"), py::arg("upper"),
+           py::arg("tolerance"), py::arg("max_iterations"), py::arg("damping"),
+           py::arg("stall_iterations"))
+      .def("solve_ik_many", &Kinematics::solve_ik_many, py::arg("kind"), py::arg("frame"),
+           py::arg("target"), py::arg("starts"), py::arg("lower"), py::arg("upper"),
            py::arg("tolerance"), py::arg("max_iterations"), py::arg("damping"),
            py::arg("stall_iterations"))
       .def("slide", &Kinematics::slide, py::arg("kind"), py::arg("frame"), py::arg("target"),

@@ -46,6 +46,7 @@ STALL_ITERATIONS = 10  # give up after this many steps without a 10 % gain
 # then rarely does, and a fresh start is cheaper. Chosen, with
 # STALL_ITERATIONS, on the MotionBenchMaker pose goals; see docs/benchmarks.md.
 RANDOM_START_ITERATIONS = 50
+IK_DAMPING = 1e-6  # Levenberg damping of the IK steps (scaled by the residual)
 
 
 def _spd_solve(matrix: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -70,7 +71,7 @@ def solve_ik(
     *,
     tolerance: float = 1e-9,
     max_iterations: int = 200,
-    damping: float = 1e-6,
+    damping: float = IK_DAMPING,
     stall_iterations: int | None = None,
 ) -> tuple[np.ndarray, bool]:
     """Damped least-squares IK from ``q0``, clipped to the joint limits.
@@ -249,6 +250,35 @@ def ik_solutions(
         return [end.fixed_configuration.copy()]
     attempts = attempts or 4 * count
     found: list[np.ndarray] = []
+    spec = end.kernel_target
+    kernel = kernel_for(robot) if spec is not None else None
+    many = getattr(kernel, "solve_ik_many", None)  # None with an extension built before it
+    if many is not None and attempts <= count:
+        # Every start is used (the search cannot have its count before the
+        # last): the same starts, drawn at once, solved in one compiled call.
+        draws = attempts - (near is not None)
+        if around is not None:
+            drawn = robot.random_configurations_near(around, rng, draws)
+        else:
+            drawn = robot.random_configurations(rng, draws)
+        starts = drawn if near is None else np.vstack([np.asarray(near, dtype=float), drawn])
+        kind, target = spec
+        solutions, converged = many(
+            kind,
+            robot.tool_frame_id,
+            target,
+            starts,
+            robot.lower,
+            robot.upper,
+            tolerance,
+            200 if patient else RANDOM_START_ITERATIONS,
+            IK_DAMPING,
+            20 if patient else STALL_ITERATIONS,
+        )
+        for q, ok in zip(solutions, converged, strict=True):
+            if ok and all(np.max(np.abs(q - f)) > 1e-3 for f in found):
+                found.append(q.copy())
+        return found
     for i in range(attempts):
         if i == 0 and near is not None:
             q0 = near

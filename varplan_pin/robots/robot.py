@@ -447,6 +447,22 @@ class Robot:
         offset = spread * (hi - lo) * rng.standard_normal(lo.size)
         return np.minimum(np.maximum(np.asarray(q, dtype=float) + offset, lo), hi)
 
+    def random_configurations(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """``count`` draws of :meth:`random_configuration` at once, (count, N), draw for draw."""
+        lo = self.lower
+        return lo + (self.upper - lo) * rng.random((count, lo.size))
+
+    def random_configurations_near(
+        self, q: np.ndarray, rng: np.random.Generator, count: int, spread: float = 0.1
+    ) -> np.ndarray:
+        """``count`` draws of :meth:`random_configuration_near` at once, (count, N).
+
+        Draw for draw: the same configurations as ``count`` calls.
+        """
+        lo, hi = self.lower, self.upper
+        offset = spread * (hi - lo) * rng.standard_normal((count, lo.size))
+        return np.minimum(np.maximum(np.asarray(q, dtype=float) + offset, lo), hi)
+
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         q = np.asarray(q)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))

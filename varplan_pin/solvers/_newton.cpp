@@ -61,6 +61,11 @@ class Objective {
     slope_rows_ = D1_;
     slope_rows_.col(M_ - 1).array() -= 1.0;
     slope_rows_.col(0).array() += 1.0;
+    slope_outer_.resize(slope_rows_.rows(), M_ * M_);
+    for (Eigen::Index q = 0; q < slope_rows_.rows(); ++q)
+      for (Eigen::Index a = 0; a < M_; ++a)
+        for (Eigen::Index b = 0; b < M_; ++b)
+          slope_outer_(q, a * M_ + b) = slope_rows_(q, a) * slope_rows_(q, b);
   }
 
   // Value and gradient (row-major control points, (M N,)).
@@ -94,12 +99,12 @@ class Objective {
     if (lambda_ <= 0) return;
     Matrix r = slope_rows_ * p;
     Matrix weights = (r.array() * r.array() + eps_ * eps_).sqrt().inverse().colwise() * qw_.array();
-    for (Eigen::Index j = 0; j < N_; ++j) {
-      // sum_q weights[q, j] c_q c_q^T, c_q the slope rows.
-      Matrix block = slope_rows_.transpose() * weights.col(j).asDiagonal() * slope_rows_;
+    // Blocks sum_q weights[q, j] c_q c_q^T (c_q the slope rows), all joints at once.
+    Matrix blocks = weights.transpose() * slope_outer_;  // (N, M M)
+    for (Eigen::Index j = 0; j < N_; ++j)
       for (Eigen::Index a = 0; a < M_; ++a)
-        for (Eigen::Index b = 0; b < M_; ++b) hess(a * N_ + j, b * N_ + j) += lambda_ * block(a, b);
-    }
+        for (Eigen::Index b = 0; b < M_; ++b)
+          hess(a * N_ + j, b * N_ + j) += lambda_ * blocks(j, a * M_ + b);
   }
 
   Eigen::Index num_points() const { return M_; }
@@ -112,6 +117,7 @@ class Objective {
   Vector qw_;
   double lambda_, eps_;
   Matrix slope_rows_;
+  Matrix slope_outer_;  // (Q, M M): c_q c_q^T of each slope row, row-major
   Eigen::Index M_ = 0, N_ = 0;
 };
 
@@ -128,6 +134,8 @@ struct Augmented {
   py::function values;
   // derivatives(x, counted) -> (h, jh, g, hit_s, hit_c, grads, curvature).
   py::function derivatives;
+  // Each sample's nonzero basis entries: columns first .. first + count - 1.
+  std::vector<Eigen::Index> support_first, support_count;
 
   double merit(const Vector& x) const {
     py::tuple out = values(py::array_t<double>(x.size(), x.data()));
@@ -162,32 +170,33 @@ struct Augmented {
     if (h.size()) {
       Eigen::Map<const Matrix> jh(jh_a.data(), h.size(), nx);
       grad += jh.transpose() * (lam + penalty * h);
-      hess.noalias() += penalty * (jh.transpose() * jh);
+      // The end conditions' rows are nonzero on the end control points only.
+      std::vector<Eigen::Index> used;
+      for (Eigen::Index c = 0; c < nx; ++c)
+        if ((jh.col(c).array() != 0.0).any()) used.push_back(c);
+      for (Eigen::Index a : used)
+        for (Eigen::Index b : used) hess(a, b) += penalty * jh.col(a).dot(jh.col(b));
       hess += matrix_of(curvature_a, "curvature");
     }
-    // Obstacle rows: d g_{s,c} / d P_i = B[s, i] G_h for hit h = (s, c).
-    const Eigen::Index H = hs_a.size(), N = objective.num_joints(), M = objective.num_points();
+    // Obstacle rows: d g_{s,c} / d P_i = B[s, i] G_h for hit h = (s, c); a
+    // sample's basis row is nonzero on `order` consecutive control points
+    // only, so each active row adds a (order N)^2 block (r r^T, r = b (x) G).
+    const Eigen::Index H = hs_a.size(), N = objective.num_joints();
     if (H) {
       const long long* hs = hs_a.data();
       const long long* hc = hc_a.data();
       Eigen::Map<const Matrix> G(grads_a.data(), H, N);
-      Matrix rows(H, nx);
-      Eigen::Index active = 0;
+      Vector row;
       for (Eigen::Index k = 0; k < H; ++k) {
         const double weight = shifted(hs[k] * num_cols + hc[k]);
         if (weight == 0.0) continue;  // rmatvec adds 0 and the row is inactive
-        for (Eigen::Index i = 0; i < M; ++i) {
-          const double b = basis(hs[k], i);
-          for (Eigen::Index n = 0; n < N; ++n) {
-            grad(i * N + n) += b * weight * G(k, n);
-            rows(active, i * N + n) = b * G(k, n);
-          }
-        }
-        ++active;
-      }
-      if (active) {
-        auto used = rows.topRows(active);
-        hess.noalias() += penalty * (used.transpose() * used);
+        const Eigen::Index first = support_first[hs[k]], count = support_count[hs[k]];
+        row.resize(count * N);
+        for (Eigen::Index i = 0; i < count; ++i)
+          row.segment(i * N, N) = basis(hs[k], first + i) * G.row(k).transpose();
+        grad.segment(first * N, count * N) += weight * row;
+        hess.block(first * N, first * N, count * N, count * N).noalias() +=
+            penalty * (row * row.transpose());
       }
     }
     return value;
@@ -214,6 +223,17 @@ py::tuple projected_newton(const Objective& objective, Array x0, Array lower, Ar
   Augmented al{objective, vector_of(lam), vector_of(mu), penalty, 0.0,
                matrix_of(basis, "basis"), num_cols, values, derivatives};
   al.mu_mu = al.mu.squaredNorm();
+  for (Eigen::Index r = 0; r < al.basis.rows(); ++r) {
+    Eigen::Index first = -1, last = -1;
+    for (Eigen::Index i = 0; i < al.basis.cols(); ++i) {
+      if (al.basis(r, i) != 0.0) {
+        if (first < 0) first = i;
+        last = i;
+      }
+    }
+    al.support_first.push_back(first < 0 ? 0 : first);
+    al.support_count.push_back(first < 0 ? 0 : last - first + 1);
+  }
   auto result = [&](int iterations, bool converged, const char* message) {
     return py::make_tuple(py::array_t<double>(x.size(), x.data()), iterations, converged,
                           std::string(message));
