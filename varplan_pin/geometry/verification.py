@@ -33,7 +33,11 @@ def curvature(path: BSplinePath, s: np.ndarray) -> np.ndarray:
 
     Zero where the path does not move (``|q'| = 0``).
     """
-    d1, d2 = path(s, 1), path(s, 2)
+    return curvature_of(path(s, 1), path(s, 2))
+
+
+def curvature_of(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    """:func:`curvature` from the path's first and second derivatives (S, N)."""
     speed = np.linalg.norm(d1, axis=1)
     safe = np.where(speed > 1e-12, speed, 1.0)
     u = d1 / safe[:, None]

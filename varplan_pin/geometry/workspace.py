@@ -34,14 +34,40 @@ class Workspace:
     def __init__(self, geometry: CollisionModel):
         self.geometry = geometry
         self.data = geometry.model.createData()
-        self.exact_data = pin.GeometryData(geometry.exact_model)
-        self.opt_data = pin.GeometryData(geometry.opt_model)
-        for req in self.opt_data.distanceRequests:
-            req.enable_signed_distance = True
-            req.gjk_tolerance = GJK_TOLERANCE
-            req.epa_tolerance = EPA_TOLERANCE
+        # The Coal data are built on first use: the compiled queries have
+        # their own, and most plans never touch these (a new one is what a
+        # reset gives either way).
+        self._exact_data: pin.GeometryData | None = None
+        self._opt_data: pin.GeometryData | None = None
         self._views_of: tuple = (None, None)
         self._views: tuple[list, list] = ([], [])
+
+    @property
+    def exact_data(self) -> pin.GeometryData:
+        """Coal data of the exact geometry."""
+        if self._exact_data is None:
+            self._exact_data = pin.GeometryData(self.geometry.exact_model)
+        return self._exact_data
+
+    @exact_data.setter
+    def exact_data(self, value: pin.GeometryData) -> None:
+        self._exact_data = value
+
+    @property
+    def opt_data(self) -> pin.GeometryData:
+        """Coal data of the optimiser geometry (signed distances, Coal's tolerances here)."""
+        if self._opt_data is None:
+            data = pin.GeometryData(self.geometry.opt_model)
+            for req in data.distanceRequests:
+                req.enable_signed_distance = True
+                req.gjk_tolerance = GJK_TOLERANCE
+                req.epa_tolerance = EPA_TOLERANCE
+            self._opt_data = data
+        return self._opt_data
+
+    @opt_data.setter
+    def opt_data(self, value: pin.GeometryData) -> None:
+        self._opt_data = value
 
     def element_views(self) -> tuple[list, list]:
         """References to the elements of ``data.oMi`` and ``opt_data.distanceResults``.

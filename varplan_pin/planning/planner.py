@@ -29,7 +29,7 @@ from varplan_pin.geometry.verification import (
     FINE_SAMPLES,
     Verification,
     constraint_reasons,
-    curvature,
+    curvature_of,
     l2_length,
     monotonic_optimum,
     path_length,
@@ -782,7 +782,8 @@ def _result(
     tighten_minimum(world, ver)  # the reported clearance, not a cheap bound
     fine = path.uniform(FINE_SAMPLES)
     kappa_s = np.linspace(0.0, 1.0, 201)
-    kappa = curvature(path, kappa_s)
+    # The derivatives on the uniform grid from the cached bases (the same values).
+    kappa = curvature_of(path.uniform(len(kappa_s), 1), path.uniform(len(kappa_s), 2))
     metrics = {
         "path_length": path_length(fine),
         "optimal_length": monotonic_optimum(p[0], p[-1]),

@@ -39,7 +39,7 @@ import numpy as np
 if TYPE_CHECKING:
     import scipy.sparse
 
-from varplan_pin.core.bspline import basis_matrix, gauss_legendre_nodes
+from varplan_pin.core.bspline import basis_matrix, gauss_legendre_nodes, uniform_basis
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import EndCondition
 from varplan_pin.geometry.world import CollisionWorld
@@ -251,9 +251,12 @@ class Problem:
         if self.joint_weights.size != n:
             raise ValueError(f"joint_weights has {self.joint_weights.size} entries for {n} joints")
         if sample_params is None:
-            sample_params = np.linspace(0.0, 1.0, options.collision_samples)
-        self.sample_params = np.unique(np.clip(np.asarray(sample_params, dtype=float), 0, 1))
-        self.sample_basis = basis_matrix(self.sample_params, m, self.order)
+            # The uniform samples: their basis is computed once per size (read-only).
+            self.sample_params = np.linspace(0.0, 1.0, options.collision_samples)
+            self.sample_basis = uniform_basis(options.collision_samples, m, self.order)
+        else:
+            self.sample_params = np.unique(np.clip(np.asarray(sample_params, dtype=float), 0, 1))
+            self.sample_basis = basis_matrix(self.sample_params, m, self.order)
         # Clearance per sample [m]: tapered to a fifth at the ends when asked,
         # since a goal pose may lie closer to an obstacle than the margin (a
         # grasp); not to 0, which the tolerance of the solver would let touch.
