@@ -78,6 +78,10 @@ def test_a_robot_builds_its_own_geometry_once_for_every_scene():
     self_b = world_b.pairs[world_b.pairs[:, 1] < nr]
     np.testing.assert_array_equal(self_a, self_b)
     assert world_b.num_pairs == len(self_b) + nr * (len(world_b.opt_model.geometryObjects) - nr)
+    # Pair k is the same pair in both geometry models and in every (..., P) array.
+    for model in (world_b.opt_model, world_b.exact_model):
+        in_model = [[p.first, p.second] for p in model.collisionPairs]
+        np.testing.assert_array_equal(in_model, world_b.pairs)
 
 
 def test_a_scene_pickles_and_plans_the_same():

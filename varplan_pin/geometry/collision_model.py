@@ -249,10 +249,13 @@ class CollisionModel:
         pairs = [
             (a, b) for a in range(nr) for b in [*robot_part.self_partners[a], *obstacle_columns]
         ]
-        for target in (self.exact_model, self.opt_model):
-            for a, b in pairs:
-                target.addCollisionPair(pin.CollisionPair(a, b))
         self.pairs = np.array(pairs, dtype=int).reshape(-1, 2)
+        # One call per model: the map's upper triangle, row by row, is the
+        # pairs' order (a, then b ascending).
+        active = np.zeros((len(names), len(names)), dtype=bool)
+        active[self.pairs[:, 0], self.pairs[:, 1]] = True
+        for target in (self.exact_model, self.opt_model):
+            target.setCollisionPairs(active, True)
         self.parent_joint = np.array([g.parentJoint for g in self.opt_model.geometryObjects])
         self.support_mask = robot_part.support_mask
         # Bounding spheres in each geometry's frame, for culling far pairs.
