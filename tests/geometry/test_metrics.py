@@ -260,3 +260,27 @@ def test_refinement_points_are_the_interior_of_equal_splits(intervals):
         [np.linspace(a, b, k + 1)[1:-1] for a, b, k in zip(lo, hi, pieces, strict=True)]
     )
     np.testing.assert_array_equal(_interior_points(lo, hi, pieces), expected)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    spans=st.integers(1, 12),
+    columns=st.integers(1, 4),
+)
+def test_span_maximum_is_the_largest_row_over_the_spans_an_interval_meets(seed, spans, columns):
+    """Brute force: every span whose closed extent meets [a, b] (by the
+    right-continuous span lookup), its row's maximum, for every interval."""
+    from varplan_pin.geometry.verification import _span_maximum
+
+    rng = np.random.default_rng(seed)
+    breaks = np.sort(np.concatenate([[0.0, 1.0], rng.random(spans - 1)]))
+    per_span = rng.random((spans, columns))
+    a = rng.random(40)
+    b = np.minimum(a + rng.random(40) * rng.choice([0.05, 0.5, 1.0]), 1.0)
+    got = _span_maximum(breaks, per_span)(a, b)
+    last = spans - 1
+    for k in range(len(a)):
+        first = min(max(int(np.searchsorted(breaks, a[k], side="right")) - 1, 0), last)
+        final = min(max(int(np.searchsorted(breaks, b[k], side="right")) - 1, 0), last)
+        np.testing.assert_array_equal(got[k], per_span[first : final + 1].max(axis=0))

@@ -81,15 +81,19 @@ def span_speed_bounds(path: BSplinePath) -> tuple[np.ndarray, np.ndarray]:
 def _span_maximum(breaks: np.ndarray, per_span: np.ndarray):
     """``f(a, b)``: the largest row of ``per_span`` over the knot spans that
     each interval ``[a[i], b[i]]`` meets (spans delimited by ``breaks``)."""
+    per_span = np.asarray(per_span)
     last = len(per_span) - 1
+    # table[i, j]: the largest row over spans i..j (j >= i), a running maximum
+    # from each first span: one lookup per interval (maxima are exact).
+    table = np.empty((len(per_span), *per_span.shape))
+    for first in range(len(per_span)):
+        table[first, first:] = np.maximum.accumulate(per_span[first:], axis=0)
+        table[first, :first] = per_span[first]  # never read (hi >= lo)
 
     def over(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         lo = np.clip(np.searchsorted(breaks, a, side="right") - 1, 0, last)
         hi = np.clip(np.searchsorted(breaks, b, side="right") - 1, 0, last)
-        out = per_span[lo]
-        for step in range(1, int(np.max(hi - lo, initial=0)) + 1):
-            out = np.maximum(out, per_span[np.minimum(lo + step, hi)])
-        return out
+        return table[lo, np.maximum(hi, lo)]
 
     return over
 
