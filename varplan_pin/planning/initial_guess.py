@@ -31,7 +31,7 @@ SAME_SOLUTION = 1e-2  # [rad] slid solutions closer than this are one candidate
 # candidate were slid (duplicates included): the nearest branches are found by
 # then, and stopping at the first ``wanted_free`` distinct ones gives longer
 # paths. Chosen on the MotionBenchMaker pose problems; see docs/benchmarks.md.
-SLIDES_PER_CANDIDATE = 3
+SLIDES_PER_CANDIDATE = 4
 DISTINCT_PAIR_GAP = 0.25  # [rad] see spread_out
 
 
