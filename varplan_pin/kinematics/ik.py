@@ -223,6 +223,11 @@ def closest_solution(
     return np.asarray(q, dtype=float).copy()
 
 
+def _distinct(q: np.ndarray, found: list[np.ndarray]) -> bool:
+    """Whether ``q`` differs from every solution in ``found`` by more than 1e-3 in some joint."""
+    return all(np.max(np.abs(q - f)) > 1e-3 for f in found)
+
+
 def ik_solutions(
     robot: Robot,
     end: IKTarget,
@@ -276,7 +281,7 @@ def ik_solutions(
             20 if patient else STALL_ITERATIONS,
         )
         for q, ok in zip(solutions, converged, strict=True):
-            if ok and all(np.max(np.abs(q - f)) > 1e-3 for f in found):
+            if ok and _distinct(q, found):
                 found.append(q.copy())
         return found
     for i in range(attempts):
@@ -294,7 +299,7 @@ def ik_solutions(
             max_iterations=200 if patient else RANDOM_START_ITERATIONS,
             stall_iterations=20 if patient else STALL_ITERATIONS,
         )
-        if ok and all(np.max(np.abs(q - f)) > 1e-3 for f in found):
+        if ok and _distinct(q, found):
             found.append(q)
             if len(found) >= count:
                 break

@@ -431,8 +431,7 @@ class Robot:
     def random_configuration(self, rng: np.random.Generator) -> np.ndarray:
         """A uniform sample within the joint limits: ``rng.uniform(lower, upper)``,
         draw for draw, computed as Generator.uniform does at a fraction of its cost."""
-        lo = self.lower
-        return lo + (self.upper - lo) * rng.random(lo.size)
+        return self.random_configurations(rng, 1)[0]
 
     def random_configuration_near(
         self, q: np.ndarray, rng: np.random.Generator, spread: float = 0.1
@@ -443,9 +442,7 @@ class Robot:
             spread: Standard deviation per joint, as a fraction of that
                 joint's range (0.1: about 0.3-0.6 rad on a Panda).
         """
-        lo, hi = self.lower, self.upper
-        offset = spread * (hi - lo) * rng.standard_normal(lo.size)
-        return np.minimum(np.maximum(np.asarray(q, dtype=float) + offset, lo), hi)
+        return self.random_configurations_near(q, rng, 1, spread)[0]
 
     def random_configurations(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """``count`` draws of :meth:`random_configuration` at once, (count, N), draw for draw."""

@@ -70,25 +70,11 @@ class Objective {
 
   // Value and gradient (row-major control points, (M N,)).
   double value_and_gradient(const Eigen::Ref<const Vector>& x, Vector& grad) const {
-    Eigen::Map<const Matrix> p(x.data(), M_, N_);
-    Matrix hp = A_ * p;
-    Matrix g = hp * w_.asDiagonal();
-    double action = 0.5 * (p.array() * g.array()).sum();
-    if (lambda_ > 0) {
-      Matrix r = slope_rows_ * p;  // D1 p - (p_last - p_first)
-      Matrix root = (r.array() * r.array() + eps_ * eps_).sqrt();
-      double phi = qw_.dot((root.array() - eps_).rowwise().sum().matrix());
-      Matrix dr = (r.array() / root.array()).colwise() * qw_.array();
-      Matrix g_phi = D1_.transpose() * dr;
-      Eigen::RowVectorXd total = dr.colwise().sum();
-      g_phi.row(M_ - 1) -= total;
-      g_phi.row(0) += total;
-      action += lambda_ * phi;
-      g += lambda_ * g_phi;
-    }
-    grad = Eigen::Map<const Vector>(g.data(), M_ * N_);
-    return action;
+    return evaluate(x, &grad);
   }
+
+  // Value alone (a line search's trial point).
+  double value(const Eigen::Ref<const Vector>& x) const { return evaluate(x, nullptr); }
 
   // Adds the Hessian model at x to hess (M N x M N).
   void add_hessian(const Eigen::Ref<const Vector>& x, Matrix& hess) const {
@@ -111,6 +97,29 @@ class Objective {
   Eigen::Index num_joints() const { return N_; }
 
  private:
+  // The value, and the gradient into *grad unless it is null.
+  double evaluate(const Eigen::Ref<const Vector>& x, Vector* grad) const {
+    Eigen::Map<const Matrix> p(x.data(), M_, N_);
+    Matrix hp = A_ * p;
+    Matrix g = hp * w_.asDiagonal();
+    double action = 0.5 * (p.array() * g.array()).sum();
+    if (lambda_ > 0) {
+      Matrix r = slope_rows_ * p;  // D1 p - (p_last - p_first)
+      Matrix root = (r.array() * r.array() + eps_ * eps_).sqrt();
+      double phi = qw_.dot((root.array() - eps_).rowwise().sum().matrix());
+      action += lambda_ * phi;
+      if (grad == nullptr) return action;
+      Matrix dr = (r.array() / root.array()).colwise() * qw_.array();
+      Matrix g_phi = D1_.transpose() * dr;
+      Eigen::RowVectorXd total = dr.colwise().sum();
+      g_phi.row(M_ - 1) -= total;
+      g_phi.row(0) += total;
+      g += lambda_ * g_phi;
+    }
+    if (grad != nullptr) *grad = Eigen::Map<const Vector>(g.data(), M_ * N_);
+    return action;
+  }
+
   Matrix A_;
   Vector w_;
   Matrix D1_;
@@ -142,8 +151,7 @@ struct Augmented {
     Array h_a = out[0].cast<Array>(), g_a = out[1].cast<Array>();
     auto h = vector_of(h_a);
     auto g = vector_of(g_a);
-    Vector unused;
-    const double f = objective.value_and_gradient(x, unused);
+    const double f = objective.value(x);
     double shifted = 0.0;
     for (Eigen::Index i = 0; i < g.size(); ++i) {
       const double s = std::max(0.0, mu(i) + penalty * g(i));
