@@ -32,9 +32,7 @@ def main() -> int:
     compiled = augmented_lagrangian._newton
     if compiled is None:
         raise SystemExit("varplan_pin.solvers._newton is not built")
-    scenes = [
-        problem_scene(p, args.goal) for p in iter_problems() if p.valid and p.index % 10 == 7
-    ]
+    scenes = [problem_scene(p, args.goal) for p in iter_problems() if p.valid and p.index % 10 == 7]
     plan(scenes[0], seed=0)  # imports and caches
     plan_ratios, solver_ratios, medians = [], [], {True: [], False: []}
     try:
