@@ -5,9 +5,10 @@
 // This module runs the same per-pair queries (one coal::ComputeDistance per
 // pair, with its own request, so each keeps its GJK warm start as in
 // Pinocchio's GeometryData) over a whole batch in one call:
-// - `evaluate`: the optimiser's call, culling by bounding spheres (and
-//   given lower bounds), then by oriented bounding boxes, queries and the
-//   scatter of the results;
+// - `evaluate`: the optimiser's call, culling by given lower bounds, then
+//   by bounding spheres and oriented bounding boxes, queries (each stopping
+//   at a lower bound once it proves its pair beyond the activation distance)
+//   and the scatter of the results;
 // - `clearance`: certified bounds, each pair as far as it needs (the verifier);
 // - `distances`: given (sample, pair) combinations only.
 #include <pybind11/numpy.h>
@@ -32,6 +33,35 @@
 namespace py = pybind11;
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using IndexArray = py::array_t<long long, py::array::c_style | py::array::forcecast>;
+
+// Coal's distance functor whose GJK may stop once it proves the distance
+// above a bound: the optimiser needs distances only below its activation
+// distance, and the lower bound GJK stops with (its best separating plane)
+// still certifies the pairs beyond.
+class BoundedDistance : public coal::ComputeDistance {
+ public:
+  using coal::ComputeDistance::ComputeDistance;
+
+  // The distance, or a lower bound above `bound` [m] (infinity: the distance).
+  coal::CoalScalar operator()(const coal::Transform3s& tf1, const coal::Transform3s& tf2,
+                              const coal::DistanceRequest& request, coal::DistanceResult& result,
+                              double bound = std::numeric_limits<double>::infinity()) const {
+    bound_ = bound;
+    return coal::ComputeDistance::operator()(tf1, tf2, request, result);
+  }
+
+ protected:
+  // Called after the request has set up the solver (which resets its bound).
+  coal::CoalScalar run(const coal::Transform3s& tf1, const coal::Transform3s& tf2,
+                       const coal::DistanceRequest& request,
+                       coal::DistanceResult& result) const override {
+    if (bound_ < std::numeric_limits<double>::max()) solver.distance_upper_bound = bound_;
+    return coal::ComputeDistance::run(tf1, tf2, request, result);
+  }
+
+ private:
+  mutable double bound_ = std::numeric_limits<double>::infinity();
+};
 
 class BatchDistance {
  public:
@@ -233,28 +263,8 @@ class BatchDistance {
     const double* jac = jacobians.data();
     const double* mask = chain.data();
     const double ratio = c1 / c2;
-    std::vector<double> slope(S * P, 0.0);
-    std::vector<char> bogus(S * P, 0);
-    for (py::ssize_t at = 0; at < S * P; ++at) {
-      double d = val[at];
-      if (!(d >= deepest[at % P])) {  // NaN too
-        d = deepest[at % P];
-        bogus[at] = 1;
-      }
-      if (!(d < activation)) {
-        val[at] = inactive[at] * scale;
-        continue;
-      }
-      const double m = d - clear[at];
-      if (m >= 0) {
-        const double e = std::exp(-m / c2);
-        val[at] = (-c1 * (1.0 - e)) * scale;
-        slope[at] = -ratio * e;
-      } else {
-        val[at] = (-ratio * m) * scale;
-        slope[at] = -ratio;
-      }
-    }
+    // Every pair not queried below `activation` takes the value given for it.
+    for (py::ssize_t at = 0; at < S * P; ++at) val[at] = inactive[at] * scale;
     std::vector<long long> out_s, out_k;
     std::vector<double> grads;
     out_s.reserve(hs.size());
@@ -262,14 +272,31 @@ class BatchDistance {
     grads.reserve(hs.size() * N);
     for (size_t h = 0; h < hs.size(); ++h) {
       const py::ssize_t s = hs[h], k = hk[h], at = s * P + k;
-      if (bogus[at]) continue;
+      double d = q.bounds.data()[at];  // the distance queried (NaN: -inf)
+      bool bogus = false;
+      if (!(d >= deepest[k])) {  // -inf (a failed query) too
+        d = deepest[k];
+        bogus = true;
+      }
+      if (!(d < activation)) continue;  // keeps the value at the activation distance
+      const double m = d - clear[at];
+      double slope;
+      if (m >= 0) {
+        const double e = std::exp(-m / c2);
+        val[at] = (-c1 * (1.0 - e)) * scale;
+        slope = -ratio * e;
+      } else {
+        val[at] = (-ratio * m) * scale;
+        slope = -ratio;
+      }
+      if (bogus) continue;
       const double* n = &hn[3 * h];
       const double* p = &hp[3 * h];
       // d(n . p)/dq for p fixed on its body: n^T J_lin + (p x n)^T J_ang.
       const double c[3] = {p[1] * n[2] - p[2] * n[1], p[2] * n[0] - p[0] * n[2],
                            p[0] * n[1] - p[1] * n[0]};
       const double* Js = jac + s * 6 * N;
-      const double weight = slope[at] * scale;
+      const double weight = slope * scale;
       for (py::ssize_t j = 0; j < N; ++j) {
         const double row = (n[0] * Js[j] + n[1] * Js[N + j] + n[2] * Js[2 * N + j]) +
                            (c[0] * Js[3 * N + j] + c[1] * Js[4 * N + j] + c[2] * Js[5 * N + j]);
@@ -336,7 +363,8 @@ class BatchDistance {
   // Index of the first sample, in order, at which some pair collides on
   // these shapes, or -1: joint placements (S, M, 4, 4). Pairs whose spheres
   // or oriented boxes are apart are not queried; the others get Coal's
-  // boolean collision test (as Pinocchio's computeCollisions runs it). With
+  // boolean collision test (without contact information, GJK stopping once
+  // it separates the shapes: the same yes or no as Pinocchio's). With
   // `exact`, a collision of hulls that have exact meshes (set_exact_mesh)
   // counts only if the meshes collide too: the exact-geometry answer (the
   // hulls contain their meshes, so pairs whose hulls are apart are apart).
@@ -357,7 +385,11 @@ class BatchDistance {
     }
     Scratch scratch(shapes_.size());
     auto& [world, centre, placed] = scratch;
-    coal::CollisionRequest request;
+    // A yes-or-no test: no contact (so no EPA on colliding pairs) and GJK
+    // stops as soon as it proves the shapes apart (distance_upper_bound 0),
+    // instead of converging on their distance.
+    coal::CollisionRequest request(coal::NO_REQUEST, 1);
+    request.distance_upper_bound = 0.0;
     coal::CollisionResult result;
     for (py::ssize_t s = 0; s < S; ++s) {
       sphere_centres(J, s, centre, placed);
@@ -380,6 +412,8 @@ class BatchDistance {
   int num_shapes() const { return (int)shapes_.size(); }
   bool box_culling() const { return box_culling_; }
   void set_box_culling(bool on) { box_culling_ = on; }
+  bool early_stop() const { return early_stop_; }
+  void set_early_stop(bool on) { early_stop_ = on; }
   int num_pairs() const { return (int)pairs_.size(); }
 
  private:
@@ -435,11 +469,17 @@ class BatchDistance {
         const py::ssize_t at = s * P + k;
         double bound = -std::numeric_limits<double>::infinity();
         const auto [a, b] = pairs_[k];
-        if (cull) {
-          bound = sphere_bound(centre, k);
-          if (low != nullptr) bound = std::fmax(bound, low[at]);
-        }
         val[at] = activation;
+        if (cull) {
+          // A given bound that clears the pair already is kept as it is
+          // (most pairs, most calls); else the spheres may do better.
+          if (low != nullptr && low[at] >= activation) {
+            bnd[at] = low[at];
+            continue;
+          }
+          bound = sphere_bound(centre, k);
+          if (low != nullptr && low[at] > bound) bound = low[at];  // NaN: no bound
+        }
         bnd[at] = bound;
         if (!(bound < activation)) continue;
         place(J, s, a, world, placed);
@@ -450,7 +490,9 @@ class BatchDistance {
           if (!(bound < activation)) continue;
         }
         result.clear();
-        const double d = functors_[k](world[a], world[b], requests_[k], result);
+        // Beyond `activation` a lower bound serves (the value is `activation`).
+        const double d = functors_[k](world[a], world[b], requests_[k], result,
+                                      early_stop_ ? activation : kInfinity);
         bnd[at] = std::isnan(d) ? -std::numeric_limits<double>::infinity() : d;
         if (d >= activation) continue;
         val[at] = d;
@@ -589,13 +631,17 @@ class BatchDistance {
   coal::DistanceRequest request_;  // the template of every pair's request
   std::vector<coal::DistanceRequest> requests_;
   std::vector<std::shared_ptr<coal::CollisionGeometry>> shapes_;
-  std::vector<coal::ComputeDistance> functors_;
+  std::vector<BoundedDistance> functors_;
   std::vector<coal::ComputeCollision> collision_functors_;  // built on first use
   std::vector<std::shared_ptr<coal::CollisionGeometry>> exact_;  // meshes of hulls, or null
   std::vector<coal::ComputeCollision> exact_functors_;  // exact shapes' tests, built on first use
   std::vector<std::pair<int, int>> pairs_;
   std::vector<coal::Vec3s> box_centre_, box_half_;  // local AABB of each shape
   bool box_culling_ = true;  // box_gap after the spheres (off: spheres only)
+  // `query`'s GJK stops at a lower bound beyond the activation distance (off:
+  // every queried pair gets its distance, as Pinocchio's computeDistance).
+  bool early_stop_ = true;
+  static constexpr double kInfinity = std::numeric_limits<double>::infinity();
 };
 
 PYBIND11_MODULE(_coal_batch, m) {
@@ -621,6 +667,7 @@ PYBIND11_MODULE(_coal_batch, m) {
            py::arg("exact") = false)
       .def("set_exact_mesh", &BatchDistance::set_exact_mesh)
       .def_property("box_culling", &BatchDistance::box_culling, &BatchDistance::set_box_culling)
+      .def_property("early_stop", &BatchDistance::early_stop, &BatchDistance::set_early_stop)
       .def_property_readonly("num_shapes", &BatchDistance::num_shapes)
       .def_property_readonly("num_pairs", &BatchDistance::num_pairs);
 }
