@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from varplan_pin.bench import mbm
 from varplan_pin.planning import sampling
@@ -177,3 +179,17 @@ def test_a_found_path_is_kept():
     after = rng.bit_generator.state
     assert search.grow(rng, 8000, time_limit=600.0) is path
     assert rng.bit_generator.state == after
+
+
+@given(
+    seed=st.integers(0, 2**32 - 1), sizes=st.lists(st.integers(2, 12000), min_size=1, max_size=20)
+)
+@settings(max_examples=60, deadline=None)
+def test_two_distinct_draws_what_choice_draws(seed, sizes):
+    """The shortcut's pair draw equals numpy's ``choice`` without replacement,
+    and leaves the generator where ``choice`` leaves it."""
+    ours, numpys = np.random.default_rng(seed), np.random.default_rng(seed)
+    for n in sizes:
+        expected = tuple(int(k) for k in sorted(numpys.choice(n, size=2, replace=False)))
+        assert sampling._two_distinct(ours, n) == expected
+    assert ours.random() == numpys.random()

@@ -366,7 +366,7 @@ def shortcut(
     for _ in range(iterations):
         if len(path) < 3:
             break
-        i, j = sorted(rng.choice(len(path), size=2, replace=False))
+        i, j = _two_distinct(rng, len(path))
         if j - i < 2:
             continue
         edge = (id(path[i]), id(path[j]))
@@ -377,6 +377,24 @@ def shortcut(
         else:
             blocked.add(edge)
     return path
+
+
+def _two_distinct(rng: np.random.Generator, n: int) -> tuple[int, int]:
+    """``sorted(rng.choice(n, size=2, replace=False))``, drawn the same way.
+
+    The same two indices and the same generator state afterwards (numpy's
+    Floyd sampling, then its shuffle's one draw), at half the cost of
+    ``choice``: shortcutting draws a pair a hundred times a path.
+    """
+    if n > 10000:  # choice shuffles a tail instead
+        i, j = rng.choice(n, size=2, replace=False)
+        return (int(i), int(j)) if i < j else (int(j), int(i))
+    a = int(rng.integers(0, n - 1))
+    b = int(rng.integers(0, n))
+    if b == a:
+        b = n - 1
+    rng.integers(0, 2**32, dtype=np.uint32)  # the shuffle's draw
+    return (a, b) if a < b else (b, a)
 
 
 def fit_control_points(path: list[np.ndarray], num_control_points: int, order: int) -> np.ndarray:
