@@ -5,11 +5,14 @@
 // dozen control points) than in the obstacle distances. Here the loop, the
 // objective (action plus slope deviation) with its Hessian model, and the
 // assembly of the augmented Lagrangian's value, gradient and Gauss-Newton
-// Hessian run in C++; the constraints stay with the Python problem, asked
-// through two callbacks per point (their values; their Jacobians with the
-// end conditions' curvature), so every end condition and distance measure
-// works unchanged. The steps, tests and constants are those of the Python
-// loop; the arithmetic is Eigen's, so iterates agree with it to rounding.
+// Hessian run in C++. The constraints are evaluated here too where they have
+// a compiled form (`Constraints`: fixed or compiled-kinematics ends, the
+// signed-distance barrier of the batched Coal queries); otherwise they stay
+// with the Python problem, asked through two callbacks per point (their
+// values; their Jacobians with the end conditions' curvature), so every end
+// condition and distance measure works. The steps, tests and constants are
+// those of the Python loop; the arithmetic is Eigen's, so iterates agree with
+// it to rounding.
 #include <pybind11/eigen.h>
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>
@@ -130,6 +133,270 @@ class Objective {
   Eigen::Index M_ = 0, N_ = 0;
 };
 
+// The constraints of a transcription at one point, as the Python problem
+// gives them (Problem.equalities, Problem.inequalities with the distance
+// measure's barrier, and the curvature of Problem.equality_curvature).
+struct Evaluation {
+  Vector x;
+  Vector h;             // (m,) scaled end residuals, start then goal
+  Matrix jh;            // (m, M N)
+  Vector g;             // (S P,) obstacle constraints (row-major (S, P))
+  py::object values;    // (S, P) the barrier values, as returned
+  IndexArray hit_s, hit_c;
+  Array grads;          // (H, N)
+  Array qs, bounds;     // the samples (S, N) and the bounds found there (S, P)
+  bool valid = false;
+};
+
+// One end condition: a fixed configuration (residual q - q0, Jacobian I) or
+// a target of the compiled kinematics (`residual_and_jacobian` of
+// varplan_pin.kinematics.kernel), its rows scaled by `scale`.
+struct End {
+  bool fixed = false;
+  Vector q0;
+  py::object kinematics;
+  int code = 0, frame = 0;
+  py::object target;
+  Vector scale;  // empty: unscaled
+  Vector curvature_scale;  // residual_scale: the rows of the Jacobian differences
+  Eigen::Index rows = 0;
+  // The Jacobian differences' derivatives D[i, m, j] (n, m n) at `near`, reused
+  // within the problem's reuse radius (Problem._residual_hessians).
+  Vector near;
+  Matrix derivatives;
+};
+
+// The constraints of varplan_pin.transcription.Problem for the common case
+// (ends fixed or with compiled kinematics, obstacles by the signed-distance
+// barrier of the batched Coal queries, no path constraints), evaluated here
+// instead of through Python callbacks: the kinematics and the batch are the
+// problem's own extension objects, called directly. Same arithmetic as the
+// Python problem, except the matrix products (Eigen's, not numpy's): values
+// agree to rounding (tests compare them).
+class Constraints {
+ public:
+  explicit Constraints(py::dict spec) {
+    M_ = spec["num_points"].cast<Eigen::Index>();
+    N_ = spec["num_joints"].cast<Eigen::Index>();
+    for (auto item : spec["ends"].cast<py::list>()) ends_.push_back(end_of(item.cast<py::dict>()));
+    if (ends_.size() != 2) throw std::invalid_argument("two ends expected");
+    rows_ = ends_[0].rows + ends_[1].rows;
+    reuse_ = spec["curvature_reuse"].cast<double>();
+    step_ = spec["curvature_step"].cast<double>();
+    if (!spec["obstacles"].is_none()) {
+      py::dict o = spec["obstacles"].cast<py::dict>();
+      obstacles_ = true;
+      basis_ = matrix_of(o["basis"].cast<Array>(), "basis");
+      lever_ = matrix_of(o["lever"].cast<Array>(), "lever");
+      kinematics_ = o["kinematics"];
+      placements_ = kinematics_.attr("joint_placements_and_jacobians");
+      barrier_ = o["batch"].attr("evaluate_barrier");
+      moving_ = o["moving"];
+      activation_ = o["activation"].cast<double>();
+      clearance_ = o["clearance"];
+      inactive_ = o["inactive"];
+      c1_ = o["c1"].cast<double>();
+      c2_ = o["c2"].cast<double>();
+      scale_ = o["scale"].cast<double>();
+      floor_ = o["floor"];
+      chain_ = o["chain"];
+      if (basis_.cols() != M_ || lever_.rows() != N_)
+        throw std::invalid_argument("basis or lever of inconsistent sizes");
+    }
+  }
+
+  // Lower bounds carried over from the last evaluation (Problem._last_bounds).
+  void set_last_bounds(py::object last) {
+    if (last.is_none()) {
+      last_qs_ = Matrix();
+      last_bounds_ = Matrix();
+      return;
+    }
+    py::tuple t = last.cast<py::tuple>();
+    last_qs_ = matrix_of(t[0].cast<Array>(), "qs");
+    last_bounds_ = matrix_of(t[1].cast<Array>(), "bounds");
+  }
+
+  py::object last_bounds() const {
+    if (!latest_.valid || !obstacles_) return py::none();
+    return py::make_tuple(latest_.qs, latest_.bounds);
+  }
+
+  // The state at x: the last evaluation's if it was at x, else a new one.
+  const Evaluation& at(const Vector& x) {
+    if (latest_.valid && latest_.x.size() == x.size() && latest_.x == x) return latest_;
+    if (kept_.valid && kept_.x.size() == x.size() && kept_.x == x) return kept_;
+    evaluate(x);
+    return latest_;
+  }
+
+  // Keeps the state at x (an accepted point) apart from later trial points.
+  void keep(const Vector& x) {
+    const Evaluation& e = at(x);
+    if (&e != &kept_) kept_ = e;
+  }
+
+  const Evaluation& kept() const { return kept_; }
+
+  // sum_m w_m Hess h_m(x) of the nonlinear ends, added to hess (M N x M N).
+  void add_curvature(const Vector& x, const Vector& weights, Matrix& hess) {
+    const Eigen::Index nx = M_ * N_;
+    Eigen::Index row = 0;
+    for (size_t e = 0; e < 2; ++e) {
+      End& end = ends_[e];
+      const Eigen::Index offset = e == 0 ? 0 : nx - N_;
+      if (!end.fixed) {
+        const Vector q = x.segment(offset, N_);
+        if (end.near.size() != N_ || (end.near - q).cwiseAbs().maxCoeff() > reuse_) {
+          Array raw = end.kinematics.attr("jacobian_differences")(end.code, end.frame, end.target,
+                                                                  to_array(q), step_)
+                          .cast<Array>();
+          // (n, m, n) -> D[i, m, j] at (m, i n + j), times scale[m] / (2 step).
+          const double* d = raw.data();
+          end.derivatives.resize(end.rows, N_ * N_);
+          for (Eigen::Index i = 0; i < N_; ++i)
+            for (Eigen::Index m = 0; m < end.rows; ++m)
+              for (Eigen::Index j = 0; j < N_; ++j)
+                end.derivatives(m, i * N_ + j) =
+                    d[(i * end.rows + m) * N_ + j] * end.curvature_scale(m) / (2 * step_);
+          end.near = q;
+        }
+        const Vector w = weights.segment(row, end.rows);
+        const Eigen::RowVectorXd flat = w.transpose() * end.derivatives;  // (n n,)
+        for (Eigen::Index i = 0; i < N_; ++i)
+          for (Eigen::Index j = 0; j < N_; ++j)
+            hess(offset + i, offset + j) += 0.5 * (flat(i * N_ + j) + flat(j * N_ + i));
+      }
+      row += end.rows;
+    }
+  }
+
+  // For tests: (h, jh, g, hit_s, hit_c, grads) at x, as the problem gives them.
+  py::tuple evaluate_at(Array x) {
+    const Evaluation& e = at(vector_of(x));
+    return py::make_tuple(to_array(e.h), to_matrix(e.jh), to_array(e.g), e.hit_s, e.hit_c,
+                          e.grads);
+  }
+
+  py::array_t<double> curvature_at(Array x, Array weights) {
+    const Vector xv = vector_of(x);
+    Matrix hess = Matrix::Zero(xv.size(), xv.size());
+    add_curvature(xv, vector_of(weights), hess);
+    return to_matrix(hess);
+  }
+
+  // The state at the kept point, for the problem's memo: (x, h, jh, qs,
+  // values, (hit_s, hit_c, grads), bounds); None without one.
+  py::object kept_state() const {
+    if (!kept_.valid) return py::none();
+    return py::make_tuple(to_array(kept_.x), to_array(kept_.h), to_matrix(kept_.jh),
+                          obstacles_ ? py::object(kept_.qs) : py::none(), kept_.values,
+                          py::make_tuple(kept_.hit_s, kept_.hit_c, kept_.grads),
+                          obstacles_ ? py::object(kept_.bounds) : py::none());
+  }
+
+  Eigen::Index num_equalities() const { return rows_; }
+  bool obstacles() const { return obstacles_; }
+
+ private:
+  static py::array_t<double> to_array(const Vector& v) {
+    return py::array_t<double>(v.size(), v.data());
+  }
+  static py::array_t<double> to_matrix(const Matrix& m) {
+    return py::array_t<double>({m.rows(), m.cols()}, m.data());
+  }
+
+  End end_of(py::dict d) {
+    End end;
+    end.fixed = d["fixed"].cast<bool>();
+    end.rows = d["rows"].cast<Eigen::Index>();
+    if (end.fixed) {
+      end.q0 = vector_of(d["q"].cast<Array>());
+    } else {
+      end.kinematics = d["kinematics"];
+      end.code = d["code"].cast<int>();
+      end.frame = d["frame"].cast<int>();
+      end.target = d["target"];
+      end.curvature_scale = vector_of(d["curvature_scale"].cast<Array>());
+    }
+    if (!d["scale"].is_none()) end.scale = vector_of(d["scale"].cast<Array>());
+    return end;
+  }
+
+  void evaluate(const Vector& x) {
+    const Eigen::Index nx = M_ * N_;
+    if (x.size() != nx) throw std::invalid_argument("x has not the problem's size");
+    Evaluation& e = latest_;
+    e.valid = false;
+    e.x = x;
+    e.h.resize(rows_);
+    e.jh = Matrix::Zero(rows_, nx);
+    Eigen::Index row = 0;
+    for (size_t k = 0; k < 2; ++k) {
+      End& end = ends_[k];
+      const Eigen::Index offset = k == 0 ? 0 : nx - N_;
+      const Vector q = x.segment(offset, N_);
+      if (end.fixed) {
+        e.h.segment(row, end.rows) = q - end.q0;
+        e.jh.block(row, offset, end.rows, N_).setIdentity();
+      } else {
+        py::tuple out = end.kinematics.attr("residual_and_jacobian")(end.code, end.frame,
+                                                                      end.target, to_array(q));
+        Array r = out[0].cast<Array>(), j = out[1].cast<Array>();
+        e.h.segment(row, end.rows) = vector_of(r);
+        e.jh.block(row, offset, end.rows, N_) = matrix_of(j, "jacobian");
+      }
+      if (end.scale.size()) {
+        e.h.segment(row, end.rows).array() *= end.scale.array();
+        e.jh.block(row, offset, end.rows, N_).array().colwise() *= end.scale.array();
+      }
+      row += end.rows;
+    }
+    if (obstacles_) {
+      Eigen::Map<const Matrix> p(x.data(), M_, N_);
+      const Matrix qs = basis_ * p;
+      py::object lower;
+      if (last_qs_.rows() == qs.rows() && last_qs_.cols() == qs.cols()) {
+        const Matrix low = last_bounds_ - (qs - last_qs_).cwiseAbs() * lever_;
+        lower = to_matrix(low);
+      } else {
+        lower = py::array_t<double>(std::vector<py::ssize_t>{0, 0});
+      }
+      e.qs = to_matrix(qs);
+      py::tuple fk = placements_(e.qs, moving_).cast<py::tuple>();
+      py::tuple out = barrier_(fk[0], fk[1], lower, activation_, clearance_, inactive_, c1_, c2_,
+                               scale_, floor_, chain_)
+                          .cast<py::tuple>();
+      e.values = out[0];
+      Array values = out[0].cast<Array>();
+      e.g = vector_of(values);
+      e.bounds = out[1].cast<Array>();
+      e.hit_s = out[2].cast<IndexArray>();
+      e.hit_c = out[3].cast<IndexArray>();
+      e.grads = out[4].cast<Array>();
+      last_qs_ = qs;
+      last_bounds_ = matrix_of(e.bounds, "bounds");
+    } else {
+      e.g.resize(0);
+      e.values = py::none();
+      e.hit_s = IndexArray(0);
+      e.hit_c = IndexArray(0);
+      e.grads = Array(std::vector<py::ssize_t>{0, N_});
+    }
+    e.valid = true;
+  }
+
+  Eigen::Index M_ = 0, N_ = 0, rows_ = 0;
+  std::vector<End> ends_;
+  double reuse_ = 0.0, step_ = 1e-6;
+  bool obstacles_ = false;
+  Matrix basis_, lever_;
+  py::object kinematics_, placements_, barrier_, moving_, clearance_, inactive_, floor_, chain_;
+  double activation_ = 0.0, c1_ = 0.0, c2_ = 0.0, scale_ = 1.0;
+  Matrix last_qs_, last_bounds_;
+  Evaluation latest_, kept_;
+};
+
 // The augmented Lagrangian of one outer iteration: multipliers, penalty and
 // the callbacks that give the constraints.
 struct Augmented {
@@ -145,12 +412,26 @@ struct Augmented {
   py::function derivatives;
   // Each sample's nonzero basis entries: columns first .. first + count - 1.
   std::vector<Eigen::Index> support_first, support_count;
+  // The constraints evaluated here (then `tick()` counts each evaluation and
+  // checks the budgets), or null: the callbacks give them.
+  Constraints* constraints = nullptr;
+  py::object tick;
 
   double merit(const Vector& x) const {
+    Array h_a, g_a;
+    if (constraints != nullptr) {
+      tick();
+      const Evaluation& e = constraints->at(x);
+      return merit_of(x, e.h, e.g);
+    }
     py::tuple out = values(py::array_t<double>(x.size(), x.data()));
-    Array h_a = out[0].cast<Array>(), g_a = out[1].cast<Array>();
-    auto h = vector_of(h_a);
-    auto g = vector_of(g_a);
+    h_a = out[0].cast<Array>();
+    g_a = out[1].cast<Array>();
+    return merit_of(x, vector_of(h_a), vector_of(g_a));
+  }
+
+  double merit_of(const Vector& x, const Eigen::Ref<const Vector>& h,
+                  const Eigen::Ref<const Vector>& g) const {
     const double f = objective.value(x);
     double shifted = 0.0;
     for (Eigen::Index i = 0; i < g.size(); ++i) {
@@ -161,10 +442,28 @@ struct Augmented {
   }
 
   double full(const Vector& x, bool counted, Vector& grad, Matrix& hess) const {
-    py::tuple out = derivatives(py::array_t<double>(x.size(), x.data()), counted);
-    Array h_a = out[0].cast<Array>(), jh_a = out[1].cast<Array>(), g_a = out[2].cast<Array>();
-    IndexArray hs_a = out[3].cast<IndexArray>(), hc_a = out[4].cast<IndexArray>();
-    Array grads_a = out[5].cast<Array>(), curvature_a = out[6].cast<Array>();
+    Array h_a, jh_a, g_a, grads_a, curvature_a;
+    IndexArray hs_a, hc_a;
+    if (constraints != nullptr) {
+      if (counted) tick();
+      constraints->keep(x);
+      const Evaluation& e = constraints->kept();
+      h_a = py::array_t<double>(e.h.size(), e.h.data());
+      jh_a = py::array_t<double>({e.jh.rows(), e.jh.cols()}, e.jh.data());
+      g_a = py::array_t<double>(e.g.size(), e.g.data());
+      hs_a = e.hit_s;
+      hc_a = e.hit_c;
+      grads_a = e.grads;
+    } else {
+      py::tuple out = derivatives(py::array_t<double>(x.size(), x.data()), counted);
+      h_a = out[0].cast<Array>();
+      jh_a = out[1].cast<Array>();
+      g_a = out[2].cast<Array>();
+      hs_a = out[3].cast<IndexArray>();
+      hc_a = out[4].cast<IndexArray>();
+      grads_a = out[5].cast<Array>();
+      curvature_a = out[6].cast<Array>();
+    }
     auto h = vector_of(h_a);
     auto g = vector_of(g_a);
     const Eigen::Index nx = x.size();
@@ -184,7 +483,10 @@ struct Augmented {
         if ((jh.col(c).array() != 0.0).any()) used.push_back(c);
       for (Eigen::Index a : used)
         for (Eigen::Index b : used) hess(a, b) += penalty * jh.col(a).dot(jh.col(b));
-      hess += matrix_of(curvature_a, "curvature");
+      if (constraints != nullptr)
+        constraints->add_curvature(x, lam + penalty * h, hess);
+      else
+        hess += matrix_of(curvature_a, "curvature");
     }
     // Obstacle rows: d g_{s,c} / d P_i = B[s, i] G_h for hit h = (s, c); a
     // sample's basis row is nonzero on `order` consecutive control points
@@ -222,7 +524,8 @@ Vector clip(const Vector& v, const Vector& lo, const Vector& hi) {
 py::tuple projected_newton(const Objective& objective, Array x0, Array lower, Array upper,
                            Array lam, Array mu, double penalty, Array basis, long long num_cols,
                            py::function values, py::function derivatives, int max_iterations,
-                           double gtol, double max_step, double rtol, int window) {
+                           double gtol, double max_step, double rtol, int window,
+                           Constraints* constraints, py::object tick) {
   const Vector lo = vector_of(lower), hi = vector_of(upper);
   Vector x = vector_of(x0);
   const Eigen::Index nx = x.size();
@@ -231,6 +534,8 @@ py::tuple projected_newton(const Objective& objective, Array x0, Array lower, Ar
   Augmented al{objective, vector_of(lam), vector_of(mu), penalty, 0.0,
                matrix_of(basis, "basis"), num_cols, values, derivatives};
   al.mu_mu = al.mu.squaredNorm();
+  al.constraints = constraints;
+  al.tick = tick;
   for (Eigen::Index r = 0; r < al.basis.rows(); ++r) {
     Eigen::Index first = -1, last = -1;
     for (Eigen::Index i = 0; i < al.basis.cols(); ++i) {
@@ -365,6 +670,17 @@ PYBIND11_MODULE(_newton, m) {
       .def(py::init<Array, Array, Array, Array, double, double>(), py::arg("action"),
            py::arg("joint_weights"), py::arg("basis_d1"), py::arg("quad_weights"),
            py::arg("slope_weight"), py::arg("eps"));
-  m.def("projected_newton", &projected_newton);
+  py::class_<Constraints>(m, "Constraints")
+      .def(py::init<py::dict>(), py::arg("spec"))
+      .def("set_last_bounds", &Constraints::set_last_bounds)
+      .def("last_bounds", &Constraints::last_bounds)
+      .def("evaluate", &Constraints::evaluate_at)
+      .def("curvature", &Constraints::curvature_at)
+      .def("kept_state", &Constraints::kept_state);
+  m.def("projected_newton", &projected_newton, py::arg("objective"), py::arg("x0"),
+        py::arg("lower"), py::arg("upper"), py::arg("lam"), py::arg("mu"), py::arg("penalty"),
+        py::arg("basis"), py::arg("num_cols"), py::arg("values"), py::arg("derivatives"),
+        py::arg("max_iterations"), py::arg("gtol"), py::arg("max_step"), py::arg("rtol"),
+        py::arg("window"), py::arg("constraints") = nullptr, py::arg("tick") = py::none());
   m.def("objective_terms", &objective_terms);
 }

@@ -204,9 +204,18 @@ def solve(
 
     # The inner loop compiled, with the constraints asked of the problem
     # (values at trial points; Jacobians and end curvature at accepted ones).
-    compiled = None
+    compiled = constraints = None
     if inner == "newton" and _newton is not None and not pure_python():
         compiled = _newton.Objective(**problem.objective_terms())
+        # The constraints too where they have a compiled form: the inner loop
+        # then runs without a Python call per point but `tick`.
+        if hasattr(_newton, "Constraints"):
+            constraints = problem.compiled_constraints(_newton)
+
+    def tick() -> None:
+        nonlocal evaluations
+        _check_budget()
+        evaluations += 1
 
     def values(xv: np.ndarray):
         nonlocal evaluations
@@ -234,6 +243,8 @@ def solve(
         # Loose early, tight once the multipliers settle.
         gtol = max(inner_gtol, first_inner_gtol * 0.1 ** (iteration - 1))
         try:
+            if constraints is not None:
+                problem.lend_to(constraints)
             if compiled is not None:
                 x, nit, inner_ok, inner_message = _newton.projected_newton(
                     compiled,
@@ -252,7 +263,11 @@ def solve(
                     max_step,
                     inner_rtol,
                     INNER_WINDOW,
+                    constraints,
+                    tick,
                 )
+                if constraints is not None:
+                    problem.take_back(constraints)
             elif inner == "newton":
                 x, nit, inner_ok, inner_message = _projected_newton(
                     augmented, merit, x, lo, hi, inner_max_iterations, gtol, max_step, inner_rtol
@@ -273,6 +288,8 @@ def solve(
                     res.message,
                 )
         except _Deadline as stop:
+            if constraints is not None:
+                problem.take_back(constraints)
             status, message = stop.args
             break
         h, _ = problem.equalities(x, dense=True)

@@ -43,6 +43,7 @@ from varplan_pin.core.bspline import basis_matrix, gauss_legendre_nodes, uniform
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import EndCondition
 from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.kinematics.kernel import kernel_for
 from varplan_pin.robots.robot import Robot
 
 MEMO_SIZE = 2  # points remembered per kind of evaluation
@@ -51,6 +52,7 @@ MEMO_SIZE = 2  # points remembered per kind of evaluation
 # costing evaluations, while a larger radius costs more of them. Chosen on the
 # MotionBenchMaker set; see docs/benchmarks.md.
 CURVATURE_REUSE = 1e-2
+CURVATURE_STEP = 1e-6  # [rad] central-difference step of the end Jacobians
 SLOPE_EPS = 2e-2  # [rad] smoothing of |r| in the slope deviation (quasi-Newton friendly)
 
 
@@ -307,6 +309,8 @@ class Problem:
         # distance evaluation, see :meth:`CollisionWorld.propagated_bounds`.
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._inactive: tuple | None = None  # see _inactive_penalty
+        self._compiled = None  # see compiled_constraints (False: none)
+        self._compiled_batch = None
         self._action_hessian = np.kron(self.hessian_action, np.diag(self.joint_weights))
         slope_rows = self.quad_basis_d1.copy()
         slope_rows[:, -1] -= 1.0
@@ -322,9 +326,13 @@ class Problem:
         self._slope_block_index = ((a * n + j) * m * n + b * n + j).ravel()
         # Obstacle constraints in units of the penalty's depth per length scale.
         self._distance_scale = options.penalty_c2 / (options.penalty_c1 * self.length_scale)
-        self._end_scales = (
-            self.start.residual_scale(self.length_scale),
-            self.goal.residual_scale(self.length_scale),
+        # Row factors of each end's residual; None for an end left unscaled.
+        self._end_scales = tuple(
+            None if np.all(scale == 1.0) else scale
+            for scale in (
+                self.start.residual_scale(self.length_scale),
+                self.goal.residual_scale(self.length_scale),
+            )
         )
 
     # ----------------------------------------------------------------- helpers
@@ -459,6 +467,107 @@ class Problem:
         p = self.control_points(x)
         return 0.5 * float(np.sum(p * (self.hessian_action @ p) * self.joint_weights))
 
+    # ------------------------------------------------------ compiled evaluation
+    def compiled_constraints(self, compiled_module):
+        """The constraints in the form of ``compiled_module.Constraints``
+        (:mod:`varplan_pin.solvers._newton`), or None when some part has no
+        compiled form.
+
+        Compiled are: ends with a fixed configuration or a compiled
+        kinematics target (:attr:`EndCondition.kernel_target`), and obstacles
+        by the signed-distance barrier of the batched Coal queries, without
+        path constraints. Built once per problem (its curvature reuse and
+        carried bounds then span the problem's solves, as here).
+        """
+        batch = self.world.geometry.batch
+        if self._compiled is not None and self._compiled_batch is batch:
+            return self._compiled or None
+        # (Re)built when the world's batch was (its warm starts were reset).
+        self._compiled, self._compiled_batch = False, batch
+        ends = []
+        for end in (self.start, self.goal):
+            scale = self._end_scales[len(ends)]
+            fixed = end.fixed_configuration
+            if fixed is not None and end.is_linear:
+                ends.append({"fixed": True, "rows": end.size, "q": fixed, "scale": scale})
+                continue
+            spec = end.kernel_target
+            kinematics = kernel_for(self.robot) if spec is not None else None
+            if kinematics is None:
+                return None
+            ends.append(
+                {
+                    "fixed": False,
+                    "rows": end.size,
+                    "kinematics": kinematics,
+                    "code": spec[0],
+                    "frame": self.robot.tool_frame_id,
+                    "target": spec[1],
+                    "scale": scale,
+                    "curvature_scale": end.residual_scale(self.length_scale),
+                }
+            )
+        obstacles = None
+        if self.with_obstacles:
+            geometry = self.world.geometry
+            o = self.options
+            if (
+                o.measure == "paper"
+                or self.path_constraints
+                or geometry.batch is None
+                or geometry.kernel is None
+            ):
+                return None
+            inactive, clearance = self._inactive_penalty(
+                (len(self.sample_params), self.world.num_pairs)
+            )
+            obstacles = {
+                "basis": self.sample_basis,
+                "lever": geometry.pair_lever,
+                "kinematics": geometry.kernel,
+                "moving": geometry.moving_list,
+                "batch": geometry.batch,
+                "activation": float(o.activation),
+                "clearance": clearance,
+                "inactive": inactive,
+                "c1": float(o.penalty_c1),
+                "c2": float(o.penalty_c2),
+                "scale": float(self._distance_scale),
+                "floor": geometry.pair_floor,
+                "chain": geometry.pair_chain,
+            }
+        self._compiled = compiled_module.Constraints(
+            {
+                "num_points": self.num_control_points,
+                "num_joints": self.num_joints,
+                "ends": ends,
+                "obstacles": obstacles,
+                "curvature_reuse": CURVATURE_REUSE,
+                "curvature_step": CURVATURE_STEP,
+            }
+        )
+        return self._compiled
+
+    def lend_to(self, constraints) -> None:
+        """Before a compiled solve: the bounds carried to the next evaluation
+        (see :meth:`inequalities`) go to ``constraints``."""
+        constraints.set_last_bounds(self._last_bounds)
+
+    def take_back(self, constraints) -> None:
+        """After a compiled solve: the memo and the carried bounds as the
+        Python evaluations would have left them (the accepted point's
+        constraints, the last evaluated point's bounds)."""
+        state = constraints.kept_state()
+        if state is not None:
+            x, h, jac, qs, values, hits, _ = state
+            self._remember("equalities", x, 1, (h, jac))
+            if qs is not None:
+                raw = self._remember("distances", x, 1, (values, hits))
+                self._distance_constraints(*raw, True, x, qs)
+        last = constraints.last_bounds()
+        if last is not None:
+            self._last_bounds = last
+
     # --------------------------------------------------------------- equalities
     def equalities(
         self, x: np.ndarray, dense: bool = False
@@ -472,16 +581,23 @@ class Problem:
         cached = self._recall("equalities", x, 1)
         if cached is None:
             self.counters["equalities"] += 1
-            p = self.control_points(x)
-            n, nx = self.num_joints, self.num_variables
-            h0, j0 = self.start.residual_and_jacobian(self.robot, p[0])
-            h1, j1 = self.goal.residual_and_jacobian(self.robot, p[-1])
-            s0, s1 = self._end_scales
-            h0, j0, h1, j1 = h0 * s0, j0 * s0[:, None], h1 * s1, j1 * s1[:, None]
+            x = np.asarray(x, dtype=float)
+            n, nx, split = self.num_joints, self.num_variables, self.start.size
+            h = np.empty(self.num_equalities)
             jac = np.zeros((self.num_equalities, nx))
-            jac[: h0.size, :n] = j0
-            jac[h0.size :, nx - n :] = j1
-            cached = self._remember("equalities", x, 1, (np.concatenate([h0, h1]), jac))
+            # The end control points are the first and last n entries of x.
+            h[:split], jac[:split, :n] = self.start.residual_and_jacobian(self.robot, x[:n])
+            h[split:], jac[split:, nx - n :] = self.goal.residual_and_jacobian(
+                self.robot, x[nx - n :]
+            )
+            s0, s1 = self._end_scales  # None: rows left as they are
+            if s0 is not None:
+                h[:split] *= s0
+                jac[:split, :n] *= s0[:, None]
+            if s1 is not None:
+                h[split:] *= s1
+                jac[split:, nx - n :] *= s1[:, None]
+            cached = self._remember("equalities", x, 1, (h, jac))
         h, jac = cached
         if dense:
             return h, jac
@@ -521,7 +637,7 @@ class Problem:
         cached = self._curvature.get(label)
         if cached is not None and np.max(np.abs(cached[0] - q)) <= CURVATURE_REUSE:
             return cached[1]
-        step = 1e-6
+        step = CURVATURE_STEP
         scale = end.residual_scale(self.length_scale)[:, None]
         derivatives = end.jacobian_differences(self.robot, q, step) * scale / (2 * step)
         n, m, _ = derivatives.shape
