@@ -67,12 +67,10 @@ def test_panda_distances_and_gradients_equal_pinocchio(panda, activation):
         d_l, g_l = looped.distances(qs, activation, True, bounds_out=bounds_l)
         assert np.any(d_l < 0.0) and np.any((d_l > 0.0) & (d_l < 0.1))
         # To EPA's tolerance in penetration: the extension's box gaps skip
-        # pairs the loop queries, and its queries beyond the activation
-        # distance stop early, so the queries' warm starts differ, and EPA's
-        # normals of penetrating pairs differ by up to about 1e-4 (relative:
-        # 3e-4 on a gradient entry of 0.4).
+        # pairs the loop queries, so the queries' warm starts differ, and
+        # EPA's normals of penetrating pairs differ by up to a few 1e-5.
         np.testing.assert_allclose(d_b, d_l, atol=EPA_TOLERANCE)
-        np.testing.assert_allclose(g_b, g_l, rtol=1e-3, atol=1e-4)
+        np.testing.assert_allclose(g_b, g_l, atol=1e-4)
         assert_bounds_certified(batched, qs, bounds_b, bounds_l)
         values_only, none = batched.distances(qs, activation, False)
         assert none is None
@@ -99,7 +97,7 @@ def test_benchmark_scene_distances_equal_pinocchio():
     d_b, g_b = batched.distances(qs, 0.1, True, bounds_out=bounds_b)
     d_l, g_l = looped.distances(qs, 0.1, True, bounds_out=bounds_l)
     np.testing.assert_allclose(d_b, d_l, atol=EPA_TOLERANCE)
-    np.testing.assert_allclose(g_b, g_l, rtol=1e-3, atol=1e-4)  # EPA normals, see above
+    np.testing.assert_allclose(g_b, g_l, atol=1e-4)  # EPA normals, see above
     assert_bounds_certified(batched, qs, bounds_b, bounds_l)
     # The box gaps clear pairs that the bounding spheres do not: fewer pairs
     # beyond the activation distance are queried (their bound is their distance).
@@ -220,7 +218,7 @@ def test_lower_bounds_skip_the_same_pairs_in_both_paths(panda):
     d_b, g_b = batched.distances(qs, 0.1, True, lower_bounds=lower, bounds_out=out_b)
     d_l, g_l = looped.distances(qs, 0.1, True, lower_bounds=lower, bounds_out=out_l)
     np.testing.assert_allclose(d_b, d_l, atol=EPA_TOLERANCE)
-    np.testing.assert_allclose(g_b, g_l, rtol=1e-3, atol=1e-4)  # EPA normals, see above
+    np.testing.assert_allclose(g_b, g_l, atol=1e-4)  # EPA normals, see above
     # (The given bounds are made up, not certified.) Pairs the extension did
     # not clear are queried by both paths, to the same distance.
     below = out_b < 0.1
@@ -265,11 +263,10 @@ def test_results_say_which_distance_path_served(monkeypatch):
 
 @needs_extension
 def test_sphere_culling_alone_queries_what_the_loop_queries(panda):
-    """With the box gaps and early stops off, the extension queries exactly the loop's pairs."""
+    """With the box gaps off, the extension queries exactly the loop's pairs."""
     batched, looped = both_worlds(panda, panda_obstacles())
-    assert batched._batch.box_culling and batched._batch.early_stop
+    assert batched._batch.box_culling
     batched._batch.box_culling = False
-    batched._batch.early_stop = False  # else warm starts differ (see the next test)
     qs = np.vstack([near_path(panda, 6, 24), random_configurations(panda, 16, 8)])
     bounds_b, bounds_l = (np.empty((len(qs), batched.num_pairs)) for _ in range(2))
     d_b, g_b = batched.distances(qs, 0.1, True, bounds_out=bounds_b)
@@ -277,27 +274,6 @@ def test_sphere_culling_alone_queries_what_the_loop_queries(panda):
     np.testing.assert_allclose(d_b, d_l, atol=1e-9)
     np.testing.assert_allclose(g_b, g_l, atol=1e-7)
     np.testing.assert_allclose(bounds_b, bounds_l, atol=1e-9)
-
-
-@needs_extension
-def test_early_stops_beyond_the_activation_distance_keep_values_and_certify(panda):
-    """Queries that stop at a lower bound beyond the activation distance give
-    the same values, and bounds that are below the distances yet clear the pairs."""
-    activation = 0.1
-    stopping, looped = both_worlds(panda, panda_obstacles())
-    stopping._batch.box_culling = False
-    qs = np.vstack([near_path(panda, 6, 24), random_configurations(panda, 16, 8)])
-    bounds_s, bounds_l = (np.empty((len(qs), stopping.num_pairs)) for _ in range(2))
-    d_s, g_s = stopping.distances(qs, activation, True, bounds_out=bounds_s)
-    d_l, g_l = looped.distances(qs, activation, True, bounds_out=bounds_l)
-    np.testing.assert_allclose(d_s, d_l, atol=EPA_TOLERANCE)
-    np.testing.assert_allclose(g_s, g_l, rtol=1e-3, atol=1e-4)  # EPA normals, as above
-    beyond = bounds_l >= activation
-    assert beyond.any() and np.all(bounds_s[beyond] >= activation)
-    assert np.all(bounds_s[beyond] <= bounds_l[beyond] + GJK_TOLERANCE)
-    stopped = beyond & (bounds_s < bounds_l - 1e-6)
-    assert stopped.any()  # some queries did stop early
-    np.testing.assert_allclose(bounds_s[~beyond], bounds_l[~beyond], atol=EPA_TOLERANCE)
 
 
 @needs_extension

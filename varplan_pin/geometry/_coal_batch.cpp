@@ -6,9 +6,8 @@
 // pair, with its own request, so each keeps its GJK warm start as in
 // Pinocchio's GeometryData) over a whole batch in one call:
 // - `evaluate`: the optimiser's call, culling by given lower bounds, then
-//   by bounding spheres and oriented bounding boxes, queries (each stopping
-//   at a lower bound once it proves its pair beyond the activation distance)
-//   and the scatter of the results;
+//   by bounding spheres and oriented bounding boxes, queries and the scatter
+//   of the results;
 // - `clearance`: certified bounds, each pair as far as it needs (the verifier);
 // - `distances`: given (sample, pair) combinations only.
 #include <pybind11/numpy.h>
@@ -33,35 +32,6 @@
 namespace py = pybind11;
 using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using IndexArray = py::array_t<long long, py::array::c_style | py::array::forcecast>;
-
-// Coal's distance functor whose GJK may stop once it proves the distance
-// above a bound: the optimiser needs distances only below its activation
-// distance, and the lower bound GJK stops with (its best separating plane)
-// still certifies the pairs beyond.
-class BoundedDistance : public coal::ComputeDistance {
- public:
-  using coal::ComputeDistance::ComputeDistance;
-
-  // The distance, or a lower bound above `bound` [m] (infinity: the distance).
-  coal::CoalScalar operator()(const coal::Transform3s& tf1, const coal::Transform3s& tf2,
-                              const coal::DistanceRequest& request, coal::DistanceResult& result,
-                              double bound = std::numeric_limits<double>::infinity()) const {
-    bound_ = bound;
-    return coal::ComputeDistance::operator()(tf1, tf2, request, result);
-  }
-
- protected:
-  // Called after the request has set up the solver (which resets its bound).
-  coal::CoalScalar run(const coal::Transform3s& tf1, const coal::Transform3s& tf2,
-                       const coal::DistanceRequest& request,
-                       coal::DistanceResult& result) const override {
-    if (bound_ < std::numeric_limits<double>::max()) solver.distance_upper_bound = bound_;
-    return coal::ComputeDistance::run(tf1, tf2, request, result);
-  }
-
- private:
-  mutable double bound_ = std::numeric_limits<double>::infinity();
-};
 
 class BatchDistance {
  public:
@@ -412,8 +382,6 @@ class BatchDistance {
   int num_shapes() const { return (int)shapes_.size(); }
   bool box_culling() const { return box_culling_; }
   void set_box_culling(bool on) { box_culling_ = on; }
-  bool early_stop() const { return early_stop_; }
-  void set_early_stop(bool on) { early_stop_ = on; }
   int num_pairs() const { return (int)pairs_.size(); }
 
  private:
@@ -490,9 +458,7 @@ class BatchDistance {
           if (!(bound < activation)) continue;
         }
         result.clear();
-        // Beyond `activation` a lower bound serves (the value is `activation`).
-        const double d = functors_[k](world[a], world[b], requests_[k], result,
-                                      early_stop_ ? activation : kInfinity);
+        const double d = functors_[k](world[a], world[b], requests_[k], result);
         bnd[at] = std::isnan(d) ? -std::numeric_limits<double>::infinity() : d;
         if (d >= activation) continue;
         val[at] = d;
@@ -631,17 +597,13 @@ class BatchDistance {
   coal::DistanceRequest request_;  // the template of every pair's request
   std::vector<coal::DistanceRequest> requests_;
   std::vector<std::shared_ptr<coal::CollisionGeometry>> shapes_;
-  std::vector<BoundedDistance> functors_;
+  std::vector<coal::ComputeDistance> functors_;
   std::vector<coal::ComputeCollision> collision_functors_;  // built on first use
   std::vector<std::shared_ptr<coal::CollisionGeometry>> exact_;  // meshes of hulls, or null
   std::vector<coal::ComputeCollision> exact_functors_;  // exact shapes' tests, built on first use
   std::vector<std::pair<int, int>> pairs_;
   std::vector<coal::Vec3s> box_centre_, box_half_;  // local AABB of each shape
   bool box_culling_ = true;  // box_gap after the spheres (off: spheres only)
-  // `query`'s GJK stops at a lower bound beyond the activation distance (off:
-  // every queried pair gets its distance, as Pinocchio's computeDistance).
-  bool early_stop_ = true;
-  static constexpr double kInfinity = std::numeric_limits<double>::infinity();
 };
 
 PYBIND11_MODULE(_coal_batch, m) {
@@ -667,7 +629,6 @@ PYBIND11_MODULE(_coal_batch, m) {
            py::arg("exact") = false)
       .def("set_exact_mesh", &BatchDistance::set_exact_mesh)
       .def_property("box_culling", &BatchDistance::box_culling, &BatchDistance::set_box_culling)
-      .def_property("early_stop", &BatchDistance::early_stop, &BatchDistance::set_early_stop)
       .def_property_readonly("num_shapes", &BatchDistance::num_shapes)
       .def_property_readonly("num_pairs", &BatchDistance::num_pairs);
 }
