@@ -188,8 +188,7 @@ class Constraints {
       obstacles_ = true;
       basis_ = matrix_of(o["basis"].cast<Array>(), "basis");
       lever_ = matrix_of(o["lever"].cast<Array>(), "lever");
-      kinematics_ = o["kinematics"];
-      placements_ = kinematics_.attr("joint_placements_and_jacobians");
+      placements_ = o["kinematics"].attr("joint_placements_and_jacobians");
       barrier_ = o["batch"].attr("evaluate_barrier");
       moving_ = o["moving"];
       activation_ = o["activation"].cast<double>();
@@ -391,7 +390,7 @@ class Constraints {
   double reuse_ = 0.0, step_ = 1e-6;
   bool obstacles_ = false;
   Matrix basis_, lever_;
-  py::object kinematics_, placements_, barrier_, moving_, clearance_, inactive_, floor_, chain_;
+  py::object placements_, barrier_, moving_, clearance_, inactive_, floor_, chain_;
   double activation_ = 0.0, c1_ = 0.0, c2_ = 0.0, scale_ = 1.0;
   Matrix last_qs_, last_bounds_;
   Evaluation latest_, kept_;
@@ -418,15 +417,13 @@ struct Augmented {
   py::object tick;
 
   double merit(const Vector& x) const {
-    Array h_a, g_a;
     if (constraints != nullptr) {
       tick();
       const Evaluation& e = constraints->at(x);
       return merit_of(x, e.h, e.g);
     }
     py::tuple out = values(py::array_t<double>(x.size(), x.data()));
-    h_a = out[0].cast<Array>();
-    g_a = out[1].cast<Array>();
+    Array h_a = out[0].cast<Array>(), g_a = out[1].cast<Array>();
     return merit_of(x, vector_of(h_a), vector_of(g_a));
   }
 
@@ -442,15 +439,21 @@ struct Augmented {
   }
 
   double full(const Vector& x, bool counted, Vector& grad, Matrix& hess) const {
+    // The constraints at x: the kept evaluation's (read in place), or the
+    // callback's arrays.
     Array h_a, jh_a, g_a, grads_a, curvature_a;
     IndexArray hs_a, hc_a;
+    const double *h_data, *jh_data, *g_data;
+    Eigen::Index num_h, num_g;
     if (constraints != nullptr) {
       if (counted) tick();
       constraints->keep(x);
       const Evaluation& e = constraints->kept();
-      h_a = py::array_t<double>(e.h.size(), e.h.data());
-      jh_a = py::array_t<double>({e.jh.rows(), e.jh.cols()}, e.jh.data());
-      g_a = py::array_t<double>(e.g.size(), e.g.data());
+      h_data = e.h.data();
+      num_h = e.h.size();
+      jh_data = e.jh.data();
+      g_data = e.g.data();
+      num_g = e.g.size();
       hs_a = e.hit_s;
       hc_a = e.hit_c;
       grads_a = e.grads;
@@ -463,9 +466,13 @@ struct Augmented {
       hc_a = out[4].cast<IndexArray>();
       grads_a = out[5].cast<Array>();
       curvature_a = out[6].cast<Array>();
+      h_data = h_a.data();
+      num_h = h_a.size();
+      jh_data = jh_a.data();
+      g_data = g_a.data();
+      num_g = g_a.size();
     }
-    auto h = vector_of(h_a);
-    auto g = vector_of(g_a);
+    Eigen::Map<const Vector> h(h_data, num_h), g(g_data, num_g);
     const Eigen::Index nx = x.size();
     const double f = objective.value_and_gradient(x, grad);
     Vector shifted(g.size());
@@ -475,7 +482,7 @@ struct Augmented {
     hess.setZero(nx, nx);
     objective.add_hessian(x, hess);
     if (h.size()) {
-      Eigen::Map<const Matrix> jh(jh_a.data(), h.size(), nx);
+      Eigen::Map<const Matrix> jh(jh_data, h.size(), nx);
       grad += jh.transpose() * (lam + penalty * h);
       // The end conditions' rows are nonzero on the end control points only.
       std::vector<Eigen::Index> used;

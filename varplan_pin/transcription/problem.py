@@ -479,7 +479,8 @@ class Problem:
         path constraints. Built once per problem (its curvature reuse and
         carried bounds then span the problem's solves, as here).
         """
-        batch = self.world.geometry.batch
+        geometry = self.world.geometry
+        batch = geometry.batch
         if self._compiled is not None and self._compiled_batch is batch:
             return self._compiled or None
         # (Re)built when the world's batch was (its warm starts were reset).
@@ -509,12 +510,11 @@ class Problem:
             )
         obstacles = None
         if self.with_obstacles:
-            geometry = self.world.geometry
             o = self.options
             if (
                 o.measure == "paper"
                 or self.path_constraints
-                or geometry.batch is None
+                or batch is None
                 or geometry.kernel is None
             ):
                 return None
@@ -526,7 +526,7 @@ class Problem:
                 "lever": geometry.pair_lever,
                 "kinematics": geometry.kernel,
                 "moving": geometry.moving_list,
-                "batch": geometry.batch,
+                "batch": batch,
                 "activation": float(o.activation),
                 "clearance": clearance,
                 "inactive": inactive,
