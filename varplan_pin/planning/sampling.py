@@ -383,8 +383,8 @@ def _two_distinct(rng: np.random.Generator, n: int) -> tuple[int, int]:
     """``sorted(rng.choice(n, size=2, replace=False))``, drawn the same way.
 
     The same two indices and the same generator state afterwards (numpy's
-    Floyd sampling, then its shuffle's one draw), at half the cost of
-    ``choice``: shortcutting draws a pair a hundred times a path.
+    Floyd sampling, then its shuffle's one draw), without ``choice``'s
+    argument handling: shortcutting draws a pair a hundred times a path.
     """
     if n > 10000:  # choice shuffles a tail instead
         i, j = rng.choice(n, size=2, replace=False)
