@@ -490,7 +490,7 @@ def test_a_refinement_that_did_not_converge_is_not_refined_again(monkeypatch):
         return out
 
     spy_on_solves(monkeypatch, spy)
-    result = plan(scene, seed=1)
+    result = plan(scene, seed=10)
     assert result.found
     first = solves[0][0]
     unconverged_refinements = [
@@ -500,3 +500,45 @@ def test_a_refinement_that_did_not_converge_is_not_refined_again(monkeypatch):
     for i in unconverged_refinements:
         if i + 1 < len(solves):
             assert solves[i + 1][0] == first
+
+
+def test_a_seed_with_a_detour_is_compared_with_a_second_one(monkeypatch):
+    """A shortcut seed longer than SEED_DETOUR times its ends' straight line
+    meets a second search's between the same roots; the guess is fitted to
+    the shorter of the two. Seeds closer to the line are used as found."""
+    from varplan_pin.bench import mbm
+    from varplan_pin.planning import planner
+
+    rounds = []  # per fitted guess: the shortcut paths made for it, the path fitted
+
+    def length(path):
+        return float(np.sum(np.linalg.norm(np.diff(np.asarray(path), axis=0), axis=1)))
+
+    real_shortcut, real_fit = planner.shortcut, planner.fit_control_points
+    made = []
+
+    def spied_shortcut(*args, **kwargs):
+        made.append(real_shortcut(*args, **kwargs))
+        return made[-1]
+
+    def spied_fit(path, *args, **kwargs):
+        rounds.append((list(made), path))
+        made.clear()
+        return real_fit(path, *args, **kwargs)
+
+    monkeypatch.setattr(planner, "shortcut", spied_shortcut)
+    monkeypatch.setattr(planner, "fit_control_points", spied_fit)
+    compared = 0
+    for index in (3, 88):  # cage problems with two ways around the bars
+        scene = mbm.problem_scene(mbm.get_problem("cage", index), "config")
+        assert plan(scene, seed=0).found
+    for candidates, fitted in rounds:
+        first = candidates[0]
+        detour = length(first) / float(np.linalg.norm(first[-1] - first[0]))
+        if detour <= planner.SEED_DETOUR:
+            assert len(candidates) == 1 and fitted is first
+        else:
+            assert len(candidates) <= 2
+            assert length(fitted) == min(length(c) for c in candidates)
+            compared += len(candidates) == 2
+    assert compared  # the case under test happens on these problems

@@ -474,6 +474,14 @@ SEED_SAMPLES = 2000  # later attempts
 # budget: with fixed samples a plan in a narrow passage gives up early, every
 # RRT having failed and every line guess settling on a tried one.
 MAX_SEED_DOUBLINGS = 5
+# A shortcut seed longer than this many times the straight line between its
+# ends is compared with a second search's between the same roots, and the
+# shorter one is kept. RRT-Connect's first path decides the optimum the solver
+# reaches: in cages, the two ways around an obstacle often differ by a third
+# in length, and the optimiser does not move a path from one to the other. A
+# seed closer to the straight line leaves too little to gain for the second
+# search's cost. Chosen on the MotionBenchMaker set; see docs/benchmarks.md.
+SEED_DETOUR = 1.5
 VERIFICATION_MARGIN = 5.0  # [s] the final check may run this long past the time limit
 
 
@@ -616,7 +624,10 @@ def _initial_guess(
     the other candidates' paths are longer. ``searches`` holds the searches
     that found nothing, by their root sets: a seed between the same roots
     grows their trees further (found paths are not reused: a later attempt
-    wants another seed).
+    wants another seed). A shortcut seed that makes a detour of more than
+    :data:`SEED_DETOUR` is compared with a second search's (between the same
+    roots, with as many samples as the first one used, at most the
+    attempt's), and the shorter is the guess.
     """
     robot = world.robot
     searches = {} if searches is None else searches
@@ -636,21 +647,42 @@ def _initial_guess(
         start_roots = _roots(starts, [i, *(a for a, _ in tried)]) if every_root else q_start
         goal_roots = _roots(goals, [j, *(b for _, b in tried)]) if every_root else q_goal
         key = (_root_set(start_roots), _root_set(goal_roots))
-        search = searches.pop(key, None) or ConnectSearch(
-            world, start_roots, goal_roots, robot.lower, robot.upper, edge_step=SEED_EDGE_STEP
-        )
-        path = search.grow(
-            rng, FIRST_SEED_SAMPLES if attempt_index == 0 else seed_samples, time_limit=budget
-        )
+
+        def new_search() -> ConnectSearch:
+            return ConnectSearch(
+                world, start_roots, goal_roots, robot.lower, robot.upper, edge_step=SEED_EDGE_STEP
+            )
+
+        search = searches.pop(key, None) or new_search()
+        allotted = FIRST_SEED_SAMPLES if attempt_index == 0 else seed_samples
+        path = search.grow(rng, allotted, time_limit=budget)
         if path is None:
             searches[key] = search  # the next seed between these roots goes on from its trees
         if path is not None:
             path = shortcut(world, path, rng, edge_step=SEED_EDGE_STEP)
+            if _detour(path) > SEED_DETOUR:
+                samples = min(search.samples_used, allotted)
+                second = new_search().grow(rng, samples, max(0.0, deadline - time.perf_counter()))
+                if second is not None:
+                    second = shortcut(world, second, rng, edge_step=SEED_EDGE_STEP)
+                    if _polyline_length(second) < _polyline_length(path):
+                        path = second
             fitted = fit_control_points(path, m, options.order)
             return np.clip(fitted, robot.lower, robot.upper), True, False
     scale = 0.0 if attempt_index == 0 else 0.1 * attempt_index
     line = interpolate(q_start, q_goal, m)
     return perturbed(line, rng, scale, robot.lower, robot.upper), False, sample_first
+
+
+def _polyline_length(path: list[np.ndarray]) -> float:
+    """Euclidean length of a joint-space polyline [rad]."""
+    return float(np.sum(np.linalg.norm(np.diff(np.asarray(path), axis=0), axis=1)))
+
+
+def _detour(path: list[np.ndarray]) -> float:
+    """``path``'s length over the straight line between its ends (1 for a line)."""
+    line = float(np.linalg.norm(path[-1] - path[0]))
+    return _polyline_length(path) / line if line > 0 else 1.0
 
 
 def _root_set(roots: np.ndarray) -> frozenset[bytes]:
