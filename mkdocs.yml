@@ -52,6 +52,8 @@ nav:
       - "Method I against Method II (generated)": compare.md
       - "NLP solvers from the same start (generated)": same_start.md
       - "This version against a base (generated)": bench_versus_base.md
+      - "Repeated queries in one scene (generated)": bench_repeated.md
+      - "Peak memory of a run (generated)": bench_memory.md
       - "Backends on MotionBenchMaker (generated)": bench_solvers.md
       - "Goal sets and free yaw (generated)": bench_regions.md
       - "Carry upright (generated)": bench_carry_upright.md

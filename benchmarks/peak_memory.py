@@ -11,7 +11,9 @@ in the command's process tree (the forkserver's workers included: they
 descend from the command) it keeps the high-water mark of its resident set
 (``VmHWM``), and it tracks the sum of the resident sets (``VmRSS``) of all of
 them at each sample. Prints, in MiB: the largest process, each process's
-peak with its command line, and the largest sum.
+peak with its command line, and the largest sum; with ``--page`` it also
+writes them, with the command, date, versions and machine, as a markdown
+page.
 """
 
 from __future__ import annotations
@@ -65,6 +67,7 @@ def _memory(pid: int) -> tuple[int, int, str] | None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--interval", type=float, default=0.2)
+    parser.add_argument("--page", type=Path, default=None, help="also write the figures here")
     parser.add_argument("command", nargs=argparse.REMAINDER)
     args = parser.parse_args()
     command = args.command[1:] if args.command[:1] == ["--"] else args.command
@@ -86,12 +89,27 @@ def main() -> int:
         largest_sum = max(largest_sum, total)
         time.sleep(args.interval)
     mib = 1024.0
+    ranked = sorted(peaks.items(), key=lambda item: -item[1][0])
     print(f"exit code {run.returncode}")
-    for pid, (hwm, cmdline) in sorted(peaks.items(), key=lambda item: -item[1][0]):
+    for pid, (hwm, cmdline) in ranked:
         print(f"{hwm / mib:8.1f} MiB  pid {pid}  {cmdline[:120]}")
-    if peaks:
-        print(f"largest process: {max(h for h, _ in peaks.values()) / mib:.1f} MiB")
+    largest = max((h for h, _ in peaks.values()), default=0) / mib
+    print(f"largest process: {largest:.1f} MiB")
     print(f"largest sum of resident sets: {largest_sum / mib:.1f} MiB")
+    if args.page:
+        from varplan_pin.bench.provenance import header
+
+        rows = "".join(f"| {hwm / mib:.1f} | `{cmdline[:100]}` |\n" for _, (hwm, cmdline) in ranked)
+        args.page.write_text(
+            "# Peak memory of a run\n\n"
+            + header(["python", "benchmarks/peak_memory.py", *sys.argv[1:]])
+            + f"\nThe command exited with code {run.returncode}. Resident sets sampled "
+            f"every {args.interval:g} s over the command's process tree (the "
+            "forkserver's workers included).\n\n"
+            f"- largest process: {largest:.1f} MiB\n"
+            f"- largest sum of resident sets: {largest_sum / mib:.1f} MiB\n\n"
+            "| peak resident set [MiB] | process |\n|---|---|\n" + rows
+        )
     return run.returncode
 
 

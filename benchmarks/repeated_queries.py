@@ -7,9 +7,10 @@ then with the next problems' goals until there are ``--queries`` of them.
 Each query is planned both ways, alternately, with the same seed; the
 answers must be identical (a planner's answers do not depend on the queries
 before), and the script prints the median time per query of each way and
-their ratio. Name the machine beside the figures.
+their ratio; with ``--page`` it also writes them, with the command, date,
+versions and machine, as a markdown page.
 
-    python benchmarks/repeated_queries.py --problem box:1 --queries 100
+    python benchmarks/repeated_queries.py --queries 100 --page docs/bench_repeated.md
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import argparse
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -56,6 +58,7 @@ def main() -> int:
     parser.add_argument("--problem", default="box:1", help="FAMILY:INDEX of the scene")
     parser.add_argument("--goal", choices=["pose", "config"], default="pose")
     parser.add_argument("--queries", type=int, default=100)
+    parser.add_argument("--page", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
     scene, pairs = queries(args.problem, args.goal, args.queries)
     print(f"{len(pairs)} queries in {scene.name}")
@@ -72,10 +75,28 @@ def main() -> int:
         found += a.found
         different += a.control_points.tobytes() != b.control_points.tobytes()
     m_reused, m_fresh = statistics.median(reused), statistics.median(fresh)
-    print(f"found {found}/{len(pairs)}; answers that differ between the two ways: {different}")
-    print(f"one Planner:        median {m_reused * 1e3:.1f} ms per query")
-    print(f"vp.plan(scene):     median {m_fresh * 1e3:.1f} ms per query")
-    print(f"ratio (Planner / plan): {m_reused / m_fresh:.3f}")
+    lines = [
+        f"found {found}/{len(pairs)}; answers that differ between the two ways: {different}",
+        f"one Planner:        median {m_reused * 1e3:.1f} ms per query",
+        f"vp.plan(scene):     median {m_fresh * 1e3:.1f} ms per query",
+        f"ratio (Planner / plan): {m_reused / m_fresh:.3f}",
+    ]
+    print("\n".join(lines))
+    if args.page:
+        from varplan_pin.bench.provenance import header
+
+        args.page.write_text(
+            "# Repeated queries in one scene\n\n"
+            + header(["python", "benchmarks/repeated_queries.py", *sys.argv[1:]])
+            + f"\n{len(pairs)} start/goal queries in `{scene.name}`, each planned with one "
+            "`Planner` built once and with `vp.plan(scene)`, alternately, seed 0.\n\n"
+            "| way | median time per query |\n|---|---|\n"
+            f"| one `Planner` | {m_reused * 1e3:.1f} ms |\n"
+            f"| `vp.plan(scene)` | {m_fresh * 1e3:.1f} ms |\n"
+            f"| ratio | {m_reused / m_fresh:.3f} |\n\n"
+            f"Found {found} of {len(pairs)}; answers that differ between the two ways: "
+            f"{different}.\n"
+        )
     return 1 if different else 0
 
 
