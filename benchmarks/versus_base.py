@@ -91,6 +91,17 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         base = args.base_tree
         if base is None:
+            known = subprocess.run(
+                ["git", "-C", str(ROOT), "rev-parse", "--verify", "-q", f"{args.base}^{{commit}}"],
+                capture_output=True,
+            )
+            if known.returncode:
+                print(
+                    f"versus_base: base: git ref {args.base!r} is not in {ROOT} (a tag needs "
+                    "`git fetch --tags`; or give a commit, or --base-tree)",
+                    file=sys.stderr,
+                )
+                return 2
             base = Path(tmp) / "base"
             subprocess.run(
                 ["git", "-C", str(ROOT), "worktree", "add", "-q", str(base), args.base], check=True
