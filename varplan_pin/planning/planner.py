@@ -665,7 +665,7 @@ def _initial_guess(
                 second = new_search().grow(rng, samples, max(0.0, deadline - time.perf_counter()))
                 if second is not None:
                     second = shortcut(world, second, rng, edge_step=SEED_EDGE_STEP)
-                    if _polyline_length(second) < _polyline_length(path):
+                    if l2_length(np.asarray(second)) < l2_length(np.asarray(path)):
                         path = second
             fitted = fit_control_points(path, m, options.order)
             return np.clip(fitted, robot.lower, robot.upper), True, False
@@ -674,15 +674,10 @@ def _initial_guess(
     return perturbed(line, rng, scale, robot.lower, robot.upper), False, sample_first
 
 
-def _polyline_length(path: list[np.ndarray]) -> float:
-    """Euclidean length of a joint-space polyline [rad]."""
-    return float(np.sum(np.linalg.norm(np.diff(np.asarray(path), axis=0), axis=1)))
-
-
 def _detour(path: list[np.ndarray]) -> float:
     """``path``'s length over the straight line between its ends (1 for a line)."""
     line = float(np.linalg.norm(path[-1] - path[0]))
-    return _polyline_length(path) / line if line > 0 else 1.0
+    return l2_length(np.asarray(path)) / line if line > 0 else 1.0
 
 
 def _root_set(roots: np.ndarray) -> frozenset[bytes]:

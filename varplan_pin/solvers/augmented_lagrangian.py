@@ -156,19 +156,20 @@ def solve(
     history = []
     iteration = 0
 
-    def _check_budget() -> None:
+    def tick() -> None:
+        """Counts one evaluation, after checking the budgets."""
+        nonlocal evaluations
         if deadline is not None and time.perf_counter() > deadline:
             raise _Deadline("time_limit", "time limit reached")
         if evaluations >= max_evaluations:
             raise _Deadline("max_evaluations", f"{max_evaluations} evaluations reached")
+        evaluations += 1
 
     def augmented(xv: np.ndarray, want_hessian: bool = False, counted: bool = True):
         # counted=False: the derivatives at a point whose value ``merit`` just
         # counted (one evaluation of the point, as a trial with derivatives was).
-        nonlocal evaluations
         if counted:
-            _check_budget()
-            evaluations += 1
+            tick()
         f, grad = problem.objective(xv)
         h, jh = problem.equalities(xv, dense=True)
         g, jg = problem.inequalities(xv)
@@ -191,9 +192,7 @@ def solve(
         return float(value), grad, hess
 
     def merit(xv: np.ndarray) -> float:
-        nonlocal evaluations
-        _check_budget()
-        evaluations += 1
+        tick()
         f, _ = problem.objective(xv)
         h, _ = problem.equalities(xv, dense=True)  # dense: no sparse copy to discard
         g, _ = problem.inequalities(xv, gradient=False)
@@ -212,24 +211,15 @@ def solve(
         if hasattr(_newton, "Constraints"):
             constraints = problem.compiled_constraints(_newton)
 
-    def tick() -> None:
-        nonlocal evaluations
-        _check_budget()
-        evaluations += 1
-
     def values(xv: np.ndarray):
-        nonlocal evaluations
-        _check_budget()
-        evaluations += 1
+        tick()
         h, _ = problem.equalities(xv, dense=True)
         g, _ = problem.inequalities(xv, gradient=False)
         return h, g
 
     def derivatives(xv: np.ndarray, counted: bool):
-        nonlocal evaluations
         if counted:
-            _check_budget()
-            evaluations += 1
+            tick()
         h, jh = problem.equalities(xv, dense=True)
         g, jg = problem.inequalities(xv)
         hit_s, hit_c, grads = jg.hits() if g.size else _NO_HITS
@@ -242,9 +232,9 @@ def solve(
     for iteration in range(1, max_outer + 1):
         # Loose early, tight once the multipliers settle.
         gtol = max(inner_gtol, first_inner_gtol * 0.1 ** (iteration - 1))
+        if constraints is not None:
+            problem.lend_to(constraints)
         try:
-            if constraints is not None:
-                problem.lend_to(constraints)
             if compiled is not None:
                 x, nit, inner_ok, inner_message = _newton.projected_newton(
                     compiled,
@@ -266,8 +256,6 @@ def solve(
                     constraints,
                     tick,
                 )
-                if constraints is not None:
-                    problem.take_back(constraints)
             elif inner == "newton":
                 x, nit, inner_ok, inner_message = _projected_newton(
                     augmented, merit, x, lo, hi, inner_max_iterations, gtol, max_step, inner_rtol
@@ -288,10 +276,11 @@ def solve(
                     res.message,
                 )
         except _Deadline as stop:
-            if constraints is not None:
-                problem.take_back(constraints)
             status, message = stop.args
             break
+        finally:
+            if constraints is not None:
+                problem.take_back(constraints)
         h, _ = problem.equalities(x, dense=True)
         g, _ = problem.inequalities(x, gradient=False)
         lam = np.clip(lam + penalty * h, -MULTIPLIER_CAP, MULTIPLIER_CAP)
