@@ -88,3 +88,47 @@ def test_a_scene_pickles_and_plans_the_same():
     scene = load_scene(PLANAR_SCENE)
     copy = pickle.loads(pickle.dumps(scene))
     _same(plan(scene, seed=0), plan(copy, seed=0))
+
+
+def test_concurrent_plans_on_one_planner_answer_as_sequential_ones():
+    """Four threads planning on one Planner get the sequential answers, bit for bit.
+
+    Plans for one robot hold its lock (Coal and Pinocchio data are not
+    shared between threads), so each answers as if planned alone.
+    """
+    import threading
+
+    scene = problem_scene(get_problem("box", 1), "pose")
+    other = problem_scene(get_problem("box", 2), "config")
+    queries = [
+        (scene.start, scene.goal, 0),
+        (scene.start, other.goal, 1),
+        (other.start, scene.goal, 2),
+        (scene.start, scene.goal, 3),
+    ] * 2
+    sequential = [scene.planner().plan(s, g, seed=k) for s, g, k in queries]
+    planner = scene.planner()
+    answers: list = [None] * len(queries)
+    errors: list = []
+    start = threading.Barrier(4)
+
+    def worker(indices: list[int]) -> None:
+        try:
+            start.wait()
+            for i in indices:
+                s, g, k = queries[i]
+                answers[i] = planner.plan(s, g, seed=k)
+        except Exception as exc:  # noqa: BLE001  reported below, with its thread
+            errors.append(exc)
+
+    threads = [
+        threading.Thread(target=worker, args=(list(range(t, len(queries), 4)),)) for t in range(4)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    for alone, threaded in zip(sequential, answers, strict=True):
+        _same(alone, threaded)
+        assert alone.metrics == threaded.metrics

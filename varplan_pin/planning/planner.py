@@ -9,6 +9,7 @@ geometry.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -179,8 +180,13 @@ class Planner:
         Returns:
             A :class:`Result`; ``found`` is False (with the reason) when no
             verified path was found within ``time_limit`` and ``max_restarts``.
+
+        Threads: plans for one robot run one at a time (they hold
+        :attr:`Robot.planning_lock <varplan_pin.robots.Robot.planning_lock>`);
+        a call made while another thread plans for the same robot waits for
+        it, and both get the answers they would get one after the other.
         """
-        with _one_blas_thread():
+        with self.robot.planning_lock, _one_blas_thread():
             return _plan(
                 self,
                 start,
@@ -207,21 +213,45 @@ def polish_ends(problem: Problem, control_points: np.ndarray) -> np.ndarray:
     return p
 
 
-_BLAS_CONTROLLER: ThreadpoolController | None = None
-
-
-def _one_blas_thread():
-    """A context limiting BLAS to one thread while planning.
+class _OneBlasThread:
+    """A context limiting BLAS to one thread while planning, shared by threads.
 
     The planner's matrices are small (up to a few hundred rows), where
     OpenBLAS's threads only add synchronisation, and several planners in a
     process pool oversubscribe the cores: a small dense solve with threads
-    slows down badly while another process is busy.
+    slows down badly while another process is busy. The limit is process
+    wide, so plans in several threads share one: the first to enter sets it,
+    the last to leave restores the previous setting.
     """
-    global _BLAS_CONTROLLER
-    if _BLAS_CONTROLLER is None:
-        _BLAS_CONTROLLER = ThreadpoolController()
-    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._users = 0
+        self._limit = None
+        self._controller: ThreadpoolController | None = None  # built once: it scans the libraries
+
+    def __enter__(self) -> None:
+        with self._lock:
+            if self._users == 0:
+                if self._controller is None:
+                    self._controller = ThreadpoolController()
+                self._limit = self._controller.limit(limits=1, user_api="blas")
+            self._users += 1
+
+    def __exit__(self, *exc) -> None:
+        with self._lock:
+            self._users -= 1
+            if self._users == 0:
+                self._limit.restore_original_limits()
+                self._limit = None
+
+
+_BLAS_LIMIT = _OneBlasThread()
+
+
+def _one_blas_thread() -> _OneBlasThread:
+    """The process's :class:`_OneBlasThread` context."""
+    return _BLAS_LIMIT
 
 
 def _plan(

@@ -7,6 +7,7 @@ chain, come through :meth:`Robot.from_urdf_string`, so they behave the same.
 from __future__ import annotations
 
 import copy
+import threading
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -94,7 +95,19 @@ class Robot:
         state["batch_shape_cache"] = {}
         state["kernel_cache"] = {}
         state["geometry_cache"] = {}
+        state.pop("_planning_lock", None)  # a lock does not travel (made again on first use)
         return state
+
+    @property
+    def planning_lock(self) -> threading.RLock:
+        """The lock every plan for this robot holds (:meth:`varplan_pin.planning.Planner.plan`).
+
+        Plans share the robot's Pinocchio data, its compiled kernels and the
+        caches above, none of which Coal or Pinocchio allow two threads to
+        use at once: plans for one robot run one at a time, in any thread.
+        """
+        # dict.setdefault is atomic under the GIL: two threads get one lock.
+        return self.__dict__.setdefault("_planning_lock", threading.RLock())
 
     def __post_init__(self) -> None:
         self.tool_offset = np.asarray(self.tool_offset, dtype=float).reshape(3)
