@@ -67,7 +67,7 @@ def _summary(result) -> str:
         lines += [
             f"length     {m['path_length']:.4f} rad total joint movement "
             f"(monotonic optimum {m['optimal_length']:.4f} rad, L2 {m['l2_length']:.4f} rad)",
-            f"clearance  {m['min_distance']:.4f} m certified minimum distance (exact geometry)",
+            f"clearance  {_clearance_line(result)}",
             f"ends       start error {m['start_error']:.2e} m, goal error {m['goal_error']:.2e} m",
             f"curvature  max {m['curvature_max']:.3f}, mean {m['curvature_mean']:.3f}",
         ]
@@ -88,6 +88,16 @@ def _summary(result) -> str:
             )
     lines.append(f"time       {result.timing.get('total_s', float('nan')):.2f} s")
     return "\n".join(lines)
+
+
+def _clearance_line(result) -> str:
+    """The clearance figures of a result, as ``varplan verify`` prints them."""
+    from varplan_pin.geometry.verification import clearance_words
+
+    m = result.metrics
+    if not result.found:
+        return f"{m['min_distance']:.4g} m smallest certified bound (the path is not clear)"
+    return clearance_words(m["min_distance"], m.get("min_distance_sampled"))
 
 
 def _add_view_flags(p: argparse.ArgumentParser, live_help: str) -> None:
@@ -392,18 +402,54 @@ def _cmd_time(args: argparse.Namespace) -> int:
         max_acceleration=parse_limits_option(args.max_acceleration, "--max-acceleration"),
         verify=not args.no_verify,
         plot=args.plot,
+        tolerances=_tolerances(args),
     )
     print(summary)
     return code
 
 
+def _tolerances(args: argparse.Namespace):
+    """The verifier's tolerances: its defaults, or the flags given (never the result's)."""
+    from varplan_pin.scene.saved_results import VerifierTolerances
+
+    given = {
+        name: getattr(args, name)
+        for name in ("check_step", "end_tolerance", "safety_margin")
+        if getattr(args, name) is not None
+    }
+    return VerifierTolerances(**given)
+
+
 def _cmd_verify(args: argparse.Namespace) -> int:
     from varplan_pin.scene.saved_results import load_result_for_scene, reverify
 
+    tolerances = _tolerances(args)
     result, scene = load_result_for_scene(args.result, _scene(args.scene or _scene_of(args.result)))
-    ok, reason = reverify(result, scene)
+    ok, reason = reverify(result, scene, tolerances=tolerances)
     print(f"{'ok' if ok else 'FAILED'}: {reason}")
     return 0 if ok else 1
+
+
+def _add_tolerance_flags(p: argparse.ArgumentParser) -> None:
+    """The verifier's tolerances (defaults: the planner's; never read from the result)."""
+    p.add_argument(
+        "--check-step",
+        type=float,
+        default=None,
+        help="largest joint step between the first checked configurations [rad] (default 0.05)",
+    )
+    p.add_argument(
+        "--end-tolerance",
+        type=float,
+        default=None,
+        help="largest end error accepted [m] (default 0.001)",
+    )
+    p.add_argument(
+        "--safety-margin",
+        type=float,
+        default=None,
+        help="gap every pair must keep over the whole path [m] (default 0: above 1e-5 m)",
+    )
 
 
 def _cmd_robots(args: argparse.Namespace) -> int:
@@ -563,11 +609,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="rad/s^2, same form (default: 2 x the velocity limits)",
     )
     tm.add_argument("--no-verify", action="store_true", help="skip the re-verification")
+    _add_tolerance_flags(tm)
     tm.add_argument("--plot", default=None, help="also write a PNG of positions and velocities")
     tm.set_defaults(func=_cmd_time)
     vf = sub.add_parser("verify", help="re-verify a saved result in a scene (exit 0 ok, 1 not)")
     vf.add_argument("result", help="result JSON written by `plan --out`")
     vf.add_argument("--scene", default=None, help="scene YAML (default: the one it was planned in)")
+    _add_tolerance_flags(vf)
     vf.set_defaults(func=_cmd_verify)
     r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
     r.set_defaults(func=_cmd_robots)

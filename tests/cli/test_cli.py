@@ -93,3 +93,63 @@ def test_an_mbm_result_verifies_and_exports_without_naming_its_scene(tmp_path):
     assert proc.returncode == 0 and proc.stdout.startswith("ok"), proc.stdout + proc.stderr
     proc = run("export", str(out), "--out", str(tmp_path / "mbm.csv"))
     assert proc.returncode == 0, proc.stderr
+
+
+def _clearance_of(text: str) -> str:
+    """The clearance figures in a plan summary or a verification line."""
+    import re
+
+    found = re.search(r"([-0-9.e+]+ m certified over the whole path, [-0-9.e+]+ m exact)", text)
+    assert found, text
+    return found.group(1)
+
+
+def test_verify_reports_the_clearance_figures_of_the_plan(tmp_path):
+    result = tmp_path / "mbm.json"
+    planned = run("plan", "--mbm", "box:1", "--out", str(result))
+    assert planned.returncode == 0, planned.stderr
+    verified = run("verify", str(result))
+    assert verified.returncode == 0, verified.stderr
+    assert _clearance_of(planned.stdout) == _clearance_of(verified.stdout)
+
+
+def test_verify_takes_no_tolerance_from_the_file_it_verifies(tmp_path):
+    """A result's own end_tolerance and check_step cannot loosen its check."""
+    result = tmp_path / "result.json"
+    assert run("plan", "--mbm", "box:1", "--goal", "config", "--out", str(result)).returncode == 0
+    data = json.loads(result.read_text())
+    data["options"].update(end_tolerance=1e9, check_step=1e3)
+    # The goal 9.45 m away: the tool far off its goal configuration.
+    far = data["control_points"]
+    far[-1] = [v + 1.0 for v in far[-1]]
+    tampered = tmp_path / "tampered.json"
+    tampered.write_text(json.dumps(data))
+    proc = run("verify", str(tampered))
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "end error" in proc.stdout
+    proc = run("export", str(tampered), "--out", str(tmp_path / "never.csv"))
+    assert proc.returncode == 1 and not (tmp_path / "never.csv").exists()
+    # An explicit flag is the user's choice: the check's, not the file's.
+    proc = run("verify", str(tampered), "--end-tolerance", "0.5")
+    assert "end error" in proc.stdout
+
+
+def test_joint_limits_are_certified_for_the_continuous_path(tmp_path):
+    """A path leaving its limits between two widely spaced checks fails (control points)."""
+    result = tmp_path / "result.json"
+    assert run("plan", "--mbm", "box:1", "--goal", "config", "--out", str(result)).returncode == 0
+    data = json.loads(result.read_text())
+    data["options"]["check_step"] = 100.0
+    middle = len(data["control_points"]) // 2
+    data["control_points"][middle][0] = 5.0  # joint 1 is limited to about [-2.9, 2.9]
+    tampered = tmp_path / "tampered.json"
+    tampered.write_text(json.dumps(data))
+    proc = run("verify", str(tampered), "--check-step", "0.05")
+    assert proc.returncode == 1
+    assert "joint limits violated" in proc.stdout and "panda_joint1" in proc.stdout
+
+
+def test_verify_flags_are_checked():
+    proc = run("verify", "nothing.json", "--check-step", "-1")
+    assert proc.returncode == 2
+    assert "--check-step" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1

@@ -375,3 +375,27 @@ def test_worlds_of_one_robot_share_its_hulls_and_pickles_drop_them(panda):
     d3, _ = third.distances(qs, gradient=False)
     np.testing.assert_allclose(d2, d1, rtol=0, atol=1e-9)
     np.testing.assert_allclose(d3, d1, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("which", ["spatial", "panda"])
+def test_pair_levers_bound_how_fast_every_pair_closes(which, spatial_world, panda_world):
+    """``|d(q + dq) - d(q)| <= |dq| @ pair_lever`` for the exact distance of every pair.
+
+    The verification's certificate rests on this law; self pairs count only
+    the joints that move one body and not the other.
+    """
+    world = spatial_world if which == "spatial" else panda_world
+    rng = np.random.default_rng(7)
+    everything = np.ones((1, world.num_pairs), dtype=bool)
+    checked = 0
+    for q in random_configurations(world.robot, 11, 12):
+        d0 = world.exact_distances_many(q[None], everything)[0]
+        for _ in range(3):
+            dq = rng.normal(size=q.size) * 0.05
+            q1 = np.clip(q + dq, world.robot.lower, world.robot.upper)
+            d1 = world.exact_distances_many(q1[None], everything)[0]
+            apart = (d0 > 1e-4) & (d1 > 1e-4)  # penetration depths are not distances
+            rate = np.abs(q1 - q) @ world.pair_lever
+            assert np.all(np.abs(d1 - d0)[apart] <= rate[apart] + 1e-9)
+            checked += int(apart.sum())
+    assert checked > 100

@@ -220,25 +220,64 @@ def test_thin_wall_between_joint_steps_is_caught():
     assert result.first_collision[1:] in (("link2_0", "wall"), ("wall", "link2_0"))
 
 
-def test_reported_minimum_is_the_exact_clearance_at_its_configuration():
-    """After tightening, the smallest bound is a full one: the distance there, not a cheap gap."""
-    from varplan_pin.geometry.verification import tighten_minimum
+def _dense_exact_minimum(world, path, count: int) -> float:
+    """The smallest exact distance over every pair at ``count`` uniform parameters."""
+    qs = path(np.linspace(0.0, 1.0, count))
+    everything = np.ones((len(qs), world.num_pairs), dtype=bool)
+    return float(np.min(world.exact_distances_many(qs, everything)))
+
+
+def test_clearance_is_certified_below_the_continuous_minimum_and_near_it():
+    """Known geometry: the certified figure is below the path's true minimum, within 10 % of it."""
+    from varplan_pin.geometry.verification import CLEARANCE_FRACTION, certify_clearance
 
     robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))
     world = CollisionWorld(robot, [sphere("ball", 0.2, [1.2, 1.2, 0.0])])
     path = greville_line([-0.5, 0.0], [0.3, 0.2])
+    clearance = certify_clearance(world, path)
+    truth = _dense_exact_minimum(world, path, 20001)
+    assert clearance.certified <= truth + 1e-9
+    assert clearance.certified >= CLEARANCE_FRACTION * clearance.sampled - 1e-12
+    assert clearance.sampled - truth < 0.02 * truth  # the samples found the minimum's basin
+    # The cheap bounds of the plain verification are far looser.
     result = verify_path(world, path, 0.01, robot.lower, robot.upper)
-    exact = np.array([world.exact_min_distance(q)[0] for q in result.configurations])
-    loose = result.min_distance.copy()
-    assert np.all(loose <= exact + 1e-7)
-    assert np.min(loose) < np.min(exact) - 0.05  # the certification needed no more
-    tighten_minimum(world, result)
-    i = int(np.argmin(result.min_distance))
-    # Primitives only: the optimiser geometry is the exact one.
-    np.testing.assert_allclose(result.min_distance[i], exact[i], atol=1e-7)
-    np.testing.assert_allclose(np.min(result.min_distance), np.min(exact), atol=1e-7)
-    assert np.all(result.min_distance <= exact + 1e-7)  # still lower bounds
-    assert np.all(result.min_distance >= loose)
+    assert np.min(result.min_distance) < clearance.certified - 0.05
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_certified_clearance_is_a_lower_bound_of_every_pair_on_random_paths(seed):
+    """Random collision-free paths of a 3-link arm among spheres: the law holds for every pair."""
+    from varplan_pin.geometry.verification import certify_clearance
+
+    robot = dh_robot(planar_chain_dict([1.0, 0.8, 0.6], width=0.1))
+    world = CollisionWorld(
+        robot, [sphere("a", 0.3, [1.5, 1.5, 0.0]), sphere("b", 0.25, [-1.2, 1.4, 0.0])]
+    )
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-1.5, 1.5, size=(6, 3))
+    path = BSplinePath(points, 4)
+    if not verify_path(world, path, 0.05, robot.lower, robot.upper).collision_free:
+        return
+    clearance = certify_clearance(world, path)
+    truth = _dense_exact_minimum(world, path, 4001)
+    assert clearance.certified <= min(truth, clearance.sampled) + 1e-9
+
+
+def test_mesh_clearance_is_below_the_exact_mesh_minimum(panda):
+    """Meshes: the certified figure bounds the mesh distances, not only their hulls."""
+    from varplan_pin.geometry.verification import certify_clearance
+
+    world = CollisionWorld(panda, [box("crate", [0.3, 0.3, 0.3], [0.45, 0.0, 0.2])])
+    q0 = np.array([0.6, -0.3, 0.0, -2.0, 0.0, 1.8, 0.8])
+    q1 = np.array([-0.6, -0.2, 0.1, -2.2, 0.2, 2.0, 0.6])
+    path = greville_line(q0, q1)
+    assert verify_path(world, path, 0.05, panda.lower, panda.upper).collision_free
+    clearance = certify_clearance(world, path)
+    truth = _dense_exact_minimum(world, path, 801)
+    assert clearance.certified <= truth + 1e-9
+    hulls = world.full_bounds_many(path(np.linspace(0.0, 1.0, 801)))
+    assert clearance.sampled > float(np.min(hulls))  # exact meshes, not their hulls
 
 
 @given(

@@ -150,7 +150,7 @@ def test_saved_result_reloads_reverifies_and_retimes(planar, traj, saved):
     np.testing.assert_array_equal(loaded.control_points, result.control_points)
     ok, reason = reverify(loaded, scene)
     assert ok, reason
-    assert reason.startswith("verified") and "min distance" in reason
+    assert reason.startswith("verified") and "certified over the whole path" in reason
     again = time_parameterize(loaded, scene.robot)
     assert again.duration == traj.duration
 

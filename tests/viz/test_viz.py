@@ -73,9 +73,10 @@ def test_paper_figures_are_written_and_plot_the_result(planned, tmp_path):
     _written(out.paths)
     m = result.metrics
 
-    # (b) minimum distance: the dense check's profile, its minimum the metric.
+    # (b) minimum distance: the clearance check's profile, its minimum
+    # between the certified clearance and the exact minimum at the samples.
     d = out.lines["min_distance"]
-    assert np.min(d.get_ydata()) == pytest.approx(m["min_distance"], rel=1e-12)
+    assert m["min_distance"] <= np.min(d.get_ydata()) <= m["min_distance_sampled"]
     np.testing.assert_allclose(d.get_xdata(), m["min_distance_profile"]["s"])
     np.testing.assert_allclose(d.get_ydata(), m["min_distance_profile"]["d"])
     clearance = [ln for ln in out.figures["b"].axes[0].lines if ln.get_label() == "clearance"]
@@ -141,7 +142,8 @@ def test_comparison_figures_draw_both_results_in_every_panel(planned, tmp_path):
         out.lines["min_distance_1"].get_ydata(), other.metrics["min_distance_profile"]["d"]
     )
     assert out.lines["min_distance_1"].get_linestyle() == "--"
-    assert np.min(out.lines["min_distance"].get_ydata()) == result.metrics["min_distance"]
+    shown = np.min(out.lines["min_distance"].get_ydata())
+    assert result.metrics["min_distance"] <= shown <= result.metrics["min_distance_sampled"]
     assert "curvature_other" in out.lines and "trace_1" in out.lines
 
 

@@ -268,8 +268,7 @@ def _run_peer(problem, scene, goal, method, seed, time_limit) -> dict:
     if not _ends_within(errors, goal, options.end_tolerance):
         reasons.append(f"end errors above {options.end_tolerance}")
     if not ver.collision_free:
-        s, a, b = ver.first_collision
-        reasons.append(f"collision at s={s:.3f} between {a} and {b}")
+        reasons.append(ver.collision_reason())
     if not ver.within_limits:
         reasons.append("joint limits violated")
     record["verified"] = not reasons

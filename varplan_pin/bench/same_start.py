@@ -96,8 +96,7 @@ def solve_row(scene: Scene, backend_name: str, seed: int, x0: np.ndarray, time_l
     if not check.complete:
         reasons.append("check stopped")
     elif not check.collision_free:
-        s, a, b = check.first_collision
-        reasons.append(f"collision at s={s:.3f} between {a} and {b}")
+        reasons.append(check.collision_reason())
     if not check.within_limits:
         reasons.append("joint limits violated")
     if ends > options.end_tolerance:

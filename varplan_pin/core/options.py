@@ -34,6 +34,8 @@ INITIAL_GUESSES = ("straight", "auto")
 # at a trial point is queried there (measured on MotionBenchMaker against
 # 0.1 m: the same evaluations and paths, less time; docs/benchmarks.md).
 ACTIVATION_CLEARANCES = 3.0
+MIN_GAP = 1e-5  # [m] the smallest gap `found` accepts without a safety margin
+MAX_SAFETY_MARGIN = 1.0  # [m]
 
 
 @dataclass(frozen=True)
@@ -52,7 +54,13 @@ class PlannerOptions:
             default) or ``"paper"`` (the paper's normalised proximity /
             infringement-volume measure, Sec. 3).
         clearance: Distance kept from obstacles inside the optimiser [m]
-            (signed-distance measure); the verified path only needs > 0.
+            (signed-distance measure), above :attr:`safety_margin`: a soft
+            target, not certified.
+        safety_margin: Distance [m] that ``found`` certifies: every checked
+            pair at least this far apart over the whole continuous path, on
+            the exact geometry (meshes as meshes). 0 (the default) certifies
+            a gap above 1e-5 m. The optimiser keeps ``safety_margin +
+            clearance`` at its samples.
         activation_distance: Pairs farther than this [m] are not evaluated
             exactly (their constraint is inactive); must exceed ``clearance``.
             None (the default): :data:`ACTIVATION_CLEARANCES` clearances
@@ -86,6 +94,7 @@ class PlannerOptions:
     joint_weights: tuple[float, ...] | None = None
     measure: str = "signed_distance"
     clearance: float = 0.01
+    safety_margin: float = 0.0
     activation_distance: float | None = None
     penalty_c1: float = 100.0
     penalty_c2: float = 5.0
@@ -141,16 +150,24 @@ class PlannerOptions:
             raise bad("check_step", self.check_step, f"a step of at least {MIN_CHECK_STEP} rad")
         if self.time_limit > MAX_TIME_LIMIT:
             raise bad("time_limit", self.time_limit, f"at most {MAX_TIME_LIMIT:g} s")
-        value = self.slope_weight
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not (np.isfinite(value) and value >= 0)
+        for name, value in (
+            ("slope_weight", self.slope_weight),
+            ("safety_margin", self.safety_margin),
         ):
-            raise bad("slope_weight", value, "a finite number >= 0")
-        if self.activation_distance is not None and self.activation_distance <= self.clearance:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not (np.isfinite(value) and value >= 0)
+            ):
+                raise bad(name, value, "a finite number >= 0")
+        if self.safety_margin > MAX_SAFETY_MARGIN:
+            raise bad("safety_margin", self.safety_margin, f"at most {MAX_SAFETY_MARGIN:g} m")
+        kept = self.clearance + self.safety_margin
+        if self.activation_distance is not None and self.activation_distance <= kept:
             raise bad(
-                "activation_distance", self.activation_distance, f"> clearance ({self.clearance})"
+                "activation_distance",
+                self.activation_distance,
+                f"> clearance + safety_margin ({kept:g})",
             )
         taper = self.clearance_taper
         if isinstance(taper, bool) or not isinstance(taper, int | float) or not 0 <= taper <= 0.5:
@@ -176,10 +193,17 @@ class PlannerOptions:
     @property
     def activation(self) -> float:
         """The activation distance in effect [m]: :attr:`activation_distance`,
-        or :data:`ACTIVATION_CLEARANCES` times :attr:`clearance` when unset."""
+        or :attr:`safety_margin` plus :data:`ACTIVATION_CLEARANCES` times
+        :attr:`clearance` when unset."""
         if self.activation_distance is not None:
             return float(self.activation_distance)
-        return ACTIVATION_CLEARANCES * float(self.clearance)
+        return float(self.safety_margin) + ACTIVATION_CLEARANCES * float(self.clearance)
+
+    @property
+    def certified_gap(self) -> float:
+        """The gap [m] every checked pair must keep for ``found``: the safety
+        margin, or :data:`MIN_GAP` without one (touching is not accepted)."""
+        return max(MIN_GAP, float(self.safety_margin))
 
     def replace(self, **changes: Any) -> PlannerOptions:
         return dataclasses.replace(self, **changes)

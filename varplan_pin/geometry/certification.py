@@ -89,9 +89,14 @@ class Certifier:
         return bounds, colliding
 
     def clearance_bounds_many(
-        self, qs: np.ndarray, needed: np.ndarray
+        self, qs: np.ndarray, needed: np.ndarray, exact_below: float = NEAR_CONTACT
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`clearance_bounds` at every configuration of ``qs`` (S, N).
+
+        Pairs with a mesh whose hull distance is at most ``exact_below`` [m]
+        get their exact (mesh) distance (a safety margin larger than
+        :data:`~varplan_pin.geometry.collision_model.NEAR_CONTACT` is judged
+        on the meshes, not on their hulls).
 
         ``needed`` is (S, P) or broadcasts to it. The sphere bounds of all
         configurations are computed at once; Coal is called only for the
@@ -137,7 +142,7 @@ class Certifier:
         has_mesh = geometry.pair_has_mesh[low_pairs]
         colliding[at[(hull <= 0.0) & ~has_mesh]] = True
         # Meshes only near contact (see clearance_bounds).
-        refine = (hull <= NEAR_CONTACT) & has_mesh
+        refine = (hull <= exact_below) & has_mesh
         if refine.any():
             model, data = geometry.model, workspace.data
             em, ed = geometry.exact_model, workspace.exact_data
@@ -151,6 +156,53 @@ class Certifier:
                         d = min(d, 0.0)
                     bounds[i, k] = d
         return bounds, colliding
+
+    def hull_distances_many(self, qs: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+        """Optimiser-geometry distances of the ``wanted`` (S, P) entries at ``qs`` (S, N) [m].
+
+        Hull distances for pairs with a mesh (certified lower bounds: the
+        hulls contain their meshes), the exact distance otherwise; NaN where
+        not wanted. A pair whose bounding spheres are apart by more than
+        its hull distance keeps the sphere gap's larger value (both are
+        lower bounds).
+        """
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        wanted = np.asarray(wanted, dtype=bool)
+        out = np.full(wanted.shape, np.nan)
+        if self.geometry.batch is not None:
+            need = np.where(wanted, np.inf, -np.inf)
+            bounds, _ = self.geometry.batch.clearance(self.workspace.joint_placements(qs), need)
+            out[wanted] = bounds[wanted]
+            return out
+        model, data = self.geometry.model, self.workspace.data
+        gm, gd = self.geometry.opt_model, self.workspace.opt_data
+        for i in np.flatnonzero(wanted.any(axis=1)).tolist():
+            pin.forwardKinematics(model, data, qs[i])
+            pin.updateGeometryPlacements(model, data, gm, gd)
+            for k in np.flatnonzero(wanted[i]).tolist():
+                out[i, k] = pin.computeDistance(gm, gd, k).min_distance
+        return out
+
+    def exact_distances_many(self, qs: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+        """Exact-geometry distances (meshes as meshes) of the ``wanted`` (S, P) entries [m].
+
+        NaN where not wanted; at most 0 for a pair in contact (Coal gives
+        mesh-mesh contacts no depth).
+        """
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        wanted = np.asarray(wanted, dtype=bool)
+        out = np.full(wanted.shape, np.nan)
+        model, data = self.geometry.model, self.workspace.data
+        em, ed = self.geometry.exact_model, self.workspace.exact_data
+        for i in np.flatnonzero(wanted.any(axis=1)).tolist():
+            pin.forwardKinematics(model, data, qs[i])
+            pin.updateGeometryPlacements(model, data, em, ed)
+            for k in np.flatnonzero(wanted[i]).tolist():
+                d = pin.computeDistance(em, ed, k).min_distance
+                if d <= 0.0 or pin.computeCollision(em, ed, k):
+                    d = min(d, 0.0)
+                out[i, k] = d
+        return out
 
     def full_bounds_many(self, qs: np.ndarray, below: float = np.inf) -> np.ndarray:
         """Every pair's optimiser-geometry distance at every configuration, (S, P) [m].

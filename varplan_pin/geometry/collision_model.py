@@ -291,7 +291,15 @@ class CollisionModel:
         # Obstacles do not move: their columns of the levers are zero.
         self.lever = np.zeros((self.model.nv, len(geoms)))
         self.lever[:, :nr] = robot_part.lever
-        self.pair_lever = self.lever[:, self.pairs[:, 0]] + self.lever[:, self.pairs[:, 1]]
+        # A joint that moves both bodies of a pair moves them as one rigid
+        # body, which leaves their distance unchanged: only the joints on one
+        # body's chain and not the other's count (for obstacle pairs, every
+        # joint of the link's chain: obstacles do not move).
+        mask_a = self.support_mask[self.parent_joint[self.pairs[:, 0]]].T  # (nv, P)
+        mask_b = self.support_mask[self.parent_joint[self.pairs[:, 1]]].T
+        self.pair_lever = self.lever[:, self.pairs[:, 0]] * (mask_a * (1.0 - mask_b)) + self.lever[
+            :, self.pairs[:, 1]
+        ] * (mask_b * (1.0 - mask_a))
         # Pairs whose exact geometry differs from the optimiser's (a mesh
         # replaced by its hull): only these need a BVH query near contact.
         is_mesh = np.array(

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
-from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.geometry.world import NEAR_CONTACT, CollisionWorld
 
 FINE_SAMPLES = 4001  # samples of the dense path used for lengths
 
@@ -150,6 +150,21 @@ class Verification:
     complete: bool = True
     constraint_violations: tuple[tuple[int, np.ndarray], ...] = ()
     constraint_checks: tuple[tuple[np.ndarray, np.ndarray], ...] = ()
+    pair_bounds: np.ndarray | None = None  # (S, P) certified bound of every pair [m]
+    min_clearance: float = 1e-5  # [m] the gap every pair had to keep
+    first_in_contact: bool = True  # whether the first failure is a contact (not only too near)
+
+    def collision_reason(self) -> str:
+        """The first collision in words (empty if none): where, which pair, contact or margin."""
+        if self.first_collision is None:
+            return ""
+        s, a, b = self.first_collision
+        if self.first_in_contact:
+            return f"collision at s={s:.3f} between {a} and {b}"
+        return (
+            f"{a} and {b} closer than the required {self.min_clearance:.3g} m at s={s:.3f} "
+            "(no contact)"
+        )
 
     @property
     def violated_s(self) -> np.ndarray:
@@ -171,42 +186,217 @@ class Verification:
         return not any(s.size for _, s in self.constraint_violations)
 
 
-TIGHTEN_LIMIT = 256  # configurations re-checked, at most, for the reported minimum
+# The certified clearance is driven up to this fraction of the exact minimum
+# found at the samples (a tighter fraction costs more samples near contact).
+CLEARANCE_FRACTION = 0.9
+CLEARANCE_GRID_STEP = 0.05  # [rad] the first configurations' spacing in every joint
+CLEARANCE_SAMPLES = 4096  # configurations added, at most, to certify the clearance
+CLEARANCE_QUERIES = 20000  # exact (mesh) pair queries, at most
 
 
-def tighten_minimum(world: CollisionWorld, verification: Verification) -> None:
-    """Tightens, in place, the smallest of ``verification.min_distance``.
+@dataclass(frozen=True)
+class Clearance:
+    """How far a verified path stays from collision, on the exact geometry.
 
-    The certification asks each pair for a bound only as tight as it needs,
-    so the smallest bound can be a cheap one (a sphere or box gap) far below
-    the clearance. The configuration with the smallest bound gets the
-    optimiser-geometry distance of every pair (convex hulls of meshes,
-    primitives exact; :meth:`CollisionWorld.full_bounds_many`), giving a
-    value ``v``; then every configuration whose bound is still below ``v``
-    gets the distances of its pairs whose bounds are below ``v`` (no other
-    pair can be nearer), in batches of 4, 8, 16, ..., lowering ``v`` as it
-    goes, until no bound is below ``v`` without having been checked (or
-    :data:`TIGHTEN_LIMIT` configurations were). Every value stays a
-    certified lower bound of the exact clearance at its configuration.
-    Colliding configurations keep their values. Done once per plan, for
-    the reported ``min_distance``.
+    Attributes:
+        certified: A lower bound [m] of every checked pair's exact distance
+            over the whole continuous path (not only at samples).
+        sampled: The smallest exact distance [m] found at the checked
+            configurations (an upper bound of the path's true minimum).
+        s: Parameter of the configuration where ``sampled`` was found.
+        pair: Names of the pair at ``sampled``.
+        configurations: Configurations checked for these figures.
+        exact_queries: Exact (mesh) pair distances computed for them.
+        profile_s: The checked parameters, in order.
+        profile_d: At each, a certified lower bound of the smallest pair
+            distance [m]: exact where it could be the minimum, cheaper
+            bounds elsewhere.
     """
-    d_all, qs = verification.min_distance, verification.configurations
-    if verification.colliding_s.size:
-        return  # a colliding path's minimum is its collision
-    done = np.zeros(len(d_all), dtype=bool)
-    batch, checked = 1, 0
-    while checked < TIGHTEN_LIMIT:
-        best = float(np.min(d_all[done], initial=np.inf))  # every pair, first
-        open_ = np.flatnonzero(~done & (d_all < best))
-        if not open_.size:
-            return
-        chosen = open_[np.argsort(d_all[open_], kind="stable")[:batch]]
-        bounds = world.full_bounds_many(qs[chosen], below=best)
-        d_all[chosen] = np.maximum(d_all[chosen], np.min(bounds, axis=1, initial=np.inf))
-        done[chosen] = True
-        checked += len(chosen)
-        batch = max(4, 2 * batch)
+
+    certified: float
+    sampled: float
+    s: float
+    pair: tuple[str, str]
+    configurations: int
+    exact_queries: int
+    profile_s: np.ndarray
+    profile_d: np.ndarray
+
+
+def clearance_words(certified: float, sampled: float | None) -> str:
+    """The clearance figures [m] in the words a plan and a verification print.
+
+    Args:
+        certified: :attr:`Clearance.certified`.
+        sampled: :attr:`Clearance.sampled`, or None (a result without it).
+    """
+    text = f"{certified:.4g} m certified over the whole path"
+    if sampled is not None:
+        text += f", {sampled:.4g} m exact minimum at the checked configurations"
+    return text
+
+
+class _ClearanceState:
+    """Per-pair bounds at the checked parameters, with how exact each one is."""
+
+    def __init__(self, world: CollisionWorld, path: BSplinePath):
+        self.world, self.path = world, path
+        self.s = check_parameters(path, CLEARANCE_GRID_STEP)
+        self.qs = path(self.s)
+        # Cheap bounds first (spheres, boxes): the search asks for better ones.
+        need = np.zeros((len(self.s), world.num_pairs))
+        self.bounds, _ = world.clearance_bounds_many(self.qs, need)
+        # 0: a cheap bound, 1: the optimiser geometry's distance, 2: exact.
+        self.level = np.zeros(self.bounds.shape, dtype=np.int8)
+        self.mesh = np.asarray(world.pair_has_mesh, dtype=bool)
+        self.exact_queries = 0
+        self.added = 0
+
+    def tighten(self, wanted: np.ndarray) -> None:
+        """Raise the ``wanted`` (S, P) bounds one level: to hull distances, then exact ones."""
+        rows = np.flatnonzero(wanted.any(axis=1))
+        want, level = wanted[rows], self.level[rows]
+        hull = want & (level == 0)
+        exact = want & (level == 1)
+        bounds = self.bounds[rows]
+        if hull.any():
+            d = self.world.hull_distances_many(self.qs[rows], hull)
+            bounds[hull] = np.maximum(bounds[hull], d[hull])
+            # Without a mesh, the optimiser's geometry is the exact one.
+            level[hull] = np.where(self.mesh[np.nonzero(hull)[1]], 1, 2)
+        if exact.any():
+            d = self.world.exact_distances_many(self.qs[rows], exact)
+            bounds[exact] = np.maximum(bounds[exact], d[exact])
+            level[exact] = 2
+            self.exact_queries += int(exact.sum())
+        self.bounds[rows], self.level[rows] = bounds, level
+
+    def smallest_exact(self) -> float:
+        """The smallest exact bound so far [m] (inf if none)."""
+        return float(np.min(self.bounds[self.level == 2], initial=np.inf))
+
+    def sampled_minimum(self) -> float:
+        """The smallest exact distance at the checked configurations [m].
+
+        Rows in the order of their smallest bound: each row's pairs below
+        the smallest exact value so far get their hull distances, then the
+        meshes among them their exact ones, nearest first; a row whose
+        smallest bound is not below that value ends the search (the rows
+        after it have larger bounds, and bounds never exceed distances).
+        """
+        best = np.inf
+        row_minimum = np.min(self.bounds, axis=1, initial=np.inf)
+        for row in np.argsort(row_minimum, kind="stable").tolist():
+            if not row_minimum[row] < best or self.exact_queries >= CLEARANCE_QUERIES:
+                break
+            wanted = np.zeros(self.bounds.shape, dtype=bool)
+            wanted[row] = (self.bounds[row] < best) & (self.level[row] == 0)
+            if wanted.any():
+                self.tighten(wanted)
+            best = min(best, self.smallest_exact())
+            for k in np.argsort(self.bounds[row], kind="stable").tolist():
+                if not self.bounds[row, k] < best:
+                    break
+                if self.level[row, k] == 1:
+                    wanted[:] = False
+                    wanted[row, k] = True
+                    self.tighten(wanted)
+                    best = min(best, float(self.bounds[row, k]))
+        return best
+
+    def interval_bounds(self, closing_on) -> np.ndarray:
+        """Lower bound of every pair over every interval between checked parameters, (I, P) [m].
+
+        A pair closes in at most at rate ``c`` [m per unit s]: on ``[a, b]``
+        it is at least ``max(d(a) - c (s - a), d(b) - c (b - s))``, whose
+        smallest value is ``(d(a) + d(b) - c (b - a)) / 2``, or an end's
+        bound when that is lower.
+        """
+        a, b = self.s[:-1], self.s[1:]
+        da, db = self.bounds[:-1], self.bounds[1:]
+        dip = 0.5 * (da + db - closing_on(a, b) * (b - a)[:, None])
+        return np.minimum(np.minimum(da, db), dip)
+
+    def insert(self, new_s: np.ndarray, needed: float) -> None:
+        """Check ``new_s`` (bounds at least as tight as ``needed`` [m] where cheap ones are not)."""
+        new_q = self.path(new_s)
+        need = np.full((len(new_s), self.bounds.shape[1]), needed)
+        new_bounds, _ = self.world.clearance_bounds_many(new_q, need)
+        order = np.argsort(np.concatenate([self.s, new_s]), kind="stable")
+        self.s = np.concatenate([self.s, new_s])[order]
+        self.qs = np.concatenate([self.qs, new_q])[order]
+        self.bounds = np.concatenate([self.bounds, new_bounds])[order]
+        self.level = np.concatenate([self.level, np.zeros(new_bounds.shape, np.int8)])[order]
+        self.added += len(new_s)
+
+
+def certify_clearance(world: CollisionWorld, path: BSplinePath) -> Clearance:
+    """The clearance of a collision-free path: certified and sampled.
+
+    From a grid of configurations at most :data:`CLEARANCE_GRID_STEP` apart
+    in every joint, first the exact minimum at the checked configurations
+    (each pair's bound made exact only where it could be below the smallest
+    exact value found so far). Then a certified lower bound over the whole
+    continuous path, with the closing-speed bounds of :func:`verify_path`,
+    driven up to :data:`CLEARANCE_FRACTION` of that minimum: intervals whose
+    bound is lower get their pairs' bounds made exact at their ends, then
+    are cut into pieces; a new configuration closer than the minimum lowers
+    it. The work is bounded by counts (:data:`CLEARANCE_SAMPLES`,
+    :data:`CLEARANCE_QUERIES`), not the clock; when a count runs out, the
+    certified figure is the bound reached (still a lower bound, looser).
+    The figures depend on the path and the geometry alone, not on how the
+    path was checked before: a plan and a later ``varplan verify`` of its
+    result report the same ones.
+
+    Args:
+        world: The robot among the obstacles.
+        path: The path (collision-free: a colliding one has no clearance).
+    """
+    state = _ClearanceState(world, path)
+    breaks, span_speeds = span_speed_bounds(path)
+    closing_on = _span_maximum(breaks, span_speeds @ world.pair_lever)
+    sampled = state.sampled_minimum()
+    while True:
+        lows = state.interval_bounds(closing_on)
+        target = CLEARANCE_FRACTION * sampled
+        low = lows < target
+        if not low.any() or state.added >= CLEARANCE_SAMPLES:
+            break
+        if state.exact_queries >= CLEARANCE_QUERIES:
+            break
+        ends = np.zeros(state.bounds.shape, dtype=bool)
+        ends[:-1] |= low
+        ends[1:] |= low
+        ends &= state.level < 2
+        if ends.any():
+            state.tighten(ends)
+        else:
+            # Exact at both ends and still too low: cut the intervals.
+            i = np.flatnonzero(low.any(axis=1))
+            a, b = state.s[i], state.s[i + 1]
+            need = closing_on(a, b) * (b - a)[:, None]
+            slack = state.bounds[i] + state.bounds[i + 1] - 2.0 * target
+            ratio = np.max(np.where(low[i], need / np.maximum(slack, 1e-12), 0.0), axis=1)
+            pieces = np.clip(np.ceil(1.1 * ratio), 2, 64).astype(int)
+            state.insert(_interior_points(a, b, pieces), target)
+        sampled = min(sampled, state.smallest_exact())
+    certified = float(np.min(state.interval_bounds(closing_on), initial=sampled))
+    s_min, pair = float("nan"), ("", "")
+    exact = np.where(state.level == 2, state.bounds, np.inf)
+    if np.isfinite(sampled):  # some pair is checked
+        row, k = np.unravel_index(int(np.argmin(exact)), exact.shape)
+        info = world.pair_info[int(k)]
+        s_min, pair = float(state.s[row]), (info.name_a, info.name_b)
+    return Clearance(
+        certified=min(certified, sampled),
+        sampled=sampled,
+        s=s_min,
+        pair=pair,
+        configurations=len(state.s),
+        exact_queries=state.exact_queries,
+        profile_s=state.s,
+        profile_d=np.min(state.bounds, axis=1, initial=np.inf),
+    )
 
 
 def certify_path_constraint(
@@ -327,6 +517,8 @@ def verify_path(
     (:func:`certify_path_constraint`), starting from the collision check's
     parameters.
     """
+    # A margin above the hulls' near-contact range is judged on the meshes.
+    exact_below = max(NEAR_CONTACT, 2.0 * min_clearance)
     speeds = speed_bounds(path)
     vmax = float(np.max(speeds, initial=0.0))
     breaks, span_speeds = span_speed_bounds(path)
@@ -339,7 +531,7 @@ def verify_path(
         # Cheap bounds suffice where they certify both neighbouring intervals alone.
         closing = closing_on(np.maximum(points - spacing, 0.0), np.minimum(points + spacing, 1.0))
         needed = np.maximum(0.6 * spacing * closing, 2.0 * min_clearance)
-        bounds, colliding = world.clearance_bounds_many(qs, needed)
+        bounds, colliding = world.clearance_bounds_many(qs, needed, exact_below)
         bad = colliding | (np.min(bounds, axis=1, initial=np.inf) <= min_clearance)
         return qs, bounds, bad
 
@@ -371,15 +563,20 @@ def verify_path(
     d_all = np.min(bounds, axis=1, initial=np.inf)
     colliding_s = s_all[bad]
     first = None
+    in_contact = True
     if colliding_s.size:
         i = int(np.flatnonzero(bad)[0])
         pairs = world.colliding_pairs(qs[i])
         if pairs:
             first = (float(s_all[i]), pairs[0].name_a, pairs[0].name_b)
-        else:
+        else:  # no contact: closer than the required clearance
+            in_contact = False
             info = world.pair_info[int(np.argmin(bounds[i]))]
             first = (float(s_all[i]), info.name_a, info.name_b)
-    within = bool(np.all(qs >= lower - 1e-9) and np.all(qs <= upper + 1e-9))
+    # The path lies in the convex hull of its control points: limits that
+    # hold on them hold on the whole continuous path, not only at samples.
+    p = path.control_points
+    within = bool(np.all(p >= lower - 1e-9) and np.all(p <= upper + 1e-9))
     violations, checks = [], []
     for index, constraint in enumerate(path_constraints):
         s_c, m_c, bad_c, done = certify_path_constraint(
@@ -399,4 +596,7 @@ def verify_path(
         complete,
         tuple(violations),
         tuple(checks),
+        bounds,
+        min_clearance,
+        in_contact,
     )

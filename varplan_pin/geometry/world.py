@@ -245,14 +245,30 @@ class CollisionWorld:
         return self.certifier.clearance_bounds(q, needed)
 
     def clearance_bounds_many(
-        self, qs: np.ndarray, needed: np.ndarray
+        self, qs: np.ndarray, needed: np.ndarray, exact_below: float = NEAR_CONTACT
     ) -> tuple[np.ndarray, np.ndarray]:
         """Certified bounds (S, P) [m]; see :meth:`Certifier.clearance_bounds_many`."""
-        return self.certifier.clearance_bounds_many(qs, needed)
+        return self.certifier.clearance_bounds_many(qs, needed, exact_below)
+
+    def clear_by(self, q: np.ndarray, margin: float) -> bool:
+        """Whether every checked pair at ``q`` is over ``margin`` [m] > 0 apart (exact geometry)."""
+        needed = np.full((1, self.num_pairs), 2.0 * margin)
+        bounds, colliding = self.clearance_bounds_many(
+            np.asarray(q, dtype=float)[None], needed, exact_below=2.0 * margin
+        )
+        return not colliding[0] and bool(np.min(bounds, initial=np.inf) > margin)
 
     def full_bounds_many(self, qs: np.ndarray, below: float = np.inf) -> np.ndarray:
         """Every pair's hull distance (S, P) [m]; see :meth:`Certifier.full_bounds_many`."""
         return self.certifier.full_bounds_many(qs, below)
+
+    def hull_distances_many(self, qs: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+        """Optimiser-geometry distances (S, P) [m]; see :meth:`Certifier.hull_distances_many`."""
+        return self.certifier.hull_distances_many(qs, wanted)
+
+    def exact_distances_many(self, qs: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+        """Exact-geometry distances (S, P) [m]; see :meth:`Certifier.exact_distances_many`."""
+        return self.certifier.exact_distances_many(qs, wanted)
 
     def exact_min_distance(self, q: np.ndarray) -> tuple[float, int]:
         """Smallest exact distance [m] and its pair; see :meth:`Certifier.exact_min_distance`."""

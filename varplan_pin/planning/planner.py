@@ -29,12 +29,12 @@ from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.verification import (
     FINE_SAMPLES,
     Verification,
+    certify_clearance,
     constraint_reasons,
     curvature_of,
     l2_length,
     monotonic_optimum,
     path_length,
-    tighten_minimum,
     verify_path,
 )
 from varplan_pin.geometry.world import CollisionWorld
@@ -289,11 +289,7 @@ def _plan(
     fixed = goal.fixed_configuration
     fixed_goal = None if fixed is None else [fixed]
     wanted = options.ik_candidates
-    admissible = None
-    if path_constraints:
-
-        def admissible(q: np.ndarray) -> bool:  # the ends must satisfy the path constraints
-            return all(c.values_and_gradients(robot, q)[0][0] <= 0.0 for c in path_constraints)
+    admissible = _admissible_ends(world, path_constraints, options.safety_margin)
 
     ik_start, ik_goal = start, goal
     for constraint in path_constraints:  # ends whose IK solutions satisfy the constraints
@@ -725,6 +721,26 @@ def _roots(candidates: EndCandidates, indices: list[int]) -> np.ndarray:
     return np.array([candidates.configurations[k] for k in chosen])
 
 
+def _admissible_ends(
+    world: CollisionWorld, path_constraints: tuple[PathConstraint, ...], margin: float
+):
+    """The test end configurations must pass besides being collision-free, or None.
+
+    The path constraints hold there, and every pair keeps the safety margin
+    (the certificate asks it of the ends too).
+    """
+    if not path_constraints and margin <= 0.0:
+        return None
+    robot = world.robot
+
+    def admissible(q: np.ndarray) -> bool:
+        if not all(c.values_and_gradients(robot, q)[0][0] <= 0.0 for c in path_constraints):
+            return False
+        return margin <= 0.0 or world.clear_by(q, margin)
+
+    return admissible
+
+
 def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates, label: str) -> str:
     """Why ``end`` cannot be planned to, naming the obstacle or pair; "" if it can."""
     robot = planner.robot
@@ -784,6 +800,7 @@ def _verify(
         options.check_step,
         problem.robot.lower,
         problem.robot.upper,
+        min_clearance=options.certified_gap,
         deadline=deadline + VERIFICATION_MARGIN,
         path_constraints=problem.path_constraints,
     )
@@ -795,8 +812,7 @@ def _verify(
     if not ver.complete:
         reasons.append("verification stopped at the time limit")
     elif not ver.collision_free:
-        s, a, b = ver.first_collision
-        reasons.append(f"collision at s={s:.3f} between {a} and {b}")
+        reasons.append(ver.collision_reason())
     if not ver.within_limits:
         reasons.append("joint limits violated")
     reasons += constraint_reasons(ver, problem.path_constraints, problem.robot, path)
@@ -836,7 +852,7 @@ def _result(
     p = best.control_points
     path = BSplinePath(p, options.order)
     ver = best.verification
-    tighten_minimum(world, ver)  # the reported clearance, not a cheap bound
+    clearance = certify_clearance(world, path) if best.ok else None
     fine = path.uniform(FINE_SAMPLES)
     kappa_s = np.linspace(0.0, 1.0, 201)
     # The derivatives on the uniform grid from the cached bases (the same values).
@@ -847,11 +863,16 @@ def _result(
         "l2_length": l2_length(fine),
         "curvature_max": float(np.max(kappa)),
         "curvature_mean": float(np.mean(kappa)),
-        "min_distance": float(np.min(ver.min_distance)),
+        "min_distance": clearance.certified if clearance else float(np.min(ver.min_distance)),
+        "min_distance_sampled": clearance.sampled if clearance else None,
         "start_error": problem.start.position_error(robot, p[0]),
         "goal_error": problem.goal.position_error(robot, p[-1]),
         "action": problem.action(p.ravel()),
-        "min_distance_profile": {"s": ver.s.tolist(), "d": ver.min_distance.tolist()},
+        "min_distance_profile": (
+            {"s": clearance.profile_s.tolist(), "d": clearance.profile_d.tolist()}
+            if clearance
+            else {"s": ver.s.tolist(), "d": ver.min_distance.tolist()}
+        ),
         "curvature_profile": {"s": kappa_s.tolist(), "kappa": kappa.tolist()},
     }
     out = best.output

@@ -31,13 +31,17 @@ class Metrics(MutableMapping):
         l2_length: Euclidean arc length in joint space ``int |q'| ds`` [rad].
         curvature_max: Largest joint-space curvature (Eq. 13) [1/rad].
         curvature_mean: Mean joint-space curvature over 201 samples [1/rad].
-        min_distance: Smallest certified distance to the obstacles and between
-            links along the path [m].
+        min_distance: Certified clearance [m]: a lower bound of every
+            checked pair's exact distance (links and obstacles, links and
+            links; meshes as meshes) over the whole continuous path.
+        min_distance_sampled: The smallest exact distance [m] found at the
+            checked configurations (the true minimum lies between the two).
         start_error: Tool position error at ``s = 0`` [m].
         goal_error: Tool position error at ``s = 1`` [m].
         action: The objective's action ``1/2 int q'^T W q' ds`` [rad^2].
-        min_distance_profile: ``{"s": [...], "d": [...]}``: distance [m] at
-            the checked parameters.
+        min_distance_profile: ``{"s": [...], "d": [...]}``: at each checked
+            parameter, a certified lower bound of the smallest pair distance
+            [m] (as tight as the check needed there).
         curvature_profile: ``{"s": [...], "kappa": [...]}`` [1/rad].
     """
 
@@ -47,6 +51,7 @@ class Metrics(MutableMapping):
     curvature_max: float | None = None
     curvature_mean: float | None = None
     min_distance: float | None = None
+    min_distance_sampled: float | None = None
     start_error: float | None = None
     goal_error: float | None = None
     action: float | None = None

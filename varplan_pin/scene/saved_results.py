@@ -8,17 +8,26 @@ can be verified and re-timed without planning again.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from varplan_pin.core.errors import InputError
-from varplan_pin.core.options import PlannerOptions
-from varplan_pin.geometry.verification import constraint_reasons, verify_path
+from varplan_pin.core.options import MIN_GAP, PlannerOptions
+from varplan_pin.geometry.verification import (
+    Clearance,
+    certify_clearance,
+    clearance_words,
+    constraint_reasons,
+    verify_path,
+)
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import Scene, load_scene
 from varplan_pin.trajectory.export import DEFAULT_RATE_HZ, export
+
+DEFAULT_OPTIONS = PlannerOptions()
 
 
 def load_result_for_scene(
@@ -59,32 +68,99 @@ def load_result_for_scene(
     return result, scene
 
 
-def reverify(result: Result, scene: Scene, world: CollisionWorld | None = None) -> tuple[bool, str]:
+@dataclass(frozen=True)
+class VerifierTolerances:
+    """What a saved path is held to: the verifier's own figures, never the file's.
+
+    A result file is data to be checked, so nothing in it may loosen its
+    check. The defaults are the planner's defaults; a caller (the CLI's
+    flags) may choose others explicitly.
+
+    Attributes:
+        check_step: Largest joint step [rad] between the first checked
+            configurations (the certification refines between them).
+        end_tolerance: Largest end error accepted [m] (tool position error
+            and end-condition residual at both ends).
+        safety_margin: Gap [m] every checked pair must keep over the whole
+            path; 0 asks for a gap above 1e-5 m, as the planner does.
+    """
+
+    check_step: float = DEFAULT_OPTIONS.check_step
+    end_tolerance: float = DEFAULT_OPTIONS.end_tolerance
+    safety_margin: float = DEFAULT_OPTIONS.safety_margin
+
+    def __post_init__(self) -> None:
+        # The planner's option checks, each error naming the flag that sets it.
+        for name in ("check_step", "end_tolerance", "safety_margin"):
+            value = getattr(self, name)
+            try:
+                DEFAULT_OPTIONS.replace(**{name: value})
+            except InputError as exc:
+                expected = str(exc).rpartition("expected ")[2]
+                flag = "--" + name.replace("_", "-")
+                raise InputError(f"{value!r} is invalid; expected {expected}", field=flag) from None
+
+
+@dataclass(frozen=True)
+class Reverification:
+    """The outcome of :func:`reverify_result`.
+
+    Attributes:
+        ok: Whether the path passes.
+        reason: Every failure, or a summary of the check when it passes.
+        clearance: The path's clearance (when collision-free), the figures
+            ``varplan plan`` reports for the same path.
+    """
+
+    ok: bool
+    reason: str
+    clearance: Clearance | None = None
+
+
+def reverify(
+    result: Result,
+    scene: Scene,
+    world: CollisionWorld | None = None,
+    tolerances: VerifierTolerances | None = None,
+) -> tuple[bool, str]:
+    """:func:`reverify_result` as ``(ok, reason)``."""
+    outcome = reverify_result(result, scene, world, tolerances)
+    return outcome.ok, outcome.reason
+
+
+def reverify_result(
+    result: Result,
+    scene: Scene,
+    world: CollisionWorld | None = None,
+    tolerances: VerifierTolerances | None = None,
+) -> Reverification:
     """Re-run the planner's acceptance test on a saved result in ``scene``.
 
     As in :meth:`varplan_pin.planning.Planner.plan`:
-    :func:`~varplan_pin.geometry.verification.verify_path`
-    on the exact geometry of ``CollisionWorld(scene.robot, scene.obstacles)``
-    (conservative advancement, steps of the result's ``check_step``), the
-    joint limits, and both end errors (tool position error and end-condition
-    residual) against the result's ``end_tolerance``. Options missing from
-    the result are taken from the scene.
+    :func:`~varplan_pin.geometry.verification.verify_path` on the exact
+    geometry of ``CollisionWorld(scene.robot, scene.obstacles)`` over the
+    whole continuous path, the joint limits on the control points (which
+    bound the whole path), the scene's path constraints, and both end errors
+    (tool position error and end-condition residual). The tolerances are
+    ``tolerances`` (the verifier's defaults when None), never the result's
+    own options: a file cannot loosen its own check.
 
     Returns:
-        ``(ok, reason)``: ``reason`` lists every failure, or summarises the
-        check when it passes.
+        The outcome, with the clearance figures of a collision-free path.
     """
     result, scene = load_result_for_scene(result, scene)
-    options = _result_options(result, scene)
+    tolerances = tolerances or VerifierTolerances()
     robot = scene.robot
     world = world or CollisionWorld(robot, scene.obstacles)
     p = np.asarray(result.control_points, dtype=float)
+    path = result.path
     ver = verify_path(
         world,
-        result.path,
-        options.check_step,
+        path,
+        tolerances.check_step,
         robot.lower,
         robot.upper,
+        min_clearance=max(MIN_GAP, tolerances.safety_margin),
         path_constraints=scene.path_constraints,
     )
     start_err = scene.start.position_error(robot, p[0])
@@ -93,35 +169,39 @@ def reverify(result: Result, scene: Scene, world: CollisionWorld | None = None) 
     h1 = scene.goal.error(robot, p[-1])
     end_err = max(start_err, goal_err, h0, h1)
     reasons = []
-    if end_err > options.end_tolerance:
+    if not np.isfinite(end_err) or end_err > tolerances.end_tolerance:
         reasons.append(
-            f"end error {end_err:.3g} above {options.end_tolerance} "
+            f"end error {end_err:.3g} m above {tolerances.end_tolerance:g} m "
             f"(start {max(start_err, h0):.3g}, goal {max(goal_err, h1):.3g})"
         )
     if not ver.collision_free:
-        s, a, b = ver.first_collision
         reasons.append(
-            f"collision at s={s:.3f} between {a} and {b} "
+            f"{ver.collision_reason()} "
             f"({len(ver.colliding_s)} of {len(ver.s)} checked configurations)"
         )
     if not ver.within_limits:
-        reasons.append("joint limits violated")
-    reasons += constraint_reasons(ver, scene.path_constraints, robot, result.path)
+        reasons.append(_limits_reason(p, robot))
+    reasons += constraint_reasons(ver, scene.path_constraints, robot, path)
     if reasons:
-        return False, "; ".join(reasons)
-    return True, (
+        return Reverification(False, "; ".join(reasons))
+    clearance = certify_clearance(world, path)
+    return Reverification(
+        True,
         f"verified in scene {scene.name!r}: {len(ver.s)} configurations checked, "
-        f"min distance {float(np.min(ver.min_distance)):.4g} m, end error {end_err:.2e}"
+        f"{clearance_words(clearance.certified, clearance.sampled)}, end error {end_err:.2e} m",
+        clearance,
     )
 
 
-def _result_options(result: Result, scene: Scene) -> PlannerOptions:
-    keys = ("check_step", "end_tolerance")
-    saved = {k: v for k, v in (result.options or {}).items() if k in keys and v is not None}
-    try:
-        return scene.options.replace(**saved) if saved else scene.options
-    except InputError as exc:
-        raise InputError(f"bad saved option ({exc})", result.scene, "options") from None
+def _limits_reason(control_points: np.ndarray, robot) -> str:
+    """Which joint's control points leave its limits, and by how much."""
+    over = np.maximum(control_points - robot.upper, robot.lower - control_points)
+    j = int(np.argmax(np.max(over, axis=0)))
+    return (
+        f"joint limits violated: joint {robot.joint_names[j]!r} reaches "
+        f"{float(control_points[np.argmax(over[:, j]), j]):.4g} outside "
+        f"[{robot.lower[j]:.4g}, {robot.upper[j]:.4g}] (control points bound the whole path)"
+    )
 
 
 # --------------------------------------------------------------- command
@@ -150,6 +230,7 @@ def retime_saved_result(
     max_acceleration: float | list[float] | None = None,
     verify: bool = True,
     plot: str | Path | None = None,
+    tolerances: VerifierTolerances | None = None,
 ) -> tuple[int, str]:
     """Load, re-verify, time and export a saved result: the ``varplan time`` command.
 
@@ -162,7 +243,7 @@ def retime_saved_result(
     result, scene = load_result_for_scene(result_json, scene_yaml)
     lines = [f"result     {result_json} in scene {scene.name}"]
     if verify:
-        ok, reason = reverify(result, scene)
+        ok, reason = reverify(result, scene, tolerances=tolerances)
         lines.append(f"verify     {'ok' if ok else 'FAILED'}: {reason}")
         if not ok:
             return 1, "\n".join(lines)

@@ -265,7 +265,7 @@ class Problem:
         taper = options.clearance_taper
         ramp = np.minimum(self.sample_params, 1.0 - self.sample_params)
         ramp = np.clip(ramp / taper, 0.0, 1.0) if taper > 0 else np.ones_like(ramp)
-        self.sample_clearance = options.clearance * (0.2 + 0.8 * ramp)
+        self.sample_clearance = options.safety_margin + options.clearance * (0.2 + 0.8 * ramp)
         # At a fixed end configuration the constraints are constants the
         # optimiser cannot change (a given start state or goal may lie closer
         # to an obstacle than the clearance): they are dropped (never active).
