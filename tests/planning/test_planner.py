@@ -542,3 +542,40 @@ def test_a_seed_with_a_detour_is_compared_with_a_second_one(monkeypatch):
             assert length(fitted) == min(length(c) for c in candidates)
             compared += len(candidates) == 2
     assert compared  # the case under test happens on these problems
+
+
+def test_a_safety_margin_is_certified_over_the_whole_path():
+    """With safety_margin, found means every pair keeps it (certified), meshes as meshes."""
+    from varplan_pin.bench.mbm import get_problem, problem_scene
+    from varplan_pin.scene import plan
+
+    scene = problem_scene(get_problem("box", 1), "pose")
+    result = plan(scene, seed=0, safety_margin=0.002)
+    assert result.found, result.reason
+    assert result.metrics["min_distance"] > 0.002
+    assert result.metrics["min_distance_sampled"] >= result.metrics["min_distance"]
+
+
+def test_a_safety_margin_that_an_end_cannot_keep_is_a_named_failure():
+    """Ends closer than the margin: found is False, and the reason names the margin."""
+    import pinocchio as pin
+
+    from varplan_pin import Configuration, Obstacle, Planner, PlannerOptions
+    from varplan_pin.bench.mbm import mbm_robot
+
+    robot = mbm_robot()
+    q_goal = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    hand = robot.tool_placement(q_goal).translation
+    # A thin plate 3 mm below the lowest point of the hand's collision mesh, roughly.
+    plate = Obstacle.box(
+        "plate", [0.4, 0.4, 0.01], pin.SE3(np.eye(3), hand + np.array([0.0, 0.0, -0.2]))
+    )
+    planner = Planner(robot, [plate], PlannerOptions())
+    world = planner.world
+    gap = float(world.exact_min_distance(q_goal)[0])
+    assert gap > 0
+    q_start = q_goal + np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    options = PlannerOptions(safety_margin=gap + 0.001, max_restarts=1)
+    result = planner.plan(Configuration(q_start), Configuration(q_goal), options=options)
+    assert not result.found
+    assert "closer than the safety margin" in result.reason, result.reason

@@ -305,9 +305,8 @@ def _plan(
     )
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
-    failure = _unreachable(planner, start, starts, "start") or _unreachable(
-        planner, goal, goals, "goal"
-    )
+    failure = _unreachable(planner, start, starts, "start", options, path_constraints)
+    failure = failure or _unreachable(planner, goal, goals, "goal", options, path_constraints)
     if failure:
         return _failed(label, options, robot, failure, timing, t0)
 
@@ -741,8 +740,15 @@ def _admissible_ends(
     return admissible
 
 
-def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates, label: str) -> str:
-    """Why ``end`` cannot be planned to, naming the obstacle or pair; "" if it can."""
+def _unreachable(
+    planner: Planner,
+    end: EndCondition,
+    candidates: EndCandidates,
+    label: str,
+    options: PlannerOptions,
+    path_constraints: tuple[PathConstraint, ...] = (),
+) -> str:
+    """Why ``end`` cannot be planned to, naming the obstacle, pair or constraint; "" if it can."""
     robot = planner.robot
     if candidates.configurations:
         if any(candidates.collision_free):
@@ -754,31 +760,63 @@ def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates,
                 return (
                     f"{label} point {np.round(point, 6).tolist()} is inside obstacle {inside[0]!r}"
                 )
-        blocking = _most_colliding_pair(planner.world, candidates.configurations)
-        if end.fixed_configuration is not None:
-            return f"{label} configuration is in collision: {blocking}"
-        return (
-            f"{label} is reached only by colliding configurations: none of "
-            f"{len(candidates.configurations)} IK solutions is collision-free ({blocking})"
+        kind, cause = _blocking_cause(
+            planner.world, candidates.configurations, options, path_constraints
         )
+        if end.fixed_configuration is not None:
+            return f"{label} configuration {_FIXED_END_FAILS[kind]}: {cause}"
+        count = len(candidates.configurations)
+        return f"{label} is reached only by {_FREE_END_FAILS[kind].format(count)} ({cause})"
     return (
         f"{label} is out of reach: the closest tool position found is "
         f"{candidates.best_error:.4g} m from the target {end.target_position(robot).tolist()}"
     )
 
 
-def _most_colliding_pair(world: CollisionWorld, configurations: list[np.ndarray]) -> str:
-    """The pair in collision in most of ``configurations``, as text."""
+def _blocking_cause(
+    world: CollisionWorld,
+    configurations: list[np.ndarray],
+    options: PlannerOptions,
+    path_constraints: tuple[PathConstraint, ...],
+) -> tuple[str, str]:
+    """What keeps most of ``configurations`` out, as ``(kind, cause)``.
+
+    The kind is ``"collision"`` (a contact on the exact geometry),
+    ``"constraint"`` (a violated path constraint) or ``"margin"`` (a pair
+    closer than the safety margin), checked in that order.
+    """
     counts: dict[tuple[str, str], int] = {}
+    robot = world.robot
     for q in configurations:
-        for pair in world.colliding_pairs(q):
-            key = (pair.name_a, pair.name_b)
-            counts[key] = counts.get(key, 0) + 1
-    if not counts:
-        return "no pair collides on the exact geometry"
-    (a, b), n = max(counts.items(), key=lambda item: item[1])
-    where = f"{n} of {len(configurations)}" if len(configurations) > 1 else "it"
-    return f"{a!r} collides with {b!r} in {where}"
+        pairs = world.colliding_pairs(q)
+        broken = [c for c in path_constraints if c.values_and_gradients(robot, q)[0][0] > 0.0]
+        if pairs:
+            key = ("collision", f"{pairs[0].name_a!r} collides with {pairs[0].name_b!r}")
+        elif broken:
+            key = ("constraint", f"{broken[0].key}: {broken[0].describe(robot, q)}")
+        else:
+            d, k = world.exact_min_distance(q)
+            info = world.pair_info[k] if k >= 0 else None
+            names = f"{info.name_a!r} and {info.name_b!r}" if info else "no pair"
+            key = ("margin", f"{names} {d:.4g} m apart, margin {options.safety_margin:g} m")
+        counts[key] = counts.get(key, 0) + 1
+    (kind, cause), n = max(counts.items(), key=lambda item: item[1])
+    where = f" in {n} of {len(configurations)}" if len(configurations) > 1 else ""
+    return kind, cause + where
+
+
+# How an end that no admissible configuration reaches is described, by kind.
+_FIXED_END_FAILS = {
+    "collision": "is in collision",
+    "constraint": "violates a path constraint",
+    "margin": "is closer than the safety margin",
+}
+_FREE_END_FAILS = {
+    "collision": "colliding configurations: none of {} IK solutions is collision-free",
+    "constraint": "configurations that violate a path constraint: none of {} IK solutions "
+    "satisfies it",
+    "margin": "configurations closer than the safety margin: none of {} IK solutions keeps it",
+}
 
 
 def _verify(
