@@ -228,7 +228,7 @@ def _dense_exact_minimum(world, path, count: int) -> float:
 
 
 def test_clearance_is_certified_below_the_continuous_minimum_and_near_it():
-    """Known geometry: the certified figure is below the path's true minimum, within 10 % of it."""
+    """Known geometry: the certified figure is below the path's true minimum, and near it."""
     from varplan_pin.geometry.verification import CLEARANCE_FRACTION, certify_clearance
 
     robot = dh_robot(planar_chain_dict([1.0, 1.0], width=0.1))

@@ -187,8 +187,11 @@ class Verification:
 
 
 # The certified clearance is driven up to this fraction of the exact minimum
-# found at the samples (a tighter fraction costs more samples near contact).
-CLEARANCE_FRACTION = 0.9
+# found at the samples. Near the minimum the samples must be about
+# 2 (1 - fraction) d / c apart (d the clearance, c the closing-speed bound):
+# 0.9 needed five times the exact (mesh) queries of 0.5 on MotionBenchMaker
+# plans, and made the clearance a third of a plan's time.
+CLEARANCE_FRACTION = 0.5
 CLEARANCE_GRID_STEP = 0.05  # [rad] the first configurations' spacing in every joint
 CLEARANCE_SAMPLES = 4096  # configurations added, at most, to certify the clearance
 CLEARANCE_QUERIES = 20000  # exact (mesh) pair queries, at most
@@ -278,30 +281,39 @@ class _ClearanceState:
     def sampled_minimum(self) -> float:
         """The smallest exact distance at the checked configurations [m].
 
-        Rows in the order of their smallest bound: each row's pairs below
-        the smallest exact value so far get their hull distances, then the
-        meshes among them their exact ones, nearest first; a row whose
-        smallest bound is not below that value ends the search (the rows
-        after it have larger bounds, and bounds never exceed distances).
+        Rows in the order of their smallest bound, in chunks of growing
+        size: each chunk's pairs below the smallest exact value so far get
+        their hull distances, then the meshes among them their exact ones,
+        nearest first. A row whose smallest bound is not below that value
+        ends the search (the rows after it have larger bounds, and bounds
+        never exceed distances).
         """
         best = np.inf
         row_minimum = np.min(self.bounds, axis=1, initial=np.inf)
-        for row in np.argsort(row_minimum, kind="stable").tolist():
-            if not row_minimum[row] < best or self.exact_queries >= CLEARANCE_QUERIES:
+        order = np.argsort(row_minimum, kind="stable")
+        begin, chunk = 0, 1
+        while begin < len(order) and self.exact_queries < CLEARANCE_QUERIES:
+            rows = order[begin : begin + chunk]
+            rows = rows[row_minimum[rows] < best]
+            if not rows.size:
                 break
+            begin, chunk = begin + chunk, 2 * chunk
             wanted = np.zeros(self.bounds.shape, dtype=bool)
-            wanted[row] = (self.bounds[row] < best) & (self.level[row] == 0)
-            if wanted.any():
-                self.tighten(wanted)
+            wanted[rows] = (self.bounds[rows] < best) & (self.level[rows] == 0)
+            self.tighten(wanted)
             best = min(best, self.smallest_exact())
-            for k in np.argsort(self.bounds[row], kind="stable").tolist():
-                if not self.bounds[row, k] < best:
+            # Meshes nearest first, a few at a time: each exact value found
+            # may spare the farther ones.
+            while True:
+                entries = (self.level[rows] == 1) & (self.bounds[rows] < best)
+                at, k = np.nonzero(entries)
+                if not at.size:
                     break
-                if self.level[row, k] == 1:
-                    wanted[:] = False
-                    wanted[row, k] = True
-                    self.tighten(wanted)
-                    best = min(best, float(self.bounds[row, k]))
+                nearest = np.argsort(self.bounds[rows][at, k], kind="stable")[:4]
+                wanted[:] = False
+                wanted[rows[at[nearest]], k[nearest]] = True
+                self.tighten(wanted)
+                best = min(best, self.smallest_exact())
         return best
 
     def interval_bounds(self, closing_on) -> np.ndarray:
