@@ -18,7 +18,7 @@ from conftest import (
 )
 
 from varplan_pin.geometry.world import CollisionWorld
-from varplan_pin.robots.robot import _pair_key
+from varplan_pin.robots.pairs import pair_key
 
 
 # ------------------------------------------------------------------ fixtures
@@ -351,7 +351,7 @@ def test_panda_self_collision_pairs_skip_adjacent_and_srdf_pairs(panda_world, pa
         assert ja != jb and parents[ja] != jb and parents[jb] != ja
         links = tuple(sorted(n.rsplit("_", 1)[0] for n in (info.name_a, info.name_b)))
         assert links not in never
-        assert _pair_key(info.name_a, info.name_b) not in panda.disabled_pairs
+        assert pair_key(info.name_a, info.name_b) not in panda.disabled_pairs
     # Every obstacle is checked against every robot geometry.
     for obstacle in ("ball", "crate", "pole"):
         count = sum(1 for p in panda_world.pair_info if p.name_b == obstacle)

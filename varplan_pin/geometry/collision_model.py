@@ -25,9 +25,11 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from varplan_pin.core.errors import InputError
 from varplan_pin.geometry.batch_distance import batch_for
 from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.kinematics.kernel import kernel_for
+from varplan_pin.robots.pairs import OBSTACLE_TOUCH_LINK
 from varplan_pin.robots.robot import Robot
 
 # Coal's default GJK tolerance (1e-6) makes distances noisy at the scale of a
@@ -182,6 +184,33 @@ def _robot_part(
     return part
 
 
+def _obstacle_columns(
+    robot: Robot, robot_names: list[str], obstacles: list[Obstacle]
+) -> list[list[int]]:
+    """For each robot geometry, the obstacles (by index) it is checked against.
+
+    Every obstacle but those whose ``touch_links`` name the geometry's link.
+
+    Raises:
+        InputError: An obstacle's ``touch_links`` names a link that carries no
+            collision geometry.
+    """
+    for obstacle in obstacles:
+        unknown = robot.unknown_links(obstacle.touch_links or ())
+        if unknown:
+            raise InputError(
+                f"obstacle {obstacle.name!r}: touch_links {unknown} are not links with "
+                f"collision geometry; links: {list(robot.collision_links)}",
+                source=robot.name,
+                field="touch_links",
+            )
+    columns = []
+    for name in robot_names:
+        link = robot.geometry_link(name)
+        columns.append([i for i, o in enumerate(obstacles) if link not in (o.touch_links or ())])
+    return columns
+
+
 @dataclass(frozen=True)
 class PairInfo:
     """One checked pair: geometry names and whether it is a self-collision pair."""
@@ -199,11 +228,21 @@ class CollisionModel:
     geometry models, in :attr:`pair_info` and in every (..., P) array the
     queries return.
 
+    Every robot geometry is checked against every obstacle, except the
+    geometries of the links an obstacle's ``touch_links`` names; the robot's
+    own pairs are :attr:`Robot.checked_pairs
+    <varplan_pin.robots.robot.Robot.checked_pairs>`. :attr:`skipped_pairs`
+    lists every pair not checked, with the reason.
+
     Args:
-        robot: The robot (its collision geometry and disabled pairs).
+        robot: The robot (its collision geometry and skipped self pairs).
         obstacles: Fixed obstacles (attached to the world).
         convex_hulls: Use convex hulls of robot meshes in the optimiser
             geometry (exact geometry is never convexified).
+
+    Raises:
+        InputError: An obstacle's ``touch_links`` names a link without
+            collision geometry.
 
     Attributes:
         batch: The batched Coal queries of the optimiser geometry
@@ -245,9 +284,17 @@ class CollisionModel:
         names = [g.name for g in self.exact_model.geometryObjects]
         self._names = names
         nr = self.num_robot_geometries
-        obstacle_columns = list(range(nr, len(names)))
+        obstacle_columns = _obstacle_columns(robot, names[:nr], obstacles)
+        self.skipped_obstacle_pairs = {
+            (names[a], obstacle.name): OBSTACLE_TOUCH_LINK
+            for a in range(nr)
+            for obstacle in obstacles
+            if robot.geometry_link(names[a]) in (obstacle.touch_links or ())
+        }
         pairs = [
-            (a, b) for a in range(nr) for b in [*robot_part.self_partners[a], *obstacle_columns]
+            (a, b)
+            for a in range(nr)
+            for b in [*robot_part.self_partners[a], *(nr + i for i in obstacle_columns[a])]
         ]
         self.pairs = np.array(pairs, dtype=int).reshape(-1, 2)
         # One call per model: the map's upper triangle, row by row, is the
@@ -383,6 +430,14 @@ class CollisionModel:
         self.geometry_placements = np.array(
             [g.placement.homogeneous for g in self.opt_model.geometryObjects]
         ).reshape(-1, 4, 4)
+
+    @property
+    def skipped_pairs(self) -> dict[tuple[str, str], str]:
+        """Every pair not checked, with its reason: the robot's own
+        (:attr:`Robot.skipped_pairs <varplan_pin.robots.robot.Robot.skipped_pairs>`,
+        sorted name pairs) and the robot-obstacle pairs of the obstacles'
+        ``touch_links`` (``(robot geometry, obstacle)``)."""
+        return {**self.robot.skipped_pairs, **self.skipped_obstacle_pairs}
 
     @cached_property
     def pair_info(self) -> list[PairInfo]:

@@ -13,10 +13,17 @@ objects, see :mod:`varplan_pin.scene`)::
 
 Lengths are in metres. Cylinders and capsules lie along their local z axis;
 a capsule's ``length`` excludes its caps.
+
+An obstacle a link rests on or touches by design (a robot base standing on a
+table) names that link in ``touch_links``: the pairs of that link's geometries
+with this obstacle are not checked::
+
+    table = Obstacle.box("table", [1.0, 0.8, 0.05], placement, touch_links=["base_link"])
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,12 +51,27 @@ class Obstacle:
         params: Shape parameters: ``size`` [m] (3), ``radius`` [m], ``length``
             [m], ``file`` (absolute path) and ``scale`` (3).
         placement: Pose of the shape's frame in the world.
+        touch_links: Robot links allowed to touch this obstacle (their pairs
+            with it are not checked); link names, not geometry names (see
+            :attr:`Robot.collision_links <varplan_pin.robots.robot.Robot.collision_links>`).
+            For a payload (:meth:`Robot.with_attached
+            <varplan_pin.robots.robot.Robot.with_attached>`), the links it may
+            touch; None there means the default rule.
     """
 
     name: str
     type: str
     params: dict[str, Any]
     placement: pin.SE3
+    touch_links: tuple[str, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.touch_links is not None:
+            links = (self.touch_links,) if isinstance(self.touch_links, str) else self.touch_links
+            links = tuple(links)
+            if not all(isinstance(link, str) and link for link in links):
+                raise ValueError(f"touch_links must be link names, got {self.touch_links!r}")
+            object.__setattr__(self, "touch_links", links)
 
     def geometry(self) -> coal.CollisionGeometry:
         """A new Coal geometry of the exact shape (meshes as BVH of triangles)."""
@@ -71,6 +93,8 @@ class Obstacle:
             data[key] = value.tolist() if isinstance(value, np.ndarray) else value
         data["xyz"] = self.placement.translation.tolist()
         data["rpy"] = pin.rpy.matrixToRpy(self.placement.rotation).tolist()
+        if self.touch_links is not None:
+            data["touch_links"] = list(self.touch_links)
         return data
 
     def contains(self, point: np.ndarray) -> bool:
@@ -90,46 +114,73 @@ class Obstacle:
 
     # ------------------------------------------------------------ constructors
     @classmethod
-    def box(cls, name: str, size, placement: pin.SE3 | None = None) -> Obstacle:
+    def box(
+        cls,
+        name: str,
+        size,
+        placement: pin.SE3 | None = None,
+        touch_links: Sequence[str] | None = None,
+    ) -> Obstacle:
         """A box of edge lengths ``size`` [m] (3,), centred on its frame."""
-        return cls(name, "box", {"size": _positive(size, 3, "size")}, _placement(placement))
+        params = {"size": _positive(size, 3, "size")}
+        return cls(name, "box", params, _placement(placement), touch_links)
 
     @classmethod
-    def sphere(cls, name: str, radius: float, placement: pin.SE3 | None = None) -> Obstacle:
+    def sphere(
+        cls,
+        name: str,
+        radius: float,
+        placement: pin.SE3 | None = None,
+        touch_links: Sequence[str] | None = None,
+    ) -> Obstacle:
         """A sphere of ``radius`` [m] centred on its frame."""
-        return cls(
-            name, "sphere", {"radius": _positive(radius, None, "radius")}, _placement(placement)
-        )
+        params = {"radius": _positive(radius, None, "radius")}
+        return cls(name, "sphere", params, _placement(placement), touch_links)
 
     @classmethod
     def cylinder(
-        cls, name: str, radius: float, length: float, placement: pin.SE3 | None = None
+        cls,
+        name: str,
+        radius: float,
+        length: float,
+        placement: pin.SE3 | None = None,
+        touch_links: Sequence[str] | None = None,
     ) -> Obstacle:
         """A cylinder of ``radius`` and ``length`` [m] along its local z axis."""
         params = {
             "radius": _positive(radius, None, "radius"),
             "length": _positive(length, None, "length"),
         }
-        return cls(name, "cylinder", params, _placement(placement))
+        return cls(name, "cylinder", params, _placement(placement), touch_links)
 
     @classmethod
     def capsule(
-        cls, name: str, radius: float, length: float, placement: pin.SE3 | None = None
+        cls,
+        name: str,
+        radius: float,
+        length: float,
+        placement: pin.SE3 | None = None,
+        touch_links: Sequence[str] | None = None,
     ) -> Obstacle:
         """A capsule: a cylinder of ``length`` [m] (caps excluded) with half-sphere caps."""
         params = {
             "radius": _positive(radius, None, "radius"),
             "length": _positive(length, None, "length"),
         }
-        return cls(name, "capsule", params, _placement(placement))
+        return cls(name, "capsule", params, _placement(placement), touch_links)
 
     @classmethod
     def mesh(
-        cls, name: str, file: str | Path, scale=(1.0, 1.0, 1.0), placement: pin.SE3 | None = None
+        cls,
+        name: str,
+        file: str | Path,
+        scale=(1.0, 1.0, 1.0),
+        placement: pin.SE3 | None = None,
+        touch_links: Sequence[str] | None = None,
     ) -> Obstacle:
         """A triangle mesh read by Coal from ``file`` (STL, OBJ, DAE, ...), scaled per axis."""
         params = {"file": str(Path(file).resolve()), "scale": _positive(scale, 3, "scale").tolist()}
-        return cls(name, "mesh", params, _placement(placement))
+        return cls(name, "mesh", params, _placement(placement), touch_links)
 
 
 def _placement(placement: pin.SE3 | None) -> pin.SE3:

@@ -114,6 +114,10 @@ class CollisionWorld:
     )
     pairs = _geometry_attribute("pairs", "Checked pairs, geometry indices (P, 2).")
     pair_info = _geometry_attribute("pair_info", "Names of each pair, list of PairInfo (P,).")
+    skipped_pairs = _geometry_attribute(
+        "skipped_pairs",
+        "Every pair not checked (self and robot-obstacle), with its reason, by name pair.",
+    )
     num_pairs = _geometry_attribute("num_pairs", "Number of checked pairs P.")
     parent_joint = _geometry_attribute("parent_joint", "Parent joint of each geometry (G,).")
     support_mask = _geometry_attribute(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import xml.etree.ElementTree as ET
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,6 +17,18 @@ import numpy as np
 import pinocchio as pin
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.robots.pairs import (
+    PAIR_RULES,
+    PAYLOAD_TOUCH_LINK,
+    RIGID_WITH_PAYLOAD,
+    CheckedPairs,
+    LinkTree,
+    link_tree,
+    named_pairs,
+    pair_key,
+    self_pair_reasons,
+    srdf_link_pairs,
+)
 
 TOOL_FRAME_NAME = "varplan_tool"
 
@@ -59,12 +72,18 @@ class Robot:
         visual_model: Visual geometry, for viewers (may equal the collision one).
         tool_frame: Name of the frame the tool point is attached to.
         tool_offset: Tool point in ``tool_frame`` [m].
-        disabled_pairs: Pairs of collision geometry names never checked
-            (adjacent links, SRDF ``disable_collisions``).
+        skipped_pairs: The self pairs of collision geometry names that are
+            not checked, each with its reason (:mod:`varplan_pin.robots.pairs`;
+            :attr:`checked_pairs` lists both sides).
         link_lengths: Length of each collision geometry [m], by name, used by
             the paper's normalised proximity measure.
         spec: The scene-file form of the robot (see :mod:`varplan_pin.robots.sources`),
             or None for a robot with no file form.
+        link_tree: The full kinematic tree (before locking) and each
+            geometry's joint and link there, which the pair rules are decided
+            on; built from ``model`` if not given.
+        pair_rule: ``"all"`` (the adjacency, welding and SRDF rules) or
+            ``"model"`` (the self pairs of the user's GeometryModel).
     """
 
     name: str
@@ -73,10 +92,12 @@ class Robot:
     visual_model: pin.GeometryModel
     tool_frame: str
     tool_offset: np.ndarray
-    disabled_pairs: set[tuple[str, str]] = field(default_factory=set)
+    skipped_pairs: dict[tuple[str, str], str] = field(default_factory=dict)
     link_lengths: dict[str, float] = field(default_factory=dict)
     #: The scene-file form of this robot (``{"urdf": path, ...}``), if it has one.
     spec: dict | None = field(default=None, compare=False)
+    link_tree: LinkTree | None = field(default=None, repr=False)
+    pair_rule: str = "all"
     # Convex hulls of the collision meshes by geometry name, built on first
     # use (Qhull, which would otherwise run for every plan) and shared read-only.
     hull_cache: dict[str, object] = field(default_factory=dict, repr=False, compare=False)
@@ -98,6 +119,8 @@ class Robot:
 
     def __post_init__(self) -> None:
         self.tool_offset = np.asarray(self.tool_offset, dtype=float).reshape(3)
+        if self.link_tree is None:
+            self.link_tree = link_tree(self.model, self.collision_model)
         if not self.model.existFrame(self.tool_frame):
             frames = [f.name for f in self.model.frames][1:]
             raise InputError(
@@ -120,26 +143,106 @@ class Robot:
         )
         self.data = self.model.createData()
 
+    # ------------------------------------------------------------------ pairs
+    @property
+    def disabled_pairs(self) -> frozenset[tuple[str, str]]:
+        """The self pairs not checked (the keys of :attr:`skipped_pairs`), sorted name pairs."""
+        return frozenset(self.skipped_pairs)
+
+    @property
+    def checked_pairs(self) -> CheckedPairs:
+        """The self pairs checked, and every skipped one with its reason.
+
+        Example::
+
+            pairs = robot.checked_pairs
+            len(pairs.checked), pairs.reasons()   # {"adjacent on the full model": 9, ...}
+            print(pairs)                          # one line per pair
+        """
+        names = [g.name for g in self.collision_model.geometryObjects]
+        checked = []
+        for i, a in enumerate(names):
+            for b in names[i + 1 :]:
+                key = pair_key(a, b)
+                if key not in self.skipped_pairs:
+                    checked.append(key)
+        return CheckedPairs(tuple(sorted(checked)), dict(self.skipped_pairs))
+
+    @property
+    def collision_links(self) -> tuple[str, ...]:
+        """The links that carry collision geometry (payloads included), sorted.
+
+        These are the names ``touch_links`` accept (:meth:`with_attached`,
+        :class:`~varplan_pin.geometry.obstacles.Obstacle`).
+        """
+        return tuple(sorted(set(self.link_tree.geometry_link.values())))
+
+    def geometry_link(self, geometry: str) -> str:
+        """The link of the collision geometry named ``geometry`` (its own name if unknown)."""
+        return self.link_tree.geometry_link.get(geometry, geometry)
+
+    def unknown_links(self, links: Sequence[str]) -> list[str]:
+        """The names in ``links`` that are not :attr:`collision_links`."""
+        known = set(self.link_tree.geometry_link.values())
+        return [link for link in links if link not in known]
+
     # ------------------------------------------------------- attached objects
     def with_attached(
-        self, name: str, geometry: coal.CollisionGeometry, placement: pin.SE3
+        self,
+        name: str,
+        geometry: coal.CollisionGeometry,
+        placement: pin.SE3,
+        touch_links: Sequence[str] | None = None,
     ) -> Robot:
         """This robot carrying a payload fixed to the tool frame.
 
         The payload (a Coal shape, e.g. ``coal.Box``) is placed at
         ``placement`` in the tool frame (:attr:`tool_frame`, offset included)
-        and collides like a link: with the obstacles and with every link that
-        is neither on the tool's joint nor on its parent or child joints (those
-        hold it, or move rigidly with it). The kinematics are shared; the
-        collision model is a copy with the payload added.
+        and collides like a link: with the obstacles and with every link but
+        its touch links. The kinematics are shared; the collision model is a
+        copy with the payload added.
+
+        Args:
+            name: The payload's geometry name (also its link name, for
+                obstacles' ``touch_links``).
+            geometry: Its shape.
+            placement: Its placement in the tool frame.
+            touch_links: The links the payload may touch (as MoveIt's attached
+                objects' touch links). By default, the links on the joint that
+                carries the tool frame and on the joints next to it in the full
+                model (those hold it). Links that move rigidly with the payload
+                (on the same body of the planned model) are never checked
+                against it: no motion changes their distance.
 
         Raises:
-            InputError: If a geometry of that name exists.
+            InputError: If a geometry of that name exists, or a touch link is
+                not a link with collision geometry.
         """
         names = [g.name for g in self.collision_model.geometryObjects]
         if name in names:
             raise InputError(f"a collision geometry named {name!r} exists", field="attached")
+        tree = self.link_tree
         frame = self.model.frames[self.tool_frame_id]
+        # The joint of the full model whose body carries the tool frame (an unlocked one).
+        body = tree.joint_names.index(self.model.names[frame.parentJoint])
+        if touch_links is None:
+            touching = {
+                tree.geometry_link[g]
+                for g in names
+                if tree.adjacent(tree.geometry_joint[g], body)
+                or tree.body(tree.geometry_joint[g]) == body
+            }
+        else:
+            touch_links = [touch_links] if isinstance(touch_links, str) else list(touch_links)
+            unknown = self.unknown_links(touch_links)
+            if unknown:
+                raise InputError(
+                    f"touch_links {unknown} are not links with collision geometry; "
+                    f"links: {list(self.collision_links)}",
+                    source=self.name,
+                    field="touch_links",
+                )
+            touching = set(touch_links)
         collision = self.collision_model.copy()
         payload = pin.GeometryObject(
             name, frame.parentJoint, self.tool_frame_id, frame.placement * placement, geometry
@@ -151,17 +254,18 @@ class Robot:
         )
         shown.meshColor = np.array([0.85, 0.55, 0.2, 1.0])
         visual.addGeometryObject(shown)
-        joint, parents = frame.parentJoint, self.model.parents
-        disabled = set(self.disabled_pairs)
-        for other in self.collision_model.geometryObjects:
-            j = other.parentJoint
-            if j == joint or parents[j] == joint or parents[joint] == j:
-                disabled.add(_pair_key(name, other.name))
+        skipped = dict(self.skipped_pairs)
+        for other in names:
+            if tree.geometry_link[other] in touching:
+                skipped[pair_key(name, other)] = PAYLOAD_TOUCH_LINK
+            elif tree.body(tree.geometry_joint[other]) == body:
+                skipped[pair_key(name, other)] = RIGID_WITH_PAYLOAD
         carrying = copy.copy(self)
         carrying.name = f"{self.name}+{name}"
         carrying.collision_model = collision
         carrying.visual_model = visual
-        carrying.disabled_pairs = disabled
+        carrying.skipped_pairs = skipped
+        carrying.link_tree = tree.with_geometry(name, body, name)
         carrying.link_lengths = {**self.link_lengths, name: _geometry_extent(payload)}
         carrying.hull_cache = dict(self.hull_cache)
         carrying.batch_shape_cache = {}
@@ -237,6 +341,7 @@ class Robot:
         locked_joints: dict[str, float] | None = None,
         name: str | None = None,
         urdf: str | Path | None = None,
+        pairs: str = "auto",
     ) -> Robot:
         """A robot from the Pinocchio objects a user already has.
 
@@ -257,14 +362,40 @@ class Robot:
             urdf: The URDF file the models came from, if any: it gives the
                 robot a file form, so that scenes with it can be written out
                 (:meth:`varplan_pin.scene.Scene.to_yaml`).
+            pairs: Which self pairs are checked. ``"model"``: exactly those
+                ``collision_model.collisionPairs`` activates (what
+                ``pin.computeCollisions`` would check), less the SRDF's and
+                those welded by a locked joint. ``"all"``: the planner's rule,
+                every pair but those adjacent on the full model, welded by a
+                locked joint or disabled by the SRDF. ``"auto"`` (default):
+                ``"model"`` if the GeometryModel activates any pair, else
+                ``"all"`` (a model fresh from ``pin.buildModelsFromUrdf`` has
+                none). :attr:`checked_pairs` shows the outcome.
 
         Raises:
             InputError: A joint with ``nq != nv`` (continuous or free-flyer;
                 the URDF path plans continuous joints as revolute ones within
                 [-2 pi, 2 pi]: use :meth:`from_urdf_file`, or lock the joint),
-                a missing tool frame or locked joint.
+                a missing tool frame or locked joint, an unknown ``pairs``, or
+                ``pairs="model"`` with a GeometryModel that activates no pair.
         """
         name = name or model.name or "robot"
+        if pairs not in PAIR_RULES:
+            raise InputError(
+                f"pairs must be one of {list(PAIR_RULES)}, got {pairs!r}",
+                source=name,
+                field="pairs",
+            )
+        model_pairs = named_pairs(collision_model)
+        if pairs == "model" and not model_pairs:
+            raise InputError(
+                "pairs='model' but the GeometryModel activates no collision pair "
+                "(call collision_model.addAllCollisionPairs() and pin.removeCollisionPairs, "
+                "or use pairs='all')",
+                source=name,
+                field="pairs",
+            )
+        use_model = pairs == "model" or (pairs == "auto" and bool(model_pairs))
         for jid in range(1, model.njoints):
             joint = model.joints[jid]
             if joint.nq != joint.nv:
@@ -287,6 +418,7 @@ class Robot:
             srdf_path=srdf,
             locked_joints=locked_joints,
             source=name,
+            model_pairs=model_pairs if use_model else None,
         )
         if urdf is not None:
             robot.spec = urdf_spec(urdf, tool_frame, tool_offset, srdf, locked_joints)
@@ -306,8 +438,22 @@ class Robot:
         locked_joints: dict[str, float] | None,
         link_lengths: dict[str, float] | None = None,
         source: str,
+        model_pairs: set[tuple[str, str]] | None = None,
     ) -> Robot:
-        """The robot of models the caller owns (they are reduced and changed)."""
+        """The robot of models the caller owns (they are reduced and changed).
+
+        ``model_pairs``: the only self pairs to check (the user's GeometryModel's),
+        or None for the adjacency rule; see :func:`~varplan_pin.robots.pairs.self_pair_reasons`.
+        """
+        names = [g.name for g in collision.geometryObjects]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise InputError(
+                f"collision geometry names must be unique (pairs are named by them); "
+                f"repeated: {duplicates}",
+                source=source,
+                field="collision_model",
+            )
         locked = dict(locked_joints or {})
         q_ref = pin.neutral(full)
         lock_ids = []
@@ -321,6 +467,9 @@ class Robot:
             jid = full.getJointId(joint_name)
             q_ref[full.joints[jid].idx_q] = float(value)
             lock_ids.append(jid)
+        # The pair rules are decided on the full model: locking a joint must not
+        # make the links on either side of it neighbours.
+        tree = link_tree(full, collision, lock_ids)
         if lock_ids:
             model, (collision, visual) = pin.buildReducedModel(
                 full, [collision, visual], lock_ids, q_ref
@@ -332,9 +481,8 @@ class Robot:
         if model.nq == 0:
             raise InputError("the robot has no joint to plan", source=source)
 
-        disabled = _adjacent_pairs(model, collision)
-        if srdf_path is not None:
-            disabled |= _srdf_disabled_pairs(Path(srdf_path), collision)
+        srdf_pairs = srdf_link_pairs(Path(srdf_path)) if srdf_path is not None else set()
+        skipped = self_pair_reasons(tree, names, srdf_pairs, model_pairs)
         lengths = dict(link_lengths or {})
         for geom in collision.geometryObjects:
             lengths.setdefault(geom.name, _geometry_extent(geom))
@@ -345,8 +493,10 @@ class Robot:
             visual_model=visual,
             tool_frame=tool_frame,
             tool_offset=np.zeros(3) if tool_offset is None else tool_offset,
-            disabled_pairs=disabled,
+            skipped_pairs=skipped,
             link_lengths=lengths,
+            link_tree=tree,
+            pair_rule="all" if model_pairs is None else "model",
         )
 
     @classmethod
@@ -486,41 +636,6 @@ def urdf_spec(
         tool["offset"] = [float(v) for v in np.asarray(tool_offset, dtype=float).reshape(3)]
     spec["tool"] = tool
     return spec
-
-
-def _adjacent_pairs(model: pin.Model, collision: pin.GeometryModel) -> set[tuple[str, str]]:
-    """Pairs of geometries on the same or on parent/child joints."""
-    pairs = set()
-    geoms = list(collision.geometryObjects)
-    for a_idx, a in enumerate(geoms):
-        for b in geoms[a_idx + 1 :]:
-            ja, jb = a.parentJoint, b.parentJoint
-            if ja == jb or model.parents[ja] == jb or model.parents[jb] == ja:
-                pairs.add(_pair_key(a.name, b.name))
-    return pairs
-
-
-def _pair_key(a: str, b: str) -> tuple[str, str]:
-    return (a, b) if a <= b else (b, a)
-
-
-def _srdf_disabled_pairs(path: Path, collision: pin.GeometryModel) -> set[tuple[str, str]]:
-    """Geometry pairs whose links the SRDF declares never to collide."""
-    try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise InputError(f"cannot read SRDF ({exc})", source=str(path)) from None
-    by_link: dict[str, list[str]] = {}
-    for geom in collision.geometryObjects:
-        # Pinocchio names geometries "<link>_<index>".
-        link = geom.name.rsplit("_", 1)[0]
-        by_link.setdefault(link, []).append(geom.name)
-    pairs = set()
-    for item in root.iter("disable_collisions"):
-        for ga in by_link.get(item.get("link1", ""), []):
-            for gb in by_link.get(item.get("link2", ""), []):
-                pairs.add(_pair_key(ga, gb))
-    return pairs
 
 
 def _geometry_extent(geom: pin.GeometryObject) -> float:

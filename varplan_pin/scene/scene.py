@@ -66,12 +66,20 @@ class Scene:
 
         Raises:
             InputError: The robot has no file form (built from Pinocchio
-                objects without ``urdf=``).
+                objects without ``urdf=``, or checking its GeometryModel's own
+                pairs, which a scene file cannot hold).
         """
         if self.robot.spec is None:
             raise InputError(
                 "the robot has no file form; build it with Robot.from_urdf_file, or pass "
                 "urdf= (the file the model came from) to Robot.from_pinocchio",
+                source=self.name,
+                field="robot",
+            )
+        if self.robot.pair_rule == "model":
+            raise InputError(
+                "the robot checks its GeometryModel's own collision pairs, which a scene file "
+                "cannot hold; build it with Robot.from_pinocchio(..., pairs='all') to write it out",
                 source=self.name,
                 field="robot",
             )

@@ -15,6 +15,7 @@ Format (every field checked; unknown fields are errors)::
       - {type: cylinder, radius: 0.5, length: 3.0, xyz: [0, 0, 0]}
       - {type: capsule, radius: 0.5, length: 3.0, xyz: [0, 0, 0]}
       - {type: mesh, file: part.stl, scale: [1, 1, 1], xyz: [0, 0, 0]}
+      - {name: table, type: box, size: [1, 1, 0.1], xyz: [0, 0, -0.05], touch_links: [base_link]}
     task:
       start: {position: [40, 30, 0]}  # or {configuration: [...]}
       goal: {position: [30, 10, 0]}   # or {pose: {xyz: [...], rpy: [...]}}
@@ -60,7 +61,7 @@ def _obstacle(
     kind = data.get("type")
     if not isinstance(kind, str) or kind not in SHAPES:
         raise r.error(f"{where}.type", f"expected one of {sorted(SHAPES)}, got {kind!r}")
-    allowed = {"name", "type", "xyz", "rpy", "quat_xyzw", "color", *SHAPES[kind]}
+    allowed = {"name", "type", "xyz", "rpy", "quat_xyzw", "color", "touch_links", *SHAPES[kind]}
     if kind == "mesh":
         allowed.add("scale")
     r.mapping(data, where, allowed, set(SHAPES[kind]))
@@ -81,7 +82,11 @@ def _obstacle(
     if not isinstance(name, str) or not name:
         raise r.error(f"{where}.name", f"expected a non-empty string, got {name!r}")
     obstacle = Obstacle(
-        name=name, type=kind, params=params, placement=placement_from_data(r, data, where)
+        name=name,
+        type=kind,
+        params=params,
+        placement=placement_from_data(r, data, where),
+        touch_links=_touch_links(r, data, where),
     )
     if kind == "mesh":
         try:
@@ -95,6 +100,28 @@ def _obstacle(
                 f"cannot load mesh {params['file']!r} ({first or type(exc).__name__})",
             ) from None
     return obstacle
+
+
+def _touch_links(r: FieldReader, data: dict, where: str) -> tuple[str, ...] | None:
+    """The ``touch_links`` list of link names, or None if absent (names checked later)."""
+    if "touch_links" not in data:
+        return None
+    links = data["touch_links"]
+    if not isinstance(links, list) or not all(isinstance(x, str) and x for x in links):
+        raise r.error(f"{where}.touch_links", f"expected a list of link names, got {links!r}")
+    return tuple(links)
+
+
+def _check_touch_links(r: FieldReader, robot: Robot, obstacles: list[Obstacle]) -> None:
+    """Every obstacle's ``touch_links`` names links of ``robot`` that carry collision geometry."""
+    for i, obstacle in enumerate(obstacles):
+        unknown = robot.unknown_links(obstacle.touch_links or ())
+        if unknown:
+            raise r.error(
+                f"obstacles[{i}].touch_links",
+                f"{unknown} are not links with collision geometry; "
+                f"links: {list(robot.collision_links)}",
+            )
 
 
 def _end(r: FieldReader, data: Any, where: str, robot: Robot) -> EndCondition:
@@ -118,8 +145,17 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
         raise r.error("attached", f"expected a list, got {attached_data!r}")
     attached = [_obstacle(r, o, i, base, "attached") for i, o in enumerate(attached_data)]
     for i, payload in enumerate(attached):
+        unknown = robot.unknown_links(payload.touch_links or ())
+        if unknown:
+            raise r.error(
+                f"attached[{i}].touch_links",
+                f"{unknown} are not links with collision geometry; "
+                f"links: {list(robot.collision_links)}",
+            )
         try:
-            robot = robot.with_attached(payload.name, payload.geometry(), payload.placement)
+            robot = robot.with_attached(
+                payload.name, payload.geometry(), payload.placement, payload.touch_links
+            )
         except InputError as error:
             raise r.error(f"attached[{i}].name", str(error)) from None
     obstacles_data = data.get("obstacles", []) or []
@@ -130,6 +166,7 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise r.error("obstacles", f"duplicate obstacle name(s) {duplicates}")
+    _check_touch_links(r, robot, obstacles)
     task = r.mapping(data["task"], "task", {"start", "goal", "path_constraints"}, {"start", "goal"})
     options = PlannerOptions.from_dict(data.get("planner", {}) or {}, source)
     backend = BACKENDS.get(options.solver)
