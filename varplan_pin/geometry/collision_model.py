@@ -152,7 +152,8 @@ def _robot_part(
     """
     geoms = list(opt_model.geometryObjects)[:count]
     names = tuple(g.name for g in geoms)
-    key = ("collision_model", convex_hulls, names, frozenset(robot.disabled_pairs))
+    skipped = robot.skipped_pairs
+    key = ("collision_model", convex_hulls, names, frozenset(skipped))
     part = robot.geometry_cache.get(key)
     if part is not None:
         return part
@@ -161,7 +162,7 @@ def _robot_part(
         row = []
         for b in range(a + 1, count):
             pair = (names[a], names[b]) if names[a] <= names[b] else (names[b], names[a])
-            if pair not in robot.disabled_pairs:
+            if pair not in skipped:
                 row.append(b)
         partners.append(tuple(row))
     model = robot.model

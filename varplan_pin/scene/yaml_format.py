@@ -119,7 +119,7 @@ def _check_touch_links(r: FieldReader, robot: Robot, obstacles: list[Obstacle]) 
         if unknown:
             raise r.error(
                 f"obstacles[{i}].touch_links",
-                f"{unknown} are not links with collision geometry; "
+                f"obstacle {obstacle.name!r}: {unknown} are not links with collision geometry; "
                 f"links: {list(robot.collision_links)}",
             )
 
