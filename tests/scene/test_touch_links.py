@@ -32,7 +32,7 @@ def test_base_on_table_plans_only_when_the_contact_is_allowed(ur5):
     refused = Planner(ur5, [table]).plan(Configuration(START), Configuration(GOAL), seed=0)
     assert not refused.found
     assert refused.reason == (
-        "start configuration is in collision: 'base_link_0' collides with 'table' in it"
+        "start configuration is in collision: 'base_link_0' collides with 'table'"
     )
     allowed_table = Obstacle.box("table", TABLE_SIZE, TABLE_AT, touch_links=["base_link"])
     planner = Planner(ur5, [allowed_table])
