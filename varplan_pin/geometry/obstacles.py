@@ -1,8 +1,8 @@
 """Obstacles: fixed Coal shapes placed in the world frame, built in Python.
 
 Each obstacle is a shape (box, sphere, cylinder, capsule or triangle mesh) and a
-``pin.SE3`` placement; no file format is involved (scene files build these
-objects, see :mod:`varplan_pin.scene`)::
+``pin.SE3`` placement (scene files build these objects, see
+:mod:`varplan_pin.scene`; mesh files are read by :mod:`varplan_pin.core.meshes`)::
 
     import numpy as np
     import pinocchio as pin
@@ -24,6 +24,8 @@ from typing import Any
 import coal
 import numpy as np
 import pinocchio as pin
+
+from varplan_pin.core.meshes import read_mesh
 
 SHAPES = {
     "box": ("size",),
@@ -52,7 +54,15 @@ class Obstacle:
     placement: pin.SE3
 
     def geometry(self) -> coal.CollisionGeometry:
-        """A new Coal geometry of the exact shape (meshes as BVH of triangles)."""
+        """A Coal geometry of the exact shape (meshes as BVH of triangles).
+
+        Primitives are new objects; a mesh is the BVH of
+        :func:`varplan_pin.core.meshes.read_mesh`, shared by every user of
+        that file and scale (read-only).
+
+        Raises:
+            InputError: If a mesh's file cannot be read as a mesh (naming it).
+        """
         p = self.params
         if self.type == "box":
             return coal.Box(*map(float, p["size"]))
@@ -62,8 +72,7 @@ class Obstacle:
             return coal.Cylinder(float(p["radius"]), float(p["length"]))
         if self.type == "capsule":
             return coal.Capsule(float(p["radius"]), float(p["length"]))
-        loader = coal.MeshLoader()
-        return loader.load(str(p["file"]), np.asarray(p.get("scale", [1, 1, 1]), dtype=float))
+        return read_mesh(p["file"], p.get("scale", (1.0, 1.0, 1.0))).bvh
 
     def to_dict(self) -> dict:
         data = {"name": self.name, "type": self.type}
@@ -127,9 +136,18 @@ class Obstacle:
     def mesh(
         cls, name: str, file: str | Path, scale=(1.0, 1.0, 1.0), placement: pin.SE3 | None = None
     ) -> Obstacle:
-        """A triangle mesh read by Coal from ``file`` (STL, OBJ, DAE, ...), scaled per axis."""
+        """A triangle mesh read from ``file`` (STL, OBJ, DAE, ...), scaled per axis.
+
+        The file is read now, by :func:`varplan_pin.core.meshes.read_mesh`
+        (see there what each format means).
+
+        Raises:
+            InputError: If the file cannot be read as a mesh (naming it).
+        """
         params = {"file": str(Path(file).resolve()), "scale": _positive(scale, 3, "scale").tolist()}
-        return cls(name, "mesh", params, _placement(placement))
+        obstacle = cls(name, "mesh", params, _placement(placement))
+        obstacle.geometry()  # read (and checked) now, cached for later
+        return obstacle
 
 
 def _placement(placement: pin.SE3 | None) -> pin.SE3:

@@ -16,8 +16,17 @@ import numpy as np
 import pinocchio as pin
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.meshes import coal_error_text
+from varplan_pin.robots.collision_meshes import (
+    MeshRecord,
+    check_user_meshes,
+    urdf_collision_model,
+)
 
 TOOL_FRAME_NAME = "varplan_tool"
+# Visual meshes are for viewers (which read the files themselves): Pinocchio
+# reads them with Coal's loader, each file once per process.
+_VISUAL_MESH_LOADER = coal.CachedMeshLoader()
 
 
 def _make_continuous_revolute(urdf_xml: str, source: str) -> str:
@@ -65,6 +74,11 @@ class Robot:
             the paper's normalised proximity measure.
         spec: The scene-file form of the robot (see :mod:`varplan_pin.robots.sources`),
             or None for a robot with no file form.
+        mesh_report: How each collision mesh was read: one
+            :class:`~varplan_pin.robots.collision_meshes.MeshRecord` per mesh
+            geometry (read from its file by the planner's reader, or a user's
+            BVH verified against its file, replaced by the file's reading, or
+            kept as given when it has no file).
     """
 
     name: str
@@ -87,6 +101,7 @@ class Robot:
     # What the collision models derive from the robot's geometry alone (its
     # self pairs, spheres and levers; varplan_pin.geometry.collision_model).
     geometry_cache: dict = field(default_factory=dict, repr=False, compare=False)
+    mesh_report: tuple[MeshRecord, ...] = field(default=(), repr=False, compare=False)
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -198,6 +213,13 @@ class Robot:
                 value [rad or m] they are locked at.
             link_lengths: Optional length per collision geometry [m].
             source: File name for error messages.
+
+        Collision meshes are read by :func:`varplan_pin.core.meshes.read_mesh`
+        (not by Coal's loader; see :attr:`mesh_report`).
+
+        Raises:
+            InputError: A URDF Pinocchio cannot read, or a collision mesh that
+                cannot be found or read (naming the link and the mesh file).
         """
         source = source or name
         urdf_xml = _make_continuous_revolute(urdf_xml, source)
@@ -206,12 +228,17 @@ class Robot:
         except (RuntimeError, ValueError) as exc:
             raise InputError(f"Pinocchio cannot read this URDF ({exc})", source=source) from None
         dirs = [str(d) for d in (package_dirs or [])]
+        # Collision meshes are read by the planner's reader (core.meshes), not Coal's.
+        collision, meshes = urdf_collision_model(full, urdf_xml, dirs, source)
         try:
-            collision = pin.buildGeomFromUrdfString(full, urdf_xml, pin.COLLISION, None, dirs)
-            visual = pin.buildGeomFromUrdfString(full, urdf_xml, pin.VISUAL, None, dirs)
+            visual = pin.buildGeomFromUrdfString(
+                full, urdf_xml, pin.VISUAL, None, dirs, _VISUAL_MESH_LOADER
+            )
         except (RuntimeError, ValueError, OSError) as exc:
-            raise InputError(f"cannot load the URDF geometry ({exc})", source=source) from None
-        return cls._from_models(
+            raise InputError(
+                f"cannot load the URDF visual geometry ({coal_error_text(exc)})", source=source
+            ) from None
+        robot = cls._from_models(
             full,
             collision,
             visual,
@@ -223,6 +250,8 @@ class Robot:
             link_lengths=link_lengths,
             source=source,
         )
+        robot.mesh_report = meshes
+        return robot
 
     @classmethod
     def from_pinocchio(
@@ -243,6 +272,12 @@ class Robot:
         The models are copied: the planner adds its tool frame to its own
         copy, never to ``model``.
 
+        Every mesh BVH of ``collision_model`` whose ``meshPath`` is a file is
+        compared with that file read by :func:`varplan_pin.core.meshes.read_mesh`
+        (scaled by ``meshScale``); where they disagree (Coal's loader misreads
+        some files), the robot uses the file's reading. A BVH with no file is
+        used as given. :attr:`mesh_report` says which was which.
+
         Args:
             model: Kinematic model (e.g. from ``pin.buildModelsFromUrdf``).
             collision_model: Its collision geometry (meshes as Coal BVHs).
@@ -262,7 +297,8 @@ class Robot:
             InputError: A joint with ``nq != nv`` (continuous or free-flyer;
                 the URDF path plans continuous joints as revolute ones within
                 [-2 pi, 2 pi]: use :meth:`from_urdf_file`, or lock the joint),
-                a missing tool frame or locked joint.
+                a missing tool frame or locked joint, a ``meshPath`` file
+                that cannot be read as a mesh.
         """
         name = name or model.name or "robot"
         for jid in range(1, model.njoints):
@@ -277,9 +313,12 @@ class Robot:
                     field="model",
                 )
         visual = (visual_model if visual_model is not None else collision_model).copy()
+        collision = collision_model.copy()
+        # Mesh BVHs with a file are checked against it (fixed if they disagree).
+        meshes = check_user_meshes(collision, name)
         robot = cls._from_models(
             pin.Model(model),
-            collision_model.copy(),
+            collision,
             visual,
             name=name,
             tool_frame=tool_frame,
@@ -290,6 +329,7 @@ class Robot:
         )
         if urdf is not None:
             robot.spec = urdf_spec(urdf, tool_frame, tool_offset, srdf, locked_joints)
+        robot.mesh_report = meshes
         return robot
 
     @classmethod

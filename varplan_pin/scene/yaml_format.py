@@ -85,15 +85,9 @@ def _obstacle(
     )
     if kind == "mesh":
         try:
-            geometry = obstacle.geometry()
-            if geometry.num_tris == 0:
-                raise ValueError("no triangles")
-        except Exception as exc:  # Coal raises bare exceptions on unreadable meshes
-            first = next((line.strip() for line in str(exc).splitlines() if line.strip()), "")
-            raise r.error(
-                f"{where}.file",
-                f"cannot load mesh {params['file']!r} ({first or type(exc).__name__})",
-            ) from None
+            obstacle.geometry()  # read and checked now (varplan_pin.core.meshes), cached
+        except InputError as exc:
+            raise r.error(f"{where}.file", str(exc)) from None
     return obstacle
 
 
