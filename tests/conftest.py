@@ -66,6 +66,63 @@ def cylinder(name: str, radius: float, length: float, xyz, rpy=(0.0, 0.0, 0.0)) 
     )
 
 
+def trimesh_reference(path, scale=(1.0, 1.0, 1.0), unit: float = 1.0) -> dict:
+    """A mesh file read by trimesh alone, as numbers to compare with the planner's reading.
+
+    trimesh's own loader (its DAE code too, which ignores ``<unit>``: pass
+    ``unit``), scaled, vertices merged (normals and texture coordinates
+    ignored), unused vertices dropped.
+    """
+    import trimesh
+
+    mesh = trimesh.load(str(path), force="mesh")
+    mesh.apply_transform(np.diag([*(unit * np.asarray(scale, dtype=float)), 1.0]))
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    mesh.remove_unreferenced_vertices()
+    return trimesh_numbers(mesh)
+
+
+def trimesh_numbers(mesh) -> dict:
+    """Faces, vertices, area, volume and bounds of a trimesh mesh (trimesh's formulas)."""
+    return {
+        "faces": len(mesh.faces),
+        "vertices": len(mesh.vertices),
+        "area": float(mesh.area),
+        "volume": float(mesh.volume),
+        "bounds": np.asarray(mesh.bounds, dtype=float),
+    }
+
+
+def bvh_numbers(bvh) -> dict:
+    """:func:`trimesh_numbers` of a Coal BVH, through trimesh (vertices merged the same way)."""
+    import trimesh
+
+    from varplan_pin.core.meshes import bvh_arrays
+
+    vertices, triangles = bvh_arrays(bvh)
+    mesh = trimesh.Trimesh(vertices, triangles, process=False)
+    mesh.merge_vertices(merge_tex=True, merge_norm=True)
+    mesh.remove_unreferenced_vertices()
+    return trimesh_numbers(mesh)
+
+
+def numbers_disagree(ours: dict, reference: dict, rtol: float = 1e-3) -> list[str]:
+    """Where two :func:`trimesh_numbers` differ by more than ``rtol`` (0.1 %), as text."""
+    extent = max(float(np.max(reference["bounds"][1] - reference["bounds"][0])), 1e-12)
+    box_volume = float(np.prod(reference["bounds"][1] - reference["bounds"][0]))
+    differences = []
+    for key in ("faces", "vertices", "area"):
+        if abs(ours[key] - reference[key]) > rtol * max(abs(reference[key]), 1e-300):
+            differences.append(f"{key} {ours[key]} vs {reference[key]}")
+    volume_scale = max(abs(reference["volume"]), rtol * box_volume, 1e-300)
+    if abs(ours["volume"] - reference["volume"]) > rtol * volume_scale:
+        differences.append(f"volume {ours['volume']} vs {reference['volume']}")
+    gap = float(np.max(np.abs(ours["bounds"] - reference["bounds"])))
+    if gap > rtol * extent:
+        differences.append(f"bounds off by {gap}")
+    return differences
+
+
 # A spatial 5-DOF chain (thin box links) among a sphere, a tilted box and a tilted cylinder.
 SPATIAL_TABLE = {
     "width": 0.1,

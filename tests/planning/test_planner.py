@@ -529,7 +529,7 @@ def test_a_seed_with_a_detour_is_compared_with_a_second_one(monkeypatch):
     monkeypatch.setattr(planner, "shortcut", spied_shortcut)
     monkeypatch.setattr(planner, "fit_control_points", spied_fit)
     compared = 0
-    for index in (3, 88):  # cage problems with two ways around the bars
+    for index in (5, 28):  # cage problems with two ways around the bars
         scene = mbm.problem_scene(mbm.get_problem("cage", index), "config")
         assert plan(scene, seed=0).found
     for candidates, fitted in rounds:

@@ -23,7 +23,9 @@ Then the per-axis ``scale`` (a URDF ``<mesh scale>``) multiplies the
 coordinates; a scale that mirrors (negative product) also reverses each
 triangle's winding so that outward normals stay outward. Vertices at the same
 position are merged and vertices no triangle uses are dropped; degenerate
-triangles are kept (the file's triangle count is the mesh's).
+triangles are kept (the file's triangle count is the mesh's). Two vertices
+are at the same position when they agree to 8 decimals of a metre (trimesh's
+merge tolerance).
 
 A mesh is refused (:class:`~varplan_pin.core.errors.InputError` naming the file)
 when the file is missing, larger than :data:`MAX_MESH_BYTES`, not readable as a
@@ -72,7 +74,7 @@ class MeshStats:
     """What a triangle mesh is, in numbers that two readers must agree on.
 
     Attributes:
-        vertices: Distinct vertex positions the triangles use.
+        vertices: Distinct vertex positions the triangles use (to 1e-8 m).
         triangles: Number of triangles (degenerate ones included).
         area: Surface area [m^2].
         volume: Signed enclosed volume [m^3] (divergence theorem; meaningful
@@ -124,23 +126,26 @@ class MeshStats:
 
 
 def mesh_stats(vertices: np.ndarray, triangles: np.ndarray) -> MeshStats:
-    """The :class:`MeshStats` of a triangle mesh (vertices merged by exact position).
+    """The :class:`MeshStats` of a triangle mesh (vertices merged as :func:`read_mesh` merges).
 
     Args:
         vertices: (V, 3) positions [m].
         triangles: (T, 3) vertex indices.
     """
+    import trimesh
+
     vertices = np.asarray(vertices, dtype=float).reshape(-1, 3)
     triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     corners = vertices[triangles]  # (T, 3, 3)
-    used = np.unique(corners.reshape(-1, 3), axis=0)
+    used = vertices[np.unique(triangles)]
+    distinct = trimesh.grouping.unique_rows(used, digits=_merge_digits())[0]
     cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     area = 0.5 * float(np.linalg.norm(cross, axis=1).sum())
     volume = float(np.einsum("ij,ij->", corners[:, 0], cross)) / 6.0
     lower = used.min(axis=0) if len(used) else np.zeros(3)
     upper = used.max(axis=0) if len(used) else np.zeros(3)
     return MeshStats(
-        vertices=len(used),
+        vertices=len(distinct),
         triangles=len(triangles),
         area=area,
         volume=volume,
@@ -312,12 +317,21 @@ def _checked_reading(
 
 
 def _merged(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices at the same position merged, unused ones dropped, indices remapped."""
-    used = np.unique(triangles)
-    unique, inverse = np.unique(vertices[used], axis=0, return_inverse=True)
-    remap = np.empty(len(vertices), dtype=np.int64)
-    remap[used] = inverse.reshape(-1)
-    return np.ascontiguousarray(unique, dtype=float), np.ascontiguousarray(remap[triangles])
+    """Vertices at the same position (to :func:`_merge_digits`) merged, unused ones dropped."""
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, triangles, process=False)
+    mesh.merge_vertices(merge_tex=True, merge_norm=True, digits_vertex=_merge_digits())
+    mesh.remove_unreferenced_vertices()
+    vertices = np.array(mesh.vertices, dtype=float, order="C")
+    return vertices, np.array(mesh.faces, dtype=np.int64, order="C")
+
+
+def _merge_digits() -> int:
+    """Decimals [m] to which two vertices are the same position: trimesh's merge tolerance."""
+    import trimesh
+
+    return int(trimesh.util.decimal_to_digits(trimesh.tol.merge))
 
 
 def _bvh(vertices: np.ndarray, triangles: np.ndarray) -> coal.BVHModelOBBRSS:
