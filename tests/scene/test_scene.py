@@ -10,6 +10,7 @@ import yaml
 from conftest import PLANAR8, PLANAR_SCENE, SCENES
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.meshes import bvh_arrays, mesh_stats
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import Configuration, EndCondition, Pose, Position, end_from_dict
 from varplan_pin.geometry.obstacles import SHAPES, Obstacle
@@ -459,6 +460,61 @@ def test_unreadable_mesh_file(tmp_path):
         load_scene(path)
     message = str(info.value)
     assert str(path) in message and "obstacles[0].file" in message
+
+
+MATERIAL_PER_FACE_CUBE = (
+    "o cube\n"
+    + "".join(f"v {x} {y} {z}\n" for x in (0, 1) for y in (0, 1) for z in (0, 1))
+    + "".join(
+        f"usemtl m{i}\nf {a} {b} {c} {d}\n"
+        for i, (a, b, c, d) in enumerate(
+            [(1, 2, 4, 3), (5, 7, 8, 6), (1, 5, 6, 2), (3, 4, 8, 7), (1, 3, 7, 5), (2, 6, 8, 4)]
+        )
+    )
+)
+
+
+def test_a_mesh_obstacle_is_read_by_the_mesh_reader(tmp_path):
+    """A cube with a material per face (which Coal's own loader misreads) is a cube."""
+    (tmp_path / "cube.obj").write_text(MATERIAL_PER_FACE_CUBE)
+    data = base_scene()
+    data["obstacles"] = [{"name": "part", "type": "mesh", "file": "cube.obj", "scale": [2, 1, 1]}]
+    (obstacle,) = load_scene(write(tmp_path, data)).obstacles
+    vertices, triangles = bvh_arrays(obstacle.geometry())
+    assert len(triangles) == 12 and len(vertices) == 8
+    assert mesh_stats(vertices, triangles).volume == pytest.approx(2.0)
+    # A point 0.25 m out of each face's centre is 0.25 m from the mesh.
+    centre = np.array([1.0, 0.5, 0.5])
+    for axis, half in ((0, 1.0), (1, 0.5), (2, 0.5)):
+        for sign in (-1.0, 1.0):
+            point = centre.copy()
+            point[axis] += sign * (half + 0.25)
+            result = coal.DistanceResult()
+            coal.distance(
+                obstacle.geometry(),
+                coal.Transform3s(),
+                coal.Sphere(1e-9),
+                coal.Transform3s(np.eye(3), point),
+                coal.DistanceRequest(),
+                result,
+            )
+            assert result.min_distance == pytest.approx(0.25, abs=1e-6)
+    direct = Obstacle.mesh("part", tmp_path / "cube.obj", scale=[2, 1, 1])
+    assert direct.geometry() is obstacle.geometry()  # one reading, shared
+
+
+def test_a_mesh_obstacle_with_a_nan_vertex_is_one_line_naming_field_and_file(tmp_path):
+    (tmp_path / "nan.obj").write_text("v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    data = base_scene()
+    data["obstacles"] = [{"name": "part", "type": "mesh", "file": "nan.obj"}]
+    path = write(tmp_path, data)
+    with pytest.raises(InputError) as info:
+        load_scene(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: obstacles[0].file: obstacle 'part': ")
+    assert "nan.obj" in message and "not finite" in message and "\n" not in message
+    with pytest.raises(InputError, match="nan.obj.*not finite"):
+        Obstacle.mesh("part", tmp_path / "nan.obj")
 
 
 def test_relative_paths_resolve_against_the_scene_file(tmp_path):
