@@ -84,11 +84,13 @@ def trimesh_reference(path, scale=(1.0, 1.0, 1.0), unit: float = 1.0) -> dict:
 
 def trimesh_numbers(mesh) -> dict:
     """Faces, vertices, area, volume and bounds of a trimesh mesh (trimesh's formulas)."""
+    with np.errstate(invalid="ignore", divide="ignore"):  # a flat mesh's centre of mass
+        volume = float(mesh.volume)
     return {
         "faces": len(mesh.faces),
         "vertices": len(mesh.vertices),
         "area": float(mesh.area),
-        "volume": float(mesh.volume),
+        "volume": volume,
         "bounds": np.asarray(mesh.bounds, dtype=float),
     }
 
