@@ -192,6 +192,7 @@ class Verification:
 # 0.9 needed five times the exact (mesh) queries of 0.5 on MotionBenchMaker
 # plans, and made the clearance a third of a plan's time.
 CLEARANCE_FRACTION = 0.5
+CLEARANCE_PIECES = 8  # more pieces than this for an interval: its ends' bounds are tightened first
 CLEARANCE_GRID_STEP = 0.05  # [rad] the first configurations' spacing in every joint
 CLEARANCE_SAMPLES = 4096  # configurations added, at most, to certify the clearance
 CLEARANCE_QUERIES = 20000  # exact (mesh) pair queries, at most
@@ -376,20 +377,26 @@ def certify_clearance(world: CollisionWorld, path: BSplinePath) -> Clearance:
             break
         if state.exact_queries >= CLEARANCE_QUERIES:
             break
+        i = np.flatnonzero(low.any(axis=1))
+        a, b = state.s[i], state.s[i + 1]
+        need = closing_on(a, b) * (b - a)[:, None]
+        slack = state.bounds[i] + state.bounds[i + 1] - 2.0 * target
+        ratio = np.where(low[i], need / np.maximum(slack, 1e-12), 0.0)
+        # A pair whose bounds would need many pieces gets better bounds at the
+        # interval's ends first (a hull query costs little, a mesh one about
+        # as much as a few new configurations); the others are cut.
+        thin = low[i] & ((slack <= 0.0) | (ratio > CLEARANCE_PIECES))
         ends = np.zeros(state.bounds.shape, dtype=bool)
-        ends[:-1] |= low
-        ends[1:] |= low
+        # Cheap bounds are raised at once, and an end below the target is
+        # made exact (no cut certifies an interval next to it otherwise).
+        for end in (i, i + 1):
+            level, bound = state.level[end], state.bounds[end]
+            ends[end] |= thin | (low[i] & ((level == 0) | (bound < target)))
         ends &= state.level < 2
         if ends.any():
             state.tighten(ends)
         else:
-            # Exact at both ends and still too low: cut the intervals.
-            i = np.flatnonzero(low.any(axis=1))
-            a, b = state.s[i], state.s[i + 1]
-            need = closing_on(a, b) * (b - a)[:, None]
-            slack = state.bounds[i] + state.bounds[i + 1] - 2.0 * target
-            ratio = np.max(np.where(low[i], need / np.maximum(slack, 1e-12), 0.0), axis=1)
-            pieces = np.clip(np.ceil(1.1 * ratio), 2, 64).astype(int)
+            pieces = np.clip(np.ceil(1.1 * np.max(ratio, axis=1)), 2, 64).astype(int)
             state.insert(_interior_points(a, b, pieces), target)
         sampled = min(sampled, state.smallest_exact())
     certified = float(np.min(state.interval_bounds(closing_on), initial=sampled))
