@@ -464,12 +464,25 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     import yaml
 
     from varplan_pin.scene import packaged_scenes
+    from varplan_pin.scene.yaml_format import PAPER_PREFIX, SCENE_PREFIX
 
-    for name, path in packaged_scenes().items():
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-        text = " ".join(str(data.get("description", "")).split())
-        sentence = re.split(r"\.\s+(?=[A-Z])", text)[0]
-        print(f"paper:{name:24s} {sentence}")
+    headings = {
+        PAPER_PREFIX: "The paper's scenes (Shukla et al. 2013, Sec. 6), as paper:NAME:",
+        SCENE_PREFIX: "Other packaged scenes, as scene:NAME:",
+    }
+    scenes = packaged_scenes()
+    for prefix, heading in headings.items():
+        group = {name: path for name, path in scenes.items() if name.startswith(prefix)}
+        if not group:
+            continue
+        if prefix != PAPER_PREFIX:
+            print()
+        print(heading)
+        for name, path in group.items():
+            data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
+            text = " ".join(str(data.get("description", "")).split())
+            sentence = re.split(r"\.\s+(?=[A-Z])", text)[0]
+            print(f"  {name:30s} {sentence}")
     return 0
 
 
@@ -556,7 +569,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("results", nargs="+", help="result JSON files written by `plan --out`")
     t.set_defaults(func=_cmd_table)
     c = sub.add_parser("compare", help="Method I (al, ipopt) against Method II over seeds")
-    c.add_argument("scenes", nargs="+", help="scene YAML files")
+    c.add_argument(
+        "scenes",
+        nargs="+",
+        help="scene YAML files, paper:NAME or scene:NAME (see `varplan scenes`)",
+    )
     c.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per scene (default 5)")
     c.add_argument("--methods", default=None, help="comma-separated subset of I-al,I-ipopt,II")
     c.add_argument("--out", default="out/compare", help="folder for compare.json / compare.md")
@@ -619,7 +636,9 @@ def build_parser() -> argparse.ArgumentParser:
     vf.set_defaults(func=_cmd_verify)
     r = sub.add_parser("robots", help="list the example-robot-data robots known by name")
     r.set_defaults(func=_cmd_robots)
-    sc = sub.add_parser("scenes", help="list the packaged scenes (plan them as paper:NAME)")
+    sc = sub.add_parser(
+        "scenes", help="list the packaged scenes (plan them as paper:NAME or scene:NAME)"
+    )
     sc.set_defaults(func=_cmd_scenes)
     s = sub.add_parser("solvers", help="list the available solver backends")
     s.set_defaults(func=_cmd_solvers)

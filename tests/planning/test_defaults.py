@@ -9,10 +9,10 @@ import pytest
 from conftest import ROBOTS
 
 import varplan_pin as vp
-from varplan_pin.data import paper_scenes
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.robots.dh import chain_to_robot, load_dh_file
 from varplan_pin.robots.example_robots import EXAMPLE_ROBOTS, load_example_robot
+from varplan_pin.scene import packaged_scenes
 
 
 def _free_configurations(robot, world, rng, count):
@@ -49,10 +49,11 @@ def test_example_robots_plan_with_the_defaults(name):
     assert result.metrics["min_distance"] > 0  # self-collision pairs, certified
 
 
-@pytest.mark.parametrize("name", sorted(paper_scenes()))
-def test_paper_scenes_plan_with_the_defaults(name):
-    """The paper's scenes with their planner options dropped (time limit kept)."""
-    scene = vp.load_scene(f"paper:{name}")
+@pytest.mark.parametrize("name", list(packaged_scenes()))
+def test_packaged_scenes_plan_with_the_defaults(name):
+    """The packaged scenes (the paper's and the others) with their planner
+    options dropped (time limit kept)."""
+    scene = vp.load_scene(name)
     defaults = vp.PlannerOptions(time_limit=scene.options.time_limit)
     result = vp.plan(dataclasses.replace(scene, options=defaults))
     assert result.found, result.reason

@@ -3,7 +3,13 @@
 Reproduces the layout of the paper's Tables 1-3: the decrease in path length
 from Method II to Method I, split into the choice of end configurations
 ``(opt_II - len_I) / len_II`` and monotonic optimality ``(len_II - opt_II) /
-len_II``, each as the median over seeds with its range.
+len_II``, each as the median over seeds with its range. The scenes the paper
+publishes the split for (:data:`PAPER`) are set beside its figures; every
+other scene (``bars``, whose paths the paper shows but whose lengths it does
+not give, and scenes that are not the paper's) gets the split alone.
+Method II runs with its declared budget in counts
+(:data:`~varplan_pin.planning.method_ii.DEFAULT_BUDGET`), which the page
+states.
 """
 
 from __future__ import annotations
@@ -14,12 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from varplan_pin import data
 from varplan_pin.bench.provenance import header
-from varplan_pin.planning.method_ii import plan_method_ii
+from varplan_pin.planning.method_ii import DEFAULT_BUDGET, MethodIIBudget, plan_method_ii
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import load_scene, plan
 
 # Published figures (Tables 1-3 of the paper): lengths [rad] and decreases [%].
+# The paper publishes none for its fourth scene, bars (Sec. 6.2.3, Fig. 6).
 PAPER = {
     "planar_three_obstacles": {"len_I": 1.040, "len_II": 4.161, "opt_II": 2.603,
                                "ends": 37.56, "monotonic": 37.99, "total": 75.55},
@@ -33,7 +41,13 @@ METHODS = {
     "I-al": lambda scene, seed: plan(scene, seed=seed, solver="al"),
     "I-ipopt": lambda scene, seed: plan(scene, seed=seed, solver="ipopt"),
     "II": lambda scene, seed: plan_method_ii(
-        scene.planner(), scene.start, scene.goal, seed=seed, name=scene.name, source=scene.source
+        scene.planner(),
+        scene.start,
+        scene.goal,
+        seed=seed,
+        name=scene.name,
+        source=scene.source,
+        budget=DEFAULT_BUDGET,
     ),
 }
 
@@ -54,6 +68,7 @@ class Row:
     time_s: float
     iterations: int
     evaluations: int
+    end_pairs: int = 0  # Method II: pairs of fixed end configurations tried (0: Method I)
 
 
 def _row(result: Result, method: str, seed: int) -> Row:
@@ -72,6 +87,7 @@ def _row(result: Result, method: str, seed: int) -> Row:
         time_s=result.timing.get("total_s", nan),
         iterations=int(st.get("iterations", 0)),
         evaluations=int(st.get("function_evaluations", 0)),
+        end_pairs=int(st.get("method_ii", {}).get("end_pairs", 0)),
     )
 
 
@@ -112,14 +128,16 @@ def _median_range(values: list[float], fmt: str = "{:.3f}") -> str:
     return f"{med} [{fmt.format(v.min())}, {fmt.format(v.max())}]"
 
 
-def markdown(rows: list[Row]) -> str:
-    """Per-method table and the Table 1-3 split, medians [min, max] over seeds."""
-    out = [
+def markdown(rows: list[Row], budget: MethodIIBudget = DEFAULT_BUDGET) -> str:
+    """Method II's budget, the per-method table and the Table 1-3 split
+    (medians [min, max] over seeds), against the paper where it publishes it."""
+    scenes = list(dict.fromkeys(r.scene for r in rows))
+    out = _budget_lines(rows, scenes, budget)
+    out += [
         "| scene | method | found | path length [rad] | optimal length [rad] | curvature max "
         "| curvature mean | min distance [m] | time [s] | iterations | evaluations |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    scenes = list(dict.fromkeys(r.scene for r in rows))
     for scene in scenes:
         for method in dict.fromkeys(r.method for r in rows if r.scene == scene):
             sel = [r for r in rows if r.scene == scene and r.method == method]
@@ -135,25 +153,67 @@ def markdown(rows: list[Row]) -> str:
                 f"| {_median_range([r.iterations for r in sel], '{:.0f}')} "
                 f"| {_median_range([r.evaluations for r in sel], '{:.0f}')} |"
             )
-    out += [
-        "",
-        "| scene | decrease II -> I (al) | end configurations [%] | monotonic optimality [%] "
-        "| total [%] | paper: ends / monotonic / total [%] |",
-        "|---|---|---|---|---|---|",
-    ]
-    for scene in scenes:
-        split = decrease_split(rows, scene)
-        paper = PAPER.get(scene)
-        ref = f"{paper['ends']} / {paper['monotonic']} / {paper['total']}" if paper else "-"
-        if split is None:
-            out.append(f"| {scene} | - | - | - | - | {ref} |")
-            continue
-        ends, mono, total = split
-        out.append(
-            f"| {scene} | median over seeds | {_median_range(ends, '{:.1f}')} "
-            f"| {_median_range(mono, '{:.1f}')} | {_median_range(total, '{:.1f}')} | {ref} |"
+    published = [s for s in scenes if s in PAPER]
+    others = [s for s in scenes if s not in PAPER]
+    columns = "| end configurations [%] | monotonic optimality [%] | total [%] |"
+    if published:
+        out += [
+            "",
+            "Decrease in path length from Method II to Method I (al), against the paper's "
+            "Tables 1-3:",
+            "",
+            f"| scene | seeds {columns} paper: ends / monotonic / total [%] |",
+            "|---|---|---|---|---|---|",
+        ]
+        for scene in published:
+            p = PAPER[scene]
+            paper = f"{p['ends']} / {p['monotonic']} / {p['total']}"
+            out.append(f"| {scene} | {_split_cells(rows, scene)} {paper} |")
+    if others:
+        unpublished = [s for s in others if s in data.PAPER_SCENES]
+        note = (
+            f" (the paper publishes no figures for {', '.join(unpublished)})" if unpublished else ""
         )
+        out += [
+            "",
+            f"Decrease in path length from Method II to Method I (al){note}:",
+            "",
+            f"| scene | seeds {columns}",
+            "|---|---|---|---|---|",
+        ]
+        out += [f"| {scene} | {_split_cells(rows, scene)}" for scene in others]
     return "\n".join(out)
+
+
+def _budget_lines(rows: list[Row], scenes: list[str], budget: MethodIIBudget) -> list[str]:
+    """Method II's budget, and the pairs of ends each seed tried (if Method II ran)."""
+    if not any(r.method == "II" for r in rows):
+        return []
+    used = []
+    for scene in scenes:
+        sel = sorted(
+            (r for r in rows if r.scene == scene and r.method == "II"), key=lambda r: r.seed
+        )
+        pairs = ", ".join(f"{r.end_pairs}" + ("" if r.found else " (no path)") for r in sel)
+        used.append(f"{scene} {pairs}")
+    return [
+        f"Method II's budget, per seed: {budget.describe()} (`varplan_pin/planning/method_ii.py`).",
+        "",
+        f"Pairs of ends it tried, seed by seed: {'; '.join(used)}.",
+        "",
+    ]
+
+
+def _split_cells(rows: list[Row], scene: str) -> str:
+    """The seeds paired and the three decreases of ``scene``, as table cells."""
+    split = decrease_split(rows, scene)
+    if split is None:
+        return "0 | - | - | - |"
+    ends, mono, total = split
+    return (
+        f"{len(ends)} | {_median_range(ends, '{:.1f}')} | {_median_range(mono, '{:.1f}')} "
+        f"| {_median_range(total, '{:.1f}')} |"
+    )
 
 
 def decrease_split(rows: list[Row], scene: str):
@@ -174,15 +234,19 @@ def decrease_split(rows: list[Row], scene: str):
 
 
 def write(
-    rows: list[Row], out_dir: str | Path, figures: list[Path] | None = None
+    rows: list[Row],
+    out_dir: str | Path,
+    figures: list[Path] | None = None,
+    budget: MethodIIBudget = DEFAULT_BUDGET,
 ) -> tuple[Path, Path]:
-    """Write ``compare.json`` (all rows) and ``compare.md`` (the tables, then
-    the Method I against II ``figures`` of seed 0, linked)."""
+    """Write ``compare.json`` (all rows) and ``compare.md`` (Method II's
+    ``budget``, the tables, then the Method I against II ``figures`` of seed
+    0, linked)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / "compare.json", out / "compare.md"
     js.write_text(json.dumps([r.__dict__ for r in rows], indent=1))
-    text = header() + "\n" + markdown(rows) + "\n"
+    text = header() + "\n" + markdown(rows, budget) + "\n"
     if figures:
         text += "\n## Method I (al) against Method II, seed 0\n\n"
         for path in figures:

@@ -199,43 +199,77 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
     )
 
 
-PACKAGED_PREFIX = "paper:"
+PAPER_PREFIX = "paper:"  # the paper's scenes (varplan_pin.data.PAPER_SCENES)
+SCENE_PREFIX = "scene:"  # every other packaged scene
+_GROUPS = {
+    PAPER_PREFIX: "the paper's scenes",
+    SCENE_PREFIX: "the packaged scenes outside the paper",
+}
+
+
+def _group(prefix: str) -> dict[str, Path]:
+    return data.paper_scenes() if prefix == PAPER_PREFIX else data.other_scenes()
 
 
 def packaged_scenes() -> dict[str, Path]:
-    """The scenes shipped with the package, by name (``paper:<name>``)."""
-    return data.paper_scenes()
+    """The scenes shipped with the package, by the names :func:`load_scene` takes.
+
+    The paper's first, as ``paper:NAME`` in the paper's order, then the
+    others as ``scene:NAME``: ``{"paper:planar_three_obstacles": Path(...),
+    ..., "scene:carry_upright": Path(...)}``.
+    """
+    return {prefix + name: path for prefix in _GROUPS for name, path in _group(prefix).items()}
 
 
-def packaged_scene_path(name: str) -> Path:
-    """The file of the packaged scene ``name`` (its file stem, or a unique prefix).
+def _matches(scenes: dict[str, Path], name: str) -> list[str]:
+    """``name`` if it is one of ``scenes``, else the names it is a prefix of."""
+    if name in scenes:
+        return [name]
+    return [stem for stem in scenes if stem.startswith(name)] if name else []
+
+
+def packaged_scene_path(spec: str) -> Path:
+    """The file of the packaged scene ``spec``: ``paper:NAME`` or ``scene:NAME``,
+    where NAME is the file stem or a unique prefix of it within its group.
 
     Raises:
-        InputError: No packaged scene, or several, match ``name``.
+        InputError: No packaged scene of that group, or several, match NAME
+            (a name of the other group is pointed to by its own prefix).
     """
-    scenes = packaged_scenes()
-    if name in scenes:
-        return scenes[name]
-    matches = [stem for stem in scenes if stem.startswith(name)] if name else []
+    prefix = next((p for p in _GROUPS if spec.startswith(p)), None)
+    if prefix is None:
+        raise InputError(
+            f"expected {' or '.join(p + 'NAME' for p in _GROUPS)}, got {spec!r}", field="scene"
+        )
+    name = spec[len(prefix) :]
+    scenes = _group(prefix)
+    matches = _matches(scenes, name)
     if len(matches) == 1:
         return scenes[matches[0]]
-    names = ", ".join(PACKAGED_PREFIX + s for s in scenes)
-    why = f"ambiguous ({', '.join(matches)})" if matches else "unknown"
-    raise InputError(
-        f"{why} packaged scene {PACKAGED_PREFIX + name!r}; packaged: {names}", field="scene"
-    )
+    if not matches:
+        other = next(p for p in _GROUPS if p != prefix)
+        elsewhere = _matches(_group(other), name)
+        if len(elsewhere) == 1:
+            raise InputError(
+                f"{spec!r} is not one of {_GROUPS[prefix]}; use {other + elsewhere[0]}",
+                field="scene",
+            )
+    names = ", ".join(packaged_scenes())
+    why = f"ambiguous ({', '.join(prefix + m for m in matches)})" if matches else "unknown"
+    raise InputError(f"{why} packaged scene {spec!r}; packaged: {names}", field="scene")
 
 
 def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene YAML file (see the module docstring).
 
     Args:
-        path: A file, or ``paper:<name>`` for a scene shipped with the
-            package (``varplan scenes`` lists them; a unique prefix of the
-            name is enough, e.g. ``paper:planar``).
+        path: A file, or a scene shipped with the package: ``paper:NAME``
+            for the paper's scenes, ``scene:NAME`` for the others
+            (``varplan scenes`` lists both; a unique prefix of the name is
+            enough, e.g. ``paper:planar``).
     """
-    if isinstance(path, str) and path.startswith(PACKAGED_PREFIX):
-        path = packaged_scene_path(path[len(PACKAGED_PREFIX) :])
+    if isinstance(path, str) and path.startswith(tuple(_GROUPS)):
+        path = packaged_scene_path(path)
     path = Path(path)
     if path.is_dir():
         raise InputError("is a folder, not a scene file", source=str(path))
