@@ -152,6 +152,16 @@ def test_fewer_rrt_samples_give_a_pair_up_without_optimising():
     assert result.solver_stats["function_evaluations"] == 0
 
 
+def test_a_bad_scene_name_fails_before_any_plan(tmp_path, capsys):
+    from varplan_pin.cli import main
+
+    argv = ["compare", "paper:planar", "paper:carry_upright", "--methods", "II", "--no-figures"]
+    assert main([*argv, "--out", str(tmp_path)]) == 2
+    captured = capsys.readouterr()
+    assert "use scene:carry_upright" in captured.err and "seed 0" not in captured.err
+    assert not (tmp_path / "compare.json").exists()
+
+
 def test_method_ii_takes_options_but_not_restarts_outside_its_budget():
     scene = load_scene(SCENE)
     planner = scene.planner()

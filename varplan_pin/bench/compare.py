@@ -105,8 +105,8 @@ def run(
         keep: If given, filled with ``(scene name, method, seed) -> (scene, result)``.
     """
     rows = []
-    for path in scene_files:
-        scene = load_scene(path)
+    scenes = [load_scene(path) for path in scene_files]  # bad names fail before any plan
+    for scene in scenes:
         for method in methods or list(METHODS):
             for seed in range(seeds):
                 result = METHODS[method](scene, seed)
