@@ -326,7 +326,7 @@ MBM_PREFIX = "mbm:"
 
 
 def _scene(spec):
-    """The scene named by ``spec``: a file, ``paper:NAME``, or
+    """The scene named by ``spec``: a file, ``paper:NAME``, ``scene:NAME``, or
     ``mbm:FAMILY:INDEX:GOAL`` (a MotionBenchMaker problem, as ``plan --mbm``
     records it in its results)."""
     from varplan_pin.scene import load_scene
@@ -516,7 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
         "scene",
         nargs="?",
         default=None,
-        help="scene YAML file, or paper:NAME (see `varplan scenes`)",
+        help="scene YAML file, paper:NAME or scene:NAME (see `varplan scenes`)",
     )
     p.add_argument("--mbm", metavar="FAMILY:INDEX", help="a MotionBenchMaker problem instead")
     p.add_argument("--goal", choices=["pose", "config"], default="pose", help="MBM goal mode")
