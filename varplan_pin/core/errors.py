@@ -41,5 +41,22 @@ class InputError(VarplanError, ValueError):
 MAX_MESSAGE = 600  # characters of an InputError message
 
 
+class OutputError(VarplanError, OSError):
+    """An output file could not be written (full disk, permissions, a folder in
+    the way); nothing was written to it (see :mod:`varplan_pin.core.files`).
+
+    The message is one line naming the file, as for :class:`InputError`.
+    """
+
+    def __init__(self, message: str, source: str | None = None):
+        self.source = source
+        self.field = None
+        where = f"{source}: " if source else ""
+        super().__init__(" ".join(f"{where}{message}".split()))
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
 class SolverNotFound(VarplanError, ValueError):
     """The requested solver backend is unknown or not installed."""

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from varplan_pin.core.errors import InputError
-from varplan_pin.core.fields import unknown_message
+from varplan_pin.core.fields import as_finite_float, short_repr, unknown_message
 
 MEASURES = ("signed_distance", "paper")
 # Caps on the sizes that set memory and time before the time limit can act
@@ -25,6 +25,7 @@ INTEGER_RANGES = {
     "ik_candidates": (1, 64),
     "refinement_evaluations": (1, 10**6),
 }
+MAX_JOINT_WEIGHTS = 1000  # more than any robot's joints (robots.robot.MAX_LINKS)
 MIN_CHECK_STEP = 1e-4  # [rad] finest verification step (each step is one exact check)
 MAX_TIME_LIMIT = 86400.0  # [s]
 INITIAL_GUESSES = ("straight", "auto")
@@ -108,7 +109,9 @@ class PlannerOptions:
         """Raise :class:`InputError` naming ``prefix + field`` for a bad value."""
 
         def bad(name: str, value: Any, expected: str) -> InputError:
-            return InputError(f"{value!r} is invalid; expected {expected}", source, prefix + name)
+            return InputError(
+                f"{short_repr(value)} is invalid; expected {expected}", source, prefix + name
+            )
 
         for name, (low, high) in INTEGER_RANGES.items():
             value = getattr(self, name)
@@ -131,22 +134,16 @@ class PlannerOptions:
         )
         for name in positive:
             value = getattr(self, name)
-            if (
-                isinstance(value, bool)
-                or not isinstance(value, int | float)
-                or not (np.isfinite(value) and value > 0)
-            ):
+            number = as_finite_float(value) if isinstance(value, int | float) else None
+            if number is None or not number > 0:
                 raise bad(name, value, "a finite number > 0")
         if self.check_step < MIN_CHECK_STEP:
             raise bad("check_step", self.check_step, f"a step of at least {MIN_CHECK_STEP} rad")
         if self.time_limit > MAX_TIME_LIMIT:
             raise bad("time_limit", self.time_limit, f"at most {MAX_TIME_LIMIT:g} s")
         value = self.slope_weight
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, int | float)
-            or not (np.isfinite(value) and value >= 0)
-        ):
+        number = as_finite_float(value) if isinstance(value, int | float) else None
+        if number is None or not number >= 0:
             raise bad("slope_weight", value, "a finite number >= 0")
         if self.activation_distance is not None and self.activation_distance <= self.clearance:
             raise bad(
@@ -166,10 +163,12 @@ class PlannerOptions:
         if self.joint_weights is not None:
             items = list(self.joint_weights) if isinstance(self.joint_weights, list | tuple) else []
             if not items or not all(
-                isinstance(v, int | float) and not isinstance(v, bool) for v in items
+                isinstance(v, int | float) and as_finite_float(v) is not None for v in items
             ):
                 raise bad("joint_weights", self.joint_weights, "a list of finite numbers > 0")
-            w = np.asarray(items, dtype=float)
+            if len(items) > MAX_JOINT_WEIGHTS:
+                raise bad("joint_weights", f"{len(items)} weights", f"at most {MAX_JOINT_WEIGHTS}")
+            w = np.asarray([float(v) for v in items])
             if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w <= 0):
                 raise bad("joint_weights", self.joint_weights, "a list of finite numbers > 0")
 

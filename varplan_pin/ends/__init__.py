@@ -70,6 +70,28 @@ def end_from_data(
     return END_CONDITIONS[key].from_value(reader, value, f"{where}.{key}", robot)
 
 
+def check_end(end: Any, robot: Robot, where: str) -> EndCondition:
+    """``end`` if it is an end condition that fits ``robot``.
+
+    Raises:
+        InputError: Naming ``where`` (``"start"``, ``"goal"``): not an
+            :class:`EndCondition` (a bare array is not one: wrap it as
+            ``Configuration(q)`` or ``Position(xyz)``), or a condition that
+            does not fit the robot (:meth:`EndCondition.check_for`).
+    """
+    if not isinstance(end, EndCondition):
+        hint = ""
+        if isinstance(end, list | tuple) or hasattr(end, "shape"):
+            hint = "; wrap joint values as Configuration(q) and a tool point as Position(xyz)"
+        raise InputError(
+            f"expected an end condition ({', '.join(c.__name__ for c in END_CONDITIONS.values())})"
+            f", got {type(end).__name__}{hint}",
+            field=where,
+        )
+    end.check_for(robot, where)
+    return end
+
+
 def end_from_dict(data: dict) -> EndCondition:
     """Inverse of :meth:`EndCondition.to_dict`."""
     return end_from_data(data)
@@ -81,6 +103,7 @@ __all__ = [
     "EndCondition",
     "GoalSet",
     "InputError",
+    "check_end",
     "Pose",
     "Position",
     "Region",

@@ -122,6 +122,12 @@ class EndCondition(ABC):
 
         return [pin.SE3(np.eye(3), np.asarray(self.target_position(robot), dtype=float))]
 
+    def check_for(self, robot: Robot, where: str) -> None:
+        """Raise :class:`InputError` naming ``where`` if this condition does not
+        fit ``robot`` (e.g. a configuration of another length); by default
+        every condition fits."""
+        return None
+
     # ------------------------------------------------------------ goal sets
     @property
     def end_members(self) -> tuple[EndCondition, ...]:

@@ -7,6 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import finite_array
 from varplan_pin.ends.base import EndCondition
 
 if TYPE_CHECKING:
@@ -22,7 +24,30 @@ class Configuration(EndCondition):
     key = "configuration"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "q", np.asarray(self.q, dtype=float).ravel())
+        q = finite_array(self.q, "Configuration", "q", None)
+        if q.ndim != 1 or q.size == 0:
+            raise InputError(
+                f"expected a 1-D array of joint values, got shape {q.shape}", "Configuration", "q"
+            )
+        object.__setattr__(self, "q", q)
+
+    def check_for(self, robot: Robot, where: str) -> None:
+        """The configuration has the robot's joints and is within its limits."""
+        if self.q.size != robot.num_joints:
+            raise InputError(
+                f"a configuration of {self.q.size} joint values for robot {robot.name!r} "
+                f"with {robot.num_joints} joints {robot.joint_names}",
+                field=where,
+            )
+        lo, hi = robot.lower, robot.upper
+        outside = np.flatnonzero((self.q < lo - 1e-9) | (self.q > hi + 1e-9))
+        if outside.size:
+            j = int(outside[0])
+            raise InputError(
+                f"{self.q[j]} is outside the limits [{lo[j]}, {hi[j]}] of joint "
+                f"{robot.joint_names[j]!r}",
+                field=f"{where}[{j}]",
+            )
 
     @property
     def size(self) -> int:

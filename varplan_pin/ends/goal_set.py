@@ -10,12 +10,18 @@ condition, and each attempt plans to the member its goal candidate reaches
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from varplan_pin.core.errors import InputError
 from varplan_pin.ends.base import EndCondition
+
+#: Most members of a goal set: each costs IK starts in every round of the
+#: end-candidate search, and a transcription when an attempt plans to it.
+MAX_MEMBERS = 1000
 
 if TYPE_CHECKING:
     from varplan_pin.core.fields import FieldReader
@@ -30,12 +36,39 @@ class GoalSet(EndCondition):
     key = "any_of"
 
     def __post_init__(self) -> None:
-        members = tuple(self.members)
+        try:
+            members = tuple(self.members)
+        except TypeError:
+            raise InputError(
+                f"expected a sequence of end conditions, got {type(self.members).__name__}",
+                "GoalSet",
+                "members",
+            ) from None
         if not members:
-            raise ValueError("a goal set needs at least one member")
-        if any(isinstance(m, GoalSet) for m in members):
-            raise ValueError("a goal set's members cannot be goal sets")
+            raise InputError("a goal set needs at least one member", "GoalSet", "members")
+        if len(members) > MAX_MEMBERS:
+            raise InputError(
+                f"{len(members)} members; a goal set has at most {MAX_MEMBERS}",
+                "GoalSet",
+                "members",
+            )
+        for i, member in enumerate(members):
+            if isinstance(member, GoalSet):
+                raise InputError(
+                    "a goal set's members cannot be goal sets", "GoalSet", f"members[{i}]"
+                )
+            if not isinstance(member, EndCondition):
+                raise InputError(
+                    f"expected an end condition (Configuration, Position, Pose, Region), "
+                    f"got {type(member).__name__}",
+                    "GoalSet",
+                    f"members[{i}]",
+                )
         object.__setattr__(self, "members", members)
+
+    def check_for(self, robot: Robot, where: str) -> None:
+        for i, member in enumerate(self.members):
+            member.check_for(robot, f"{where}.members[{i}]")
 
     def member_of(self, robot: Robot, q: np.ndarray) -> EndCondition:
         """The member ``q`` is nearest to satisfying (the first of ties)."""
@@ -94,9 +127,16 @@ class GoalSet(EndCondition):
     def ik_solutions(
         self, robot: Robot, rng: np.random.Generator, count: int, **options: Any
     ) -> list[np.ndarray]:
-        """Every member's solutions, pooled (each member's ``count`` at most)."""
+        """Every member's solutions, pooled (each member's ``count`` at most).
+
+        A ``deadline`` (``time.perf_counter()`` value) among ``options`` stops
+        the search before the next member once passed.
+        """
         pooled: list[np.ndarray] = []
+        deadline = options.get("deadline")
         for member in self.members:
+            if deadline is not None and time.perf_counter() > deadline:
+                break
             fixed = member.fixed_configuration
             if fixed is not None:
                 pooled.append(fixed.copy())
@@ -131,6 +171,8 @@ class GoalSet(EndCondition):
             raise reader.error(where, f"expected a list of end conditions, got {value!r}")
         if not value:
             raise reader.error(where, "a goal set needs at least one member; got []")
+        if len(value) > MAX_MEMBERS:
+            raise reader.error(where, f"{len(value)} members; a goal set has at most {MAX_MEMBERS}")
         members = []
         for i, item in enumerate(value):
             if isinstance(item, dict) and cls.key in item:

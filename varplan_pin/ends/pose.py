@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from varplan_pin.core.fields import placement_from_data
+from varplan_pin.core.fields import checked_placement, placement_from_data
 from varplan_pin.ends.base import EndCondition
 
 if TYPE_CHECKING:
@@ -29,7 +29,9 @@ class Pose(EndCondition):
     key = "pose"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "target_matrix", np.array(self.target.homogeneous))
+        placement = checked_placement(self.target, "Pose", "target")
+        object.__setattr__(self, "target", placement)
+        object.__setattr__(self, "target_matrix", np.array(placement.homogeneous))
 
     @property
     def size(self) -> int:

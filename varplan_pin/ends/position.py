@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from varplan_pin.core.fields import finite_array
 from varplan_pin.ends.base import EndCondition
 
 if TYPE_CHECKING:
@@ -22,7 +23,7 @@ class Position(EndCondition):
     key = "position"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "target", np.asarray(self.target, dtype=float).reshape(3))
+        object.__setattr__(self, "target", finite_array(self.target, "Position", "target", (3,)))
 
     @property
     def size(self) -> int:

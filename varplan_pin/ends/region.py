@@ -17,7 +17,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from varplan_pin.core.fields import axis_from_data, placement_from_data
+from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import (
+    as_finite_float,
+    axis_from_data,
+    checked_placement,
+    finite_array,
+    placement_from_data,
+    unit_vector,
+)
 from varplan_pin.ends.base import EndCondition
 
 if TYPE_CHECKING:
@@ -63,26 +71,36 @@ class Region(EndCondition):
     key = "region"
 
     def __post_init__(self) -> None:
+        def bad(name: str, message: str) -> InputError:
+            return InputError(message, "Region", name)
+
+        object.__setattr__(
+            self, "placement", checked_placement(self.placement, "Region", "placement")
+        )
         if self.position not in POSITION_KINDS:
-            raise ValueError(f"position must be one of {POSITION_KINDS}, got {self.position!r}")
+            raise bad("position", f"expected one of {POSITION_KINDS}, got {self.position!r}")
         if self.orientation not in ORIENTATION_KINDS:
-            raise ValueError(
-                f"orientation must be one of {ORIENTATION_KINDS}, got {self.orientation!r}"
+            raise bad(
+                "orientation", f"expected one of {ORIENTATION_KINDS}, got {self.orientation!r}"
             )
-        if self.position == "ball" and not (np.isfinite(self.radius) and self.radius > 0):
-            raise ValueError(f"a ball needs a radius > 0, got {self.radius!r}")
-        extents = np.asarray(self.half_extents, dtype=float)
-        if self.position == "box" and not (
-            extents.shape == (3,) and np.all(np.isfinite(extents)) and np.all(extents >= 0)
-        ):
-            raise ValueError(f"a box needs three half extents >= 0, got {self.half_extents!r}")
-        axis = np.asarray(self.axis, dtype=float)
-        norm = float(np.linalg.norm(axis)) if axis.shape == (3,) else 0.0
-        if self.orientation in ("free_axis", "cone") and not (np.isfinite(norm) and norm > 1e-9):
-            raise ValueError(f"the axis must be a nonzero finite 3-vector, got {self.axis!r}")
-        if self.orientation == "cone" and not 0.0 < self.half_angle <= np.pi:
-            raise ValueError(f"the cone half-angle must be in (0, pi], got {self.half_angle!r}")
-        object.__setattr__(self, "_axis", axis / norm if norm > 0 else axis)
+        radius = as_finite_float(self.radius)
+        if self.position == "ball" and not (radius is not None and radius > 0):
+            raise bad("radius", f"a ball needs a radius > 0, got {self.radius!r}")
+        extents = finite_array(self.half_extents, "Region", "half_extents", (3,))
+        if self.position == "box" and not np.all(extents >= 0):
+            raise bad(
+                "half_extents", f"a box needs three half extents >= 0, got {extents.tolist()}"
+            )
+        axis = finite_array(self.axis, "Region", "axis", (3,))
+        unit, norm = unit_vector(axis)
+        if self.orientation in ("free_axis", "cone") and not norm > 1e-9:
+            raise bad("axis", f"the axis must be a nonzero 3-vector, got {axis.tolist()}")
+        angle = as_finite_float(self.half_angle)
+        if self.orientation == "cone" and not (angle is not None and 0.0 < angle <= np.pi):
+            raise bad(
+                "half_angle", f"the cone half-angle must be in (0, pi], got {self.half_angle!r}"
+            )
+        object.__setattr__(self, "_axis", unit if norm > 0 else axis)
 
     # ------------------------------------------------------------ the equation
     @property

@@ -25,6 +25,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import MAX_COORDINATE, checked_placement, finite_array
+
 SHAPES = {
     "box": ("size",),
     "sphere": ("radius",),
@@ -50,6 +53,25 @@ class Obstacle:
     type: str
     params: dict[str, Any]
     placement: pin.SE3
+
+    def __post_init__(self) -> None:
+        # A NaN placement would make every distance NaN: read as a collision.
+        if not isinstance(self.name, str) or not self.name:
+            raise InputError(f"expected a non-empty name, got {self.name!r}", "Obstacle", "name")
+        if self.type not in SHAPES:
+            raise InputError(
+                f"expected one of {sorted(SHAPES)}, got {self.type!r}", "Obstacle", "type"
+            )
+        where = f"obstacle {self.name!r}"
+        placement = checked_placement(self.placement, where, "placement")
+        if np.any(np.abs(placement.translation) > MAX_COORDINATE):
+            raise InputError(
+                f"translation {placement.translation.tolist()} is out of range; expected at "
+                f"most {MAX_COORDINATE:g} m in size",
+                where,
+                "placement",
+            )
+        object.__setattr__(self, "placement", placement)
 
     def geometry(self) -> coal.CollisionGeometry:
         """A new Coal geometry of the exact shape (meshes as BVH of triangles)."""
@@ -135,15 +157,18 @@ class Obstacle:
 def _placement(placement: pin.SE3 | None) -> pin.SE3:
     if placement is None:
         return pin.SE3.Identity()
-    if not isinstance(placement, pin.SE3):
-        raise TypeError(f"placement must be a pinocchio.SE3, got {type(placement).__name__}")
-    return pin.SE3(placement)
+    return checked_placement(placement, "Obstacle", "placement")
 
 
 def _positive(value: Any, size: int | None, name: str):
-    array = np.asarray(value, dtype=float)
+    array = finite_array(value, "Obstacle", name, None)
     if size is not None and array.shape != (size,) or size is None and array.ndim != 0:
-        raise ValueError(f"{name} must be {'a number' if size is None else f'{size} numbers'}")
-    if not np.all(np.isfinite(array)) or np.any(array <= 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        expected = "a number" if size is None else f"{size} numbers"
+        raise InputError(f"expected {expected}, got {value!r:.80}", "Obstacle", name)
+    if np.any(array <= 0) or np.any(np.abs(array) > MAX_COORDINATE):
+        raise InputError(
+            f"expected finite numbers in (0, {MAX_COORDINATE:g}], got {value!r:.80}",
+            "Obstacle",
+            name,
+        )
     return float(array) if size is None else array

@@ -8,6 +8,7 @@ they never ask which kind of condition it is.
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -238,6 +239,7 @@ def ik_solutions(
     tolerance: float = 1e-9,
     patient: bool = False,
     around: np.ndarray | None = None,
+    deadline: float | None = None,
 ) -> list[np.ndarray]:
     """Up to ``count`` distinct IK solutions from random starts.
 
@@ -250,6 +252,8 @@ def ik_solutions(
             of :data:`RANDOM_START_ITERATIONS` and :data:`STALL_ITERATIONS`
             (for targets that the quick starts rarely reach).
         attempts: Random starts at most (default ``4 * count``).
+        deadline: A ``time.perf_counter()`` value: no start begins after it
+            (a safety net; the counts above shape the answer).
     """
     if end.fixed_configuration is not None:
         return [end.fixed_configuration.copy()]
@@ -285,6 +289,8 @@ def ik_solutions(
                 found.append(q.copy())
         return found
     for i in range(attempts):
+        if deadline is not None and i > 0 and time.perf_counter() > deadline:
+            break
         if i == 0 and near is not None:
             q0 = near
         elif around is not None:

@@ -10,6 +10,7 @@ inner control points with a seeded random offset that grows with the attempt.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,9 @@ SAME_SOLUTION = 1e-2  # [rad] slid solutions closer than this are one candidate
 # paths. Chosen on the MotionBenchMaker pose problems; see docs/benchmarks.md.
 SLIDES_PER_CANDIDATE = 4
 DISTINCT_PAIR_GAP = 0.25  # [rad] see spread_out
+# Patient IK starts that measure how far an end without any solution is out
+# of reach (one per member of a goal set, at least this many in all).
+CLOSEST_MISS_STARTS = 8
 
 
 @dataclass
@@ -43,11 +47,20 @@ class EndCandidates:
         configurations: Solutions, collision-free ones first.
         collision_free: Whether each solution is collision-free.
         best_error: Smallest residual reached when no solution was found [m].
+        best_member: The member of ``end.end_members`` that residual is of.
+        closest: The configuration that reached it (None with solutions).
+        members_tried: Members measured for ``best_error`` (all unless the
+            deadline stopped the measuring).
+        timed_out: Whether the deadline stopped the search.
     """
 
     configurations: list[np.ndarray]
     collision_free: list[bool]
     best_error: float = 0.0
+    best_member: int = 0
+    closest: np.ndarray | None = None
+    members_tried: int = 0
+    timed_out: bool = False
 
 
 def _near_any(q: np.ndarray, found: list[np.ndarray], tolerance: float) -> bool:
@@ -67,6 +80,7 @@ def end_candidates(
     wanted_free: int = 4,
     near: list[np.ndarray] | None = None,
     admissible=None,
+    deadline: float | None = None,
 ) -> EndCandidates:
     """IK solutions of ``end``, collision-free ones first.
 
@@ -91,7 +105,14 @@ def end_candidates(
     ``admissible`` (optional) is a further test of a configuration, such as
     the path constraints' (:meth:`PathConstraint.margins`): a solution that
     fails it counts as colliding, and slides stop before it.
+
+    ``deadline`` (a ``time.perf_counter()`` value) is the safety net: no
+    round, start or slide begins after it (the first round always runs);
+    the counts above shape the answer.
     """
+
+    def late() -> bool:
+        return deadline is not None and time.perf_counter() > deadline
 
     def free_at(q: np.ndarray) -> bool:
         return not world.in_collision(q) and (admissible is None or admissible(q))
@@ -115,7 +136,11 @@ def end_candidates(
 
     rounds = max(1, attempts // 4)
     slid = 0  # collision-free solutions slid, duplicates included
+    timed_out = False
     for round_index in range(2 * rounds + len(seeds)):
+        if round_index > 0 and late():
+            timed_out = True
+            break
         # Quick random starts first; patient ones (a second budget of
         # attempts) only if those found no collision-free solution: in a
         # cluttered scene every quick start may end in a colliding solution.
@@ -139,8 +164,12 @@ def end_candidates(
                 attempts=4,
                 patient=patient,
                 around=seeds[0] if near_round else None,
+                **({"deadline": deadline} if deadline is not None else {}),
             )
         for q in batch:
+            if late() and (found or round_index > 0):
+                timed_out = True
+                break
             if _near_any(q, found, 1e-3):
                 continue
             is_free = free_at(q)
@@ -160,21 +189,37 @@ def end_candidates(
             done = any(free) and slid >= SLIDES_PER_CANDIDATE * wanted_free
         else:
             done = sum(free) >= wanted_free
-        if done:
+        if done or timed_out:
             break
     if not found:
-        best = np.inf
-        for _ in range(8):
-            q, _ = end.solve_ik(
-                robot,
-                robot.random_configuration(rng),
-                max_iterations=500,
-                stall_iterations=None,
-            )
-            best = min(best, float(np.linalg.norm(end.residual(robot, q))))
-        return EndCandidates([], [], best)
+        return _closest_miss(robot, end, rng, late, timed_out)
     order = sorted(range(len(found)), key=lambda i: not free[i])
-    return EndCandidates([found[i] for i in order], [free[i] for i in order])
+    return EndCandidates([found[i] for i in order], [free[i] for i in order], timed_out=timed_out)
+
+
+def _closest_miss(robot: Robot, end: EndCondition, rng, late, timed_out: bool) -> EndCandidates:
+    """No candidates: how close patient IK starts get, member by member.
+
+    :data:`CLOSEST_MISS_STARTS` starts at least, one per member of a goal
+    set at least, in member order; the closest member and its residual are
+    recorded (so that the reason names the member the tool came nearest).
+    """
+    members = end.end_members
+    best, best_member, closest, tried = np.inf, 0, None, 0
+    for k in range(max(CLOSEST_MISS_STARTS, len(members))):
+        if k > 0 and late():
+            timed_out = True
+            break
+        index = k % len(members)
+        member = members[index]
+        q, _ = member.solve_ik(
+            robot, robot.random_configuration(rng), max_iterations=500, stall_iterations=None
+        )
+        tried = min(len(members), k + 1)
+        error = float(np.linalg.norm(member.residual(robot, q)))
+        if error < best:
+            best, best_member, closest = error, index, q
+    return EndCandidates([], [], best, best_member, closest, tried, timed_out)
 
 
 def ranked_pairs(start: EndCandidates, goal: EndCandidates) -> list[tuple[int, int]]:

@@ -21,8 +21,9 @@ from threadpoolctl import ThreadpoolController
 from varplan_pin.constraints import PathConstraint
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import finite_array
 from varplan_pin.core.options import PlannerOptions
-from varplan_pin.ends import Configuration, EndCondition
+from varplan_pin.ends import Configuration, EndCondition, check_end
 from varplan_pin.geometry.infringement import PaperMeasure
 from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.verification import (
@@ -102,8 +103,24 @@ class Planner:
         obstacles: Sequence[Obstacle] = (),
         options: PlannerOptions | None = None,
     ):
+        if not isinstance(robot, Robot):
+            raise InputError(f"expected a Robot, got {type(robot).__name__}", field="robot")
         self.robot = robot
         self.obstacles = list(obstacles)
+        for i, obstacle in enumerate(self.obstacles):
+            if not isinstance(obstacle, Obstacle):
+                raise InputError(
+                    f"expected an Obstacle, got {type(obstacle).__name__}",
+                    field=f"obstacles[{i}]",
+                )
+        if self.obstacles and robot.collision_model.ngeoms == 0:
+            # Nothing of the robot could touch them: every path would pass.
+            raise InputError(
+                f"robot {robot.name!r} has no collision geometry, so no path can be checked "
+                f"against the {len(self.obstacles)} obstacle(s); give its links <collision> "
+                "elements (or plan without obstacles)",
+                field="robot",
+            )
         self.options = options or PlannerOptions()
         self._world = CollisionWorld(robot, self.obstacles)
         self._world_queried = False
@@ -180,16 +197,24 @@ class Planner:
             A :class:`Result`; ``found`` is False (with the reason) when no
             verified path was found within ``time_limit`` and ``max_restarts``.
         """
+        start = check_end(start, self.robot, "start")
+        goal = check_end(goal, self.robot, "goal")
+        merged = merged_options(self.options, options, overrides)
+        constraints = tuple(path_constraints)
+        for i, constraint in enumerate(constraints):
+            if not isinstance(constraint, PathConstraint):
+                raise InputError(
+                    f"expected a PathConstraint, got {type(constraint).__name__}",
+                    field=f"path_constraints[{i}]",
+                )
+        if initial_control_points is not None:
+            shape = (merged.num_control_points, self.robot.num_joints)
+            initial_control_points = finite_array(
+                initial_control_points, "plan", "initial_control_points", shape
+            )
         with _one_blas_thread():
             return _plan(
-                self,
-                start,
-                goal,
-                merged_options(self.options, options, overrides),
-                initial_control_points,
-                name,
-                source,
-                tuple(path_constraints),
+                self, start, goal, merged, initial_control_points, name, source, constraints
             )
 
 
@@ -270,18 +295,32 @@ def _plan(
         ik_start = constraint.ik_end(robot, ik_start)
         ik_goal = constraint.ik_end(robot, ik_goal)
     starts = end_candidates(
-        robot, world, ik_start, rng, near=fixed_goal, wanted_free=wanted, admissible=admissible
+        robot,
+        world,
+        ik_start,
+        rng,
+        near=fixed_goal,
+        wanted_free=wanted,
+        admissible=admissible,
+        deadline=deadline,
     )
     pairs_free = zip(starts.configurations, starts.collision_free, strict=True)
     near_start = [q for q, ok in pairs_free if ok][:2]
     goals = end_candidates(
-        robot, world, ik_goal, rng, near=near_start, wanted_free=wanted, admissible=admissible
+        robot,
+        world,
+        ik_goal,
+        rng,
+        near=near_start,
+        wanted_free=wanted,
+        admissible=admissible,
+        deadline=deadline,
     )
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
-    failure = _unreachable(planner, start, starts, "start") or _unreachable(
-        planner, goal, goals, "goal"
-    )
+    failure = _unreachable(
+        planner, start, starts, "start", options, path_constraints
+    ) or _unreachable(planner, goal, goals, "goal", options, path_constraints)
     if failure:
         return _failed(label, options, robot, failure, timing, t0)
 
@@ -695,9 +734,22 @@ def _roots(candidates: EndCandidates, indices: list[int]) -> np.ndarray:
     return np.array([candidates.configurations[k] for k in chosen])
 
 
-def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates, label: str) -> str:
-    """Why ``end`` cannot be planned to, naming the obstacle or pair; "" if it can."""
+def _unreachable(
+    planner: Planner,
+    end: EndCondition,
+    candidates: EndCandidates,
+    label: str,
+    options: PlannerOptions,
+    path_constraints: tuple[PathConstraint, ...] = (),
+) -> str:
+    """Why ``end`` cannot be planned to, naming the obstacle, pair, path
+    constraint or closest goal-set member; "" if it can."""
     robot = planner.robot
+    clock = (
+        f"time limit of {options.time_limit:g} s reached during the {label}'s IK; "
+        if candidates.timed_out
+        else ""
+    )
     if candidates.configurations:
         if any(candidates.collision_free):
             return ""
@@ -708,17 +760,59 @@ def _unreachable(planner: Planner, end: EndCondition, candidates: EndCandidates,
                 return (
                     f"{label} point {np.round(point, 6).tolist()} is inside obstacle {inside[0]!r}"
                 )
-        blocking = _most_colliding_pair(planner.world, candidates.configurations)
+        blocking = _blocking(planner.world, candidates.configurations, path_constraints)
         if end.fixed_configuration is not None:
-            return f"{label} configuration is in collision: {blocking}"
+            return f"{label} configuration is {blocking}"
+        count = len(candidates.configurations)
+        if blocking.startswith("in collision: "):
+            return (
+                f"{clock}{label} is reached only by colliding configurations: none of {count} "
+                f"IK solutions is collision-free ({blocking.removeprefix('in collision: ')})"
+            )
         return (
-            f"{label} is reached only by colliding configurations: none of "
-            f"{len(candidates.configurations)} IK solutions is collision-free ({blocking})"
+            f"{clock}{label} is reached only by blocked configurations: none of {count} IK "
+            f"solutions is collision-free and within the path constraints ({blocking})"
         )
-    return (
-        f"{label} is out of reach: the closest tool position found is "
-        f"{candidates.best_error:.4g} m from the target {end.target_position(robot).tolist()}"
+    members = end.end_members
+    member = members[candidates.best_member]
+    q = candidates.closest
+    distance = candidates.best_error if q is None else member.position_error(robot, q)
+    target = np.round(np.asarray(member.target_position(robot), dtype=float), 6).tolist()
+    text = (
+        f"{clock}{label} is out of reach: the closest tool position found is "
+        f"{distance:.4g} m from the target {target}"
     )
+    if len(members) > 1:
+        text += (
+            f" of member {candidates.best_member}, the closest of "
+            f"{candidates.members_tried} of the {len(members)} members"
+        )
+    if abs(candidates.best_error - distance) > 1e-9 + 1e-6 * distance:
+        text += f" (end-condition residual {candidates.best_error:.4g})"
+    return text
+
+
+def _blocking(
+    world: CollisionWorld,
+    configurations: list[np.ndarray],
+    path_constraints: tuple[PathConstraint, ...],
+) -> str:
+    """What blocks ``configurations``: ``"in collision: <pair>"``, or the path
+    constraint the collision-free ones violate, with its value."""
+    free = [q for q in configurations if not world.in_collision(q)]
+    if not free or not path_constraints:
+        return f"in collision: {_most_colliding_pair(world, configurations)}"
+    robot = world.robot
+    for q in free:
+        for k, constraint in enumerate(path_constraints):
+            if constraint.values_and_gradients(robot, q)[0][0] > 0.0:
+                collide = len(configurations) - len(free)
+                also = f"; {collide} in collision" if collide else ""
+                return (
+                    f"outside path constraint {k} ({constraint.key}): "
+                    f"{constraint.describe(robot, q)}{also}"
+                )
+    return f"in collision: {_most_colliding_pair(world, configurations)}"
 
 
 def _most_colliding_pair(world: CollisionWorld, configurations: list[np.ndarray]) -> str:

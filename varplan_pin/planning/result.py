@@ -12,8 +12,10 @@ import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
-from varplan_pin.core.fields import read_text_file
+from varplan_pin.core.fields import FieldReader, as_finite_float, read_text_file, short_repr
+from varplan_pin.core.files import write_text
 from varplan_pin.core.jsonable import to_jsonable
+from varplan_pin.core.options import INTEGER_RANGES
 
 
 @dataclass
@@ -164,42 +166,139 @@ class Result:
         return to_jsonable(data)
 
     def to_json(self, path: str | Path | None = None) -> str:
+        """The JSON text of this result; written to ``path`` (whole or not at all) if given.
+
+        Raises:
+            OutputError: ``path`` cannot be written; it is then unchanged.
+        """
         text = json.dumps(self.to_dict(), indent=1, allow_nan=True)
         if path is not None:
-            Path(path).write_text(text)
+            write_text(path, text, "the result")
         return text
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> Result:
-        """A result from its JSON form; non-finite or misshapen arrays are input errors."""
-        values = dict(data)
-        for key, ndim in (("control_points", 2), ("s", 1), ("samples", 2)):
-            array = np.asarray(values[key], dtype=float)
-            if array.size == 0:
-                array = array.reshape((0,) * ndim)
-            if array.ndim != ndim:
-                raise InputError(f"expected a {ndim}-D array, got shape {array.shape}", field=key)
-            bad = np.argwhere(~np.isfinite(array))
-            if bad.size:
-                index = tuple(int(i) for i in bad[0])
-                raise InputError(f"non-finite value {array[index]} at {list(index)}", field=key)
-            values[key] = array
-        points = values["control_points"]
-        if points.size and points.shape[1] != len(values["joint_names"]):
-            raise InputError(
-                f"{points.shape[1]} columns for {len(values['joint_names'])} joints",
-                field="control_points",
-            )
-        return cls(**values)
+    def from_dict(cls, data: dict[str, Any], source: str | None = None) -> Result:
+        """A result from its JSON form, every field checked.
+
+        Raises:
+            InputError: A missing or unknown field, a value of the wrong type,
+                a non-finite or misshapen array, an order outside [2, 10];
+                naming ``source``, the field and the value.
+        """
+        return _checked_result(cls, data, FieldReader(source))
 
     @classmethod
     def from_json(cls, path: str | Path) -> Result:
-        """Read a result written by :meth:`to_json`."""
+        """Read a result written by :meth:`to_json` (see :meth:`from_dict`)."""
         text = read_text_file(path, "result")
         try:
             data = json.loads(text)
-            return cls.from_dict(data)
-        except InputError as exc:
-            raise InputError(str(exc), source=str(path)) from None
-        except (ValueError, TypeError, KeyError, AttributeError) as exc:
+        except RecursionError:
+            raise InputError("not a varplan result JSON (nested too deeply)", str(path)) from None
+        except ValueError as exc:  # JSONDecodeError, or an integer of thousands of digits
             raise InputError(f"not a varplan result JSON ({exc})", source=str(path)) from None
+        return cls.from_dict(data, source=str(path))
+
+
+# ------------------------------------------------------------------ reading
+_TEXT_FIELDS = ("reason", "scene", "solver", "scene_file")
+_MAPPING_FIELDS = ("solver_stats", "timing", "options")
+_REQUIRED = {"found", "joint_names", "order", "control_points", "s", "samples"}
+
+
+def _checked_array(r: FieldReader, value: Any, key: str, ndim: int) -> np.ndarray:
+    """``value`` as a finite float array of ``ndim`` dimensions (an empty one reshaped)."""
+    if not isinstance(value, list):
+        raise r.error(key, f"expected a list, got {short_repr(value)}")
+    try:
+        array = np.asarray(value, dtype=float)
+    except (ValueError, TypeError, OverflowError):  # ragged, text, or 10**400
+        raise r.error(
+            key, f"expected a {ndim}-D array of numbers, got {short_repr(value)}"
+        ) from None
+    if array.size == 0:
+        array = array.reshape((0,) * ndim)
+    if array.ndim != ndim:
+        raise r.error(key, f"expected a {ndim}-D array, got shape {array.shape}")
+    bad = np.argwhere(~np.isfinite(array))
+    if bad.size:
+        index = tuple(int(i) for i in bad[0])
+        raise r.error(key, f"non-finite value {array[index]} at {list(index)}")
+    return array
+
+
+def _checked_metrics(r: FieldReader, value: Any) -> Metrics:
+    names = set(Metrics._names())
+    data = r.mapping(value if value is not None else {}, "metrics", names)
+    for key, item in data.items():
+        if item is None:
+            continue
+        if key.endswith("_profile"):
+            profile = r.mapping(item, f"metrics.{key}", {"s", "d", "kappa"})
+            for name, values in profile.items():
+                _checked_numbers(r, values, f"metrics.{key}.{name}")
+        elif isinstance(item, bool) or not isinstance(item, int | float):
+            raise r.error(f"metrics.{key}", f"expected a number, got {short_repr(item)}")
+        elif isinstance(item, int) and as_finite_float(item) is None:  # beyond float's range
+            raise r.error(f"metrics.{key}", f"{short_repr(item)} is out of range")
+    return Metrics(**{k: (float(v) if isinstance(v, int) else v) for k, v in data.items()})
+
+
+def _checked_numbers(r: FieldReader, values: Any, where: str) -> None:
+    if not isinstance(values, list) or not all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in values
+    ):
+        raise r.error(where, f"expected a list of numbers, got {short_repr(values)}")
+
+
+def _checked_result(cls, data: Any, r: FieldReader) -> Result:
+    allowed = {f.name for f in fields(cls)}
+    values = dict(r.mapping(data, "", allowed, _REQUIRED))
+    if not isinstance(values["found"], bool):
+        raise r.error("found", f"expected true or false, got {short_repr(values['found'])}")
+    for key in _TEXT_FIELDS:
+        if not isinstance(values.get(key, ""), str):
+            raise r.error(key, f"expected text, got {short_repr(values[key])}")
+    for key in _MAPPING_FIELDS:
+        if not isinstance(values.get(key, {}), dict):
+            raise r.error(key, f"expected a mapping, got {short_repr(values[key])}")
+    names = values["joint_names"]
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise r.error("joint_names", f"expected a list of joint names, got {short_repr(names)}")
+    low, high = INTEGER_RANGES["order"]
+    order = values["order"]
+    if isinstance(order, bool) or not isinstance(order, int) or not low <= order <= high:
+        raise r.error(
+            "order", f"{short_repr(order)} is invalid; expected an integer in [{low}, {high}]"
+        )
+    seed = values.get("seed", 0)
+    low, high = INTEGER_RANGES["seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or not low <= seed <= high:
+        raise r.error(
+            "seed", f"{short_repr(seed)} is invalid; expected an integer in [{low}, {high}]"
+        )
+    for key, ndim in (("control_points", 2), ("s", 1), ("samples", 2)):
+        values[key] = _checked_array(r, values[key], key, ndim)
+    points, samples = values["control_points"], values["samples"]
+    if points.size and points.shape[1] != len(names):
+        raise r.error("control_points", f"{points.shape[1]} columns for {len(names)} joints")
+    if points.size and len(points) < order:
+        raise r.error(
+            "control_points", f"{len(points)} control points for a B-spline of order {order}"
+        )
+    if samples.size and samples.shape[1] != len(names):
+        raise r.error("samples", f"{samples.shape[1]} columns for {len(names)} joints")
+    if len(values["s"]) != len(samples):
+        raise r.error("s", f"{len(values['s'])} parameters for {len(samples)} samples")
+    timing = values.get("timing", {})
+    for key, item in timing.items():
+        number = as_finite_float(item) if isinstance(item, int | float) else None
+        if number is None or number < 0:
+            raise r.error(f"timing.{key}", f"expected a time >= 0 [s], got {short_repr(item)}")
+    if timing and "total_s" not in timing:
+        raise r.error("timing", "missing the total time total_s")
+    attempts = values.get("solver_stats", {}).get("attempts", 0)
+    if isinstance(attempts, bool) or not isinstance(attempts, int) or attempts < 0:
+        raise r.error("solver_stats.attempts", f"expected a count >= 0, got {short_repr(attempts)}")
+    values["metrics"] = _checked_metrics(r, values.get("metrics"))
+    return cls(**values)

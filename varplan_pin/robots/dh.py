@@ -26,10 +26,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from varplan_pin.core.errors import InputError
-from varplan_pin.robots.robot import Robot
+from varplan_pin.core.fields import as_finite_float, read_text_file, short_repr
+from varplan_pin.core.yaml_input import load_yaml
+from varplan_pin.robots.robot import MAX_LINKS, Robot
 
 TOOL_FRAME = "tool"
 
@@ -175,10 +176,13 @@ _TABLE_FIELDS = {"name", "width", "base_xyz", "base_rpy", "joints", "description
 
 def _number(value, source: str, field: str, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError(f"expected a number, got {value!r}", source=source, field=field)
-    value = float(value)
-    if not np.isfinite(value):
-        raise InputError(f"expected a finite number, got {value!r}", source=source, field=field)
+        raise InputError(f"expected a number, got {short_repr(value)}", source=source, field=field)
+    number = as_finite_float(value)
+    if number is None:
+        raise InputError(
+            f"expected a finite number, got {short_repr(value)}", source=source, field=field
+        )
+    value = number
     if positive and value <= 0:
         raise InputError(f"expected a positive number, got {value!r}", source=source, field=field)
     return value
@@ -186,7 +190,9 @@ def _number(value, source: str, field: str, positive: bool = False) -> float:
 
 def _vector3(value, source: str, field: str) -> tuple[float, float, float]:
     if not isinstance(value, list | tuple) or len(value) != 3:
-        raise InputError(f"expected a list of 3 numbers, got {value!r}", source=source, field=field)
+        raise InputError(
+            f"expected a list of 3 numbers, got {short_repr(value)}", source=source, field=field
+        )
     return tuple(_number(v, source, f"{field}[{i}]") for i, v in enumerate(value))
 
 
@@ -197,7 +203,8 @@ def chain_from_dict(data: dict, source: str = "<dh table>") -> DHChain:
     unknown = set(data) - _TABLE_FIELDS
     if unknown:
         raise InputError(
-            f"unknown field(s) {sorted(unknown)}; allowed: {sorted(_TABLE_FIELDS)}", source=source
+            f"unknown field(s) {sorted(unknown, key=str)}; allowed: {sorted(_TABLE_FIELDS)}",
+            source=source,
         )
     for key in ("width", "joints"):
         if key not in data:
@@ -205,6 +212,15 @@ def chain_from_dict(data: dict, source: str = "<dh table>") -> DHChain:
     rows = data["joints"]
     if not isinstance(rows, list) or not rows:
         raise InputError("expected a non-empty list of joints", source=source, field="joints")
+    if len(rows) > MAX_LINKS:
+        raise InputError(
+            f"{len(rows)} joints; at most {MAX_LINKS} are accepted", source=source, field="joints"
+        )
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise InputError(
+            f"expected a non-empty string, got {short_repr(name)}", source=source, field="name"
+        )
     joints = []
     for i, row in enumerate(rows):
         where = f"joints[{i}]"
@@ -213,7 +229,7 @@ def chain_from_dict(data: dict, source: str = "<dh table>") -> DHChain:
         unknown = set(row) - _ROW_FIELDS
         if unknown:
             raise InputError(
-                f"unknown field(s) {sorted(unknown)}; allowed: {sorted(_ROW_FIELDS)}",
+                f"unknown field(s) {sorted(unknown, key=str)}; allowed: {sorted(_ROW_FIELDS)}",
                 source=source,
                 field=where,
             )
@@ -237,7 +253,7 @@ def chain_from_dict(data: dict, source: str = "<dh table>") -> DHChain:
             )
         joints.append(DHJoint(type=kind, lower=lower, upper=upper, **values))
     return DHChain(
-        name=str(data.get("name", Path(source).stem)),
+        name=name,
         joints=tuple(joints),
         width=_number(data["width"], source, "width", positive=True),
         base_xyz=_vector3(data.get("base_xyz", [0, 0, 0]), source, "base_xyz"),
@@ -248,10 +264,5 @@ def chain_from_dict(data: dict, source: str = "<dh table>") -> DHChain:
 def load_dh_file(path: str | Path) -> DHChain:
     """Read a DH table from a YAML file."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise InputError(f"cannot read DH table ({exc.strerror})", source=str(path)) from None
-    except yaml.YAMLError as exc:
-        raise InputError(f"malformed YAML ({exc})", source=str(path)) from None
+    data = load_yaml(read_text_file(path, "DH table"), str(path))
     return chain_from_dict(data, source=str(path))

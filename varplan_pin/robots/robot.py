@@ -16,23 +16,48 @@ import numpy as np
 import pinocchio as pin
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import read_text_file
 
 TOOL_FRAME_NAME = "varplan_tool"
+#: Most links (and most joints) a robot may have. Checked on the URDF text
+#: before Pinocchio parses it: Pinocchio's parser recurses once per link and
+#: overflows the stack (a crash, not an exception) near 10,000, and the
+#: planner's self-collision pairs grow with the square of the links (see
+#: docs/limits.md for what a chain of this size costs).
+MAX_LINKS = 200
 
 
 def _make_continuous_revolute(urdf_xml: str, source: str) -> str:
-    """Turn ``continuous`` joints into revolute ones limited to [-2 pi, 2 pi].
+    """Check the URDF's size, and turn ``continuous`` joints into revolute
+    ones limited to [-2 pi, 2 pi].
 
     The planner's decision vector is ``q in R^N`` (nq == nv); Pinocchio models
     continuous joints as unit complex numbers (nq = 2). Two turns either way
     covers every practical motion of such a joint.
     """
+    if isinstance(urdf_xml, bytes):
+        try:
+            urdf_xml = urdf_xml.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise InputError(
+                f"URDF is not UTF-8 text (byte 0x{urdf_xml[exc.start]:02x} at offset {exc.start})",
+                source=source,
+            ) from None
+    if not isinstance(urdf_xml, str):
+        raise InputError(f"expected the URDF as text, got {type(urdf_xml).__name__}", source=source)
     try:
         root = ET.fromstring(urdf_xml)
     except ET.ParseError as exc:
         raise InputError(f"malformed URDF XML ({exc})", source=source) from None
     if root.tag != "robot":
         raise InputError(f"root element is <{root.tag}>, expected <robot>", source=source)
+    for element in ("link", "joint"):
+        count = sum(1 for _ in root.iter(element))
+        if count > MAX_LINKS:
+            raise InputError(
+                f"the URDF has {count} <{element}> elements; at most {MAX_LINKS} are accepted",
+                source=source,
+            )
     changed = False
     for joint in root.iter("joint"):
         if joint.get("type") == "continuous":
@@ -353,10 +378,7 @@ class Robot:
     def from_urdf_file(cls, path: str | Path, **kwargs) -> Robot:
         """Build a robot from a URDF file; see :meth:`from_urdf_string`."""
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise InputError(f"cannot read URDF ({exc.strerror})", source=str(path)) from None
+        text = read_text_file(path, "URDF")
         kwargs.setdefault("name", path.stem)
         kwargs.setdefault("package_dirs", [str(path.parent), str(path.parent.parent)])
         robot = cls.from_urdf_string(text, source=str(path), **kwargs)

@@ -29,8 +29,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from varplan_pin import data
 from varplan_pin.constraints import path_constraints_from_data
 from varplan_pin.core.errors import InputError
@@ -41,6 +39,7 @@ from varplan_pin.core.fields import (
     read_text_file,
 )
 from varplan_pin.core.options import PlannerOptions
+from varplan_pin.core.yaml_input import load_yaml
 from varplan_pin.ends import EndCondition, end_from_data
 from varplan_pin.geometry.obstacles import SHAPES, Obstacle
 from varplan_pin.robots.robot import Robot
@@ -203,8 +202,5 @@ def load_scene(path: str | Path) -> Scene:
     if path.is_dir():
         raise InputError("is a folder, not a scene file", source=str(path))
     text = read_text_file(path, "scene")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise InputError(f"malformed YAML ({exc})".replace("\n", " "), source=str(path)) from None
+    data = load_yaml(text, str(path))
     return scene_from_dict(data, source=str(path), base=path.parent.resolve())

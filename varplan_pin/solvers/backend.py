@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import as_finite_float, short_repr
 
 if TYPE_CHECKING:
     from varplan_pin.solvers.solution import SolverOutput
@@ -83,7 +84,7 @@ class OptionSpec:
         if self.choices is not None and value not in self.choices:
             return f"expected one of {list(self.choices)}"
         if self.kind in ("int", "float"):
-            if not np.isfinite(value):
+            if as_finite_float(value) is None:
                 return "expected a finite number"
             if self.positive and value <= 0:
                 return f"expected {EXPECTED[self.kind]} > 0"
@@ -178,7 +179,7 @@ class Backend:
                 )
             why = spec.problem_with(value)
             if why:
-                raise InputError(f"{value!r} is invalid; {why}", source, f"{field}.{key}")
+                raise InputError(f"{short_repr(value)} is invalid; {why}", source, f"{field}.{key}")
 
     def warm_start(self, previous: Problem, refined: Problem, output: SolverOutput) -> dict:
         """Options resuming ``output`` (a solve of ``previous``) on ``refined``."""

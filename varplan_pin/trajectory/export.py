@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.files import atomic_output, write_text
 from varplan_pin.trajectory.timing import Trajectory
 
 FORMATS = ("csv", "json", "ros")
@@ -55,12 +56,12 @@ def csv_header(joint_names: list[str]) -> list[str]:
 def write_csv(traj: Trajectory, path: str | Path, rate_hz: float = DEFAULT_RATE_HZ) -> Path:
     """Write the sampled trajectory as CSV (see :func:`csv_header`)."""
     times, q, qd, qdd = traj.sample(rate_hz)
-    out = _prepare(path)
+    out = Path(path)
     rows = np.column_stack([times, q, qd, qdd])
-    with out.open("w", newline="") as fh:
+    with atomic_output(out, "w", "the trajectory", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(csv_header(traj.joint_names))
-        writer.writerows([[f"{v:.17g}" for v in row] for row in rows])
+        writer.writerows([f"{v:.17g}" for v in row] for row in rows)
     return out
 
 
@@ -91,9 +92,8 @@ def read_csv(path: str | Path) -> dict[str, Any]:
 
 def write_json(traj: Trajectory, path: str | Path, rate_hz: float = DEFAULT_RATE_HZ) -> Path:
     """Write :func:`trajectory_samples` as JSON."""
-    out = _prepare(path)
-    out.write_text(json.dumps(trajectory_samples(traj, rate_hz), indent=1))
-    return out
+    text = json.dumps(trajectory_samples(traj, rate_hz), indent=1)
+    return write_text(path, text, "the trajectory")
 
 
 def duration_message(t: float) -> dict[str, int]:
@@ -139,7 +139,13 @@ def export(
     """Write ``traj`` sampled at ``rate_hz`` [Hz] to ``path`` as ``csv``, ``json`` or ``ros``.
 
     ``fmt=None`` takes the format from the suffix (``.csv`` or ``.json``).
-    Parent folders are created. Returns the written path.
+    Parent folders are created; the file is written whole or not at all
+    (:mod:`varplan_pin.core.files`). Returns the written path.
+
+    Raises:
+        InputError: A bad format or rate, or more than
+            :data:`~varplan_pin.trajectory.timing.MAX_SAMPLES` samples.
+        OutputError: ``path`` cannot be written (it is then unchanged).
     """
     if fmt is None:
         suffix = Path(path).suffix.lower().lstrip(".")
@@ -157,12 +163,5 @@ def export(
         return write_csv(traj, path, rate_hz)
     if fmt == "json":
         return write_json(traj, path, rate_hz)
-    out = _prepare(path)
-    out.write_text(json.dumps(to_ros_joint_trajectory(traj, rate_hz), indent=1))
-    return out
-
-
-def _prepare(path: str | Path) -> Path:
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    return out
+    text = json.dumps(to_ros_joint_trajectory(traj, rate_hz), indent=1)
+    return write_text(path, text, "the trajectory")

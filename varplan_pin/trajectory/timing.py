@@ -53,6 +53,7 @@ import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError, VarplanError
+from varplan_pin.core.files import atomic_output
 
 
 class PlannedPath(Protocol):
@@ -81,6 +82,10 @@ TOPPRA_GRID_SEGMENTS = 1000
 """Uniform segments of the TOPP-RA grid in ``s`` (the knots are added)."""
 TOPPRA_CHECK_SUBDIVISION = 32
 """Each TOPP-RA segment is checked at this many equal time steps."""
+#: Most samples a trajectory is exported with (duration x rate + 1): checked
+#: before the samples are allocated. At the cap a 7-joint JSON export holds
+#: about 100 MB of text.
+MAX_SAMPLES = 200_000
 TOPPRA_HINT = "pip install toppra (or pip install 'varplan_pin[timing]')"
 
 
@@ -246,6 +251,14 @@ class Trajectory:
         """
         rate = _positive_number(rate_hz, "rate_hz")
         T = self.duration
+        wanted = T * rate + 1.0  # checked before anything is allocated
+        if not wanted <= MAX_SAMPLES:
+            raise InputError(
+                f"{T:.6g} s sampled at {rate:g} Hz gives {wanted:.4g} samples; at most "
+                f"{MAX_SAMPLES} are written: lower the rate or raise the velocity limits",
+                None,
+                "rate_hz",
+            )
         count = int(np.floor(T * rate + 1e-9)) + 1
         times = np.arange(count) / rate
         times = times[times < T - 1e-6]
@@ -696,8 +709,10 @@ def plot_trajectory(
     if title:
         fig.suptitle(title)
     out = Path(path_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    suffix = out.suffix.lstrip(".").lower()
+    fmt = suffix if suffix in fig.canvas.get_supported_filetypes() else "png"
+    with atomic_output(out, "wb", "the plot") as stream:
+        fig.savefig(stream, dpi=110, format=fmt)
     return out
 
 

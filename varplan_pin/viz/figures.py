@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from varplan_pin.core.files import atomic_output
 from varplan_pin.viz.common import check_result, default_view, is_planar, skeleton, surface_points
 
 OBSTACLE_EDGE = "#c81e1e"
@@ -253,7 +254,8 @@ def _draw(scene, results, labels, compared, out_dir, prefix, formats, dpi) -> Fi
     for name, fig in out.figures.items():
         for fmt in formats:
             path = out_dir / f"{prefix}{name}.{fmt}"
-            fig.savefig(path, dpi=dpi)
+            with atomic_output(path, "wb", "the figure") as stream:  # whole or not at all
+                fig.savefig(stream, dpi=dpi, format=fmt)
             out.paths.append(path)
     return out
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from varplan_pin.core.files import write_text
 from varplan_pin.viz.common import check_result, default_view, is_planar, skeleton, surface_points
 
 OBSTACLE_COLOR = (0.85, 0.12, 0.12, 1.0)
@@ -327,8 +328,7 @@ def static_html(scene, result, path: str | Path, **options) -> Path:
     vis = meshcat.Visualizer(window=_OfflineWindow())
     draw(vis, scene, result, **options)
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(vis.static_html(), encoding="utf-8")
+    write_text(path, vis.static_html(), "the HTML page")  # whole or not at all
     return path
 
 
@@ -348,15 +348,60 @@ def serve(scene, result, *, zmq_url: str | None = None, wait: bool = False, **op
     """
     meshcat = _meshcat()
     vis = meshcat.Visualizer(zmq_url=zmq_url)
-    draw(vis, scene, result, **options)
-    print(f"meshcat viewer: {vis.url()}", flush=True)
+    server = getattr(vis.window, "server_proc", None)  # None for a server given by zmq_url
+    try:
+        draw(vis, scene, result, **options)
+        print(f"meshcat viewer: {vis.url()}", flush=True)
+        if wait:
+            _wait_until_stopped()
+    except BaseException:
+        _stop(server)  # a failed draw or a stop: the server goes with it
+        raise
     if wait:
-        import time
-
-        print("press Ctrl-C to stop", file=sys.stderr, flush=True)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
+        _stop(server)
     return vis
+
+
+def _wait_until_stopped() -> None:
+    """Block until Ctrl-C, SIGTERM or SIGHUP.
+
+    The server runs in its own session (meshcat starts it so), so a signal
+    that ends this process does not reach it, and meshcat's own clean-up
+    runs only at a normal exit: SIGTERM and SIGHUP are turned into a normal
+    exit (``SystemExit`` with 128 + the signal's number, after the caller
+    has stopped the server).
+    """
+    import signal
+    import threading
+    import time
+
+    def stop(signum, frame):
+        raise SystemExit(128 + signum)
+
+    handled = (signal.SIGTERM, signal.SIGHUP)
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        previous = {sig: signal.signal(sig, stop) for sig in handled}
+    print("press Ctrl-C to stop", file=sys.stderr, flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _stop(server) -> None:
+    """Terminate the meshcat server process ``server`` (if any) and reap it."""
+    if server is None or server.poll() is not None:
+        return
+    import subprocess
+
+    server.terminate()
+    try:
+        server.wait(timeout=5)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        server.wait()
