@@ -11,22 +11,108 @@ import re
 import sys
 from pathlib import Path
 
-from varplan_pin.core.errors import VarplanError
+from varplan_pin.core.errors import InputError, VarplanError
+from varplan_pin.core.files import write_text
+
+# Largest values of the command line's numbers, checked before any work.
+MAX_SEED = 2**63 - 1
+MAX_RATE_HZ = 100_000.0  # [Hz] trajectory sample rate (joint controllers run at a few kHz)
+MAX_WORKERS = 1024
+MAX_SEEDS = 1000  # `compare --seeds`
+
+# The library's argument names and the flags that set them: an error of the
+# library names the flag the user typed.
+FLAGS = {
+    "rate_hz": "--rate",
+    "time_limit": "--time-limit",
+    "seed": "--seed",
+    "max_velocity": "--max-velocity",
+    "max_acceleration": "--max-acceleration",
+    "fmt": "--format",
+    "method": "--method",
+}
 
 
-def _writable_file(path: str | None, option: str) -> Path | None:
+def _integer(low: int, high: int):
+    """An argparse type: an integer in [low, high]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{low}, {high}], got {value}")
+        return value
+
+    return parse
+
+
+def _positive(high: float, unit: str):
+    """An argparse type: a finite number in (0, high]."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        if not 0.0 < value <= high:  # NaN fails too
+            raise argparse.ArgumentTypeError(
+                f"expected a number > 0 and at most {high:g} {unit}, got {text}"
+            )
+        return value
+
+    return parse
+
+
+def _time_limit(text: str) -> float:
+    from varplan_pin.core.options import MAX_TIME_LIMIT
+
+    return _positive(MAX_TIME_LIMIT, "s")(text)
+
+
+_seed = _integer(0, MAX_SEED)
+_rate = _positive(MAX_RATE_HZ, "Hz")
+
+
+def _same_file(a: str | Path, b: str | Path) -> bool:
+    """Whether ``a`` and ``b`` name the same file (links followed)."""
+    try:
+        if os.path.exists(a) and os.path.exists(b):
+            return os.path.samefile(a, b)
+        return Path(a).resolve() == Path(b).resolve()
+    except OSError:
+        return False
+
+
+def _not_an_input(outputs: dict[str, str | Path | None], inputs: list[str | Path | None]) -> None:
+    """Refuse an output (``{flag: path}``) that is one of the ``inputs`` or another output."""
+    named = [(flag, path) for flag, path in outputs.items() if path is not None]
+    for flag, path in named:
+        for source in inputs:
+            if source is not None and _same_file(path, source):
+                raise InputError(
+                    f"{str(path)!r} is an input of this command; writing it would destroy it",
+                    field=flag,
+                )
+    for i, (flag, path) in enumerate(named):
+        for other, other_path in named[i + 1 :]:
+            if _same_file(path, other_path):
+                raise InputError(f"{str(path)!r} is also given to {other}", field=flag)
+
+
+def _writable_file(path: str | Path | None, option: str, what: str = "") -> Path | None:
     """``path`` as a file that can be written, checked before any work is done.
 
     Its folder is created; an existing folder at ``path`` or a folder that
-    cannot be written is an input error naming ``option``.
+    cannot be written is an input error naming ``option`` (and ``what`` the
+    file is, for a file derived from the option's value).
     """
-    from varplan_pin.core.errors import InputError
-
     if path is None:
         return None
     out = Path(path)
     if out.is_dir():
-        raise InputError(f"{str(out)!r} is a folder; give a file name", field=option)
+        raise InputError(f"{str(out)!r}{what} is a folder; give a file name", field=option)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -40,8 +126,6 @@ def _writable_file(path: str | None, option: str) -> Path | None:
 
 def _writable_folder(path: str | None, option: str) -> Path | None:
     """``path`` as a folder that can be written (created if missing)."""
-    from varplan_pin.core.errors import InputError
-
     if path is None:
         return None
     out = Path(path)
@@ -102,7 +186,6 @@ def _views(scene, result, args: argparse.Namespace) -> None:
     if result.control_points.size == 0:
         print("views      skipped: no path to show", file=sys.stderr)
         return
-    from varplan_pin.core.errors import InputError
     from varplan_pin.viz import paper_figures, serve, static_html
 
     try:
@@ -118,10 +201,12 @@ def _views(scene, result, args: argparse.Namespace) -> None:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
-    from varplan_pin.core.errors import InputError
     from varplan_pin.planning.result import Result
 
     scene = _scene(args.scene or _scene_of(args.result))
+    _not_an_input({"--html": args.html}, [args.result, scene.source])
+    _writable_file(args.html, "--html")
+    _writable_folder(args.figures, "--figures")
     result = Result.from_json(args.result)
     if result.control_points.size == 0:
         raise InputError(f"no path to show ({result.reason})", source=args.result)
@@ -131,15 +216,20 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_plan(args: argparse.Namespace) -> int:
-    from varplan_pin.core.errors import InputError
     from varplan_pin.scene import load_scene, plan
 
     if (args.scene is None) == (args.mbm is None):
         raise InputError("give either a scene file or --mbm FAMILY:INDEX", field="plan")
     # Every output is checked before planning: a plan is not lost to a bad path.
     out = _writable_file(args.out, "--out")
+    timed = None
+    if args.timing and args.out:
+        timed = out.with_suffix(".trajectory.json")
+        _writable_file(timed, "--out", " (the trajectory written beside --out)")
     _writable_file(args.html, "--html")
     _writable_folder(args.figures, "--figures")
+    scene_file = args.scene if args.scene and os.path.isfile(args.scene) else None
+    _not_an_input({"--out": out, "--html": args.html, "--out (trajectory)": timed}, [scene_file])
     if args.mbm is not None:
         from varplan_pin.bench import mbm
 
@@ -151,18 +241,19 @@ def _cmd_plan(args: argparse.Namespace) -> int:
     if args.mbm is not None:  # so that verify, export and show find its scene
         result.scene_file = f"{MBM_PREFIX}{args.mbm}:{args.goal}"
     print(_summary(result))
+    traj = None
+    if args.timing and result.found:
+        traj = result.trajectory(scene.robot, method=args.timing)
+        traj.sample_times(args.rate)  # the sample count is checked before anything is written
+        print(f"timing     {args.timing}: duration {traj.duration:.3f} s")
     if out is not None:
         result.to_json(out)
         print(f"wrote      {out}")
-    if args.timing and result.found:
+    if traj is not None and timed is not None:
         from varplan_pin.trajectory.export import export
 
-        traj = result.trajectory(scene.robot, method=args.timing)
-        print(f"timing     {args.timing}: duration {traj.duration:.3f} s")
-        if args.out:
-            timed = Path(args.out).with_suffix(".trajectory.json")
-            export(traj, timed, "json", rate_hz=args.rate)
-            print(f"wrote      {timed} ({args.rate:g} Hz)")
+        export(traj, timed, "json", rate_hz=args.rate)
+        print(f"wrote      {timed} ({args.rate:g} Hz)")
     _views(scene, result, args)
     return 0 if result.found else 1
 
@@ -171,7 +262,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from varplan_pin.bench import mbm
     from varplan_pin.bench import records as bench
     from varplan_pin.bench.batch import dask_executor, plan_many
-    from varplan_pin.core.errors import InputError
 
     families = args.families.split(",") if args.families else None
     problems = list(mbm.iter_problems(families, args.per_family))
@@ -191,7 +281,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             )
     out = _writable_file(args.out, "--out")
     _writable_file(args.summary, "--summary")
-    out.write_text("")
+    _not_an_input({"--out": out, "--summary": args.summary}, [])
+    write_text(out, "", "the records")
     session = dask_executor(args.dask, workers=args.workers) if args.dask else None
     records: list[dict] = []
 
@@ -227,7 +318,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.summary:
         from varplan_pin.bench.provenance import header
 
-        Path(args.summary).write_text(header(workers=args.workers) + "\n" + table + "\n")
+        write_text(args.summary, header(workers=args.workers) + "\n" + table + "\n", "the summary")
         print(f"wrote      {args.summary}")
     return 0
 
@@ -252,16 +343,25 @@ def _cmd_table(args: argparse.Namespace) -> int:
     print("|---|---|---|---|---|---|---|---|---|")
     for r in results:
         m = r.metrics
+        total = _cell(r.timing, "total_s", ".1f")
         if not m:
-            print(f"| {r.scene} | no | | | | | | | {r.timing['total_s']:.1f} |")
+            print(f"| {r.scene} | no | | | | | | | {total} |")
             continue
+        errors = [m[k] for k in ("start_error", "goal_error") if k in m]
         print(
-            f"| {r.scene} | {'yes' if r.found else 'no'} | {m['path_length']:.3f} "
-            f"| {m['optimal_length']:.3f} | {m['l2_length']:.3f} | {m['min_distance']:.4f} "
-            f"| {max(m['start_error'], m['goal_error']):.1e} | {r.solver_stats['attempts']} "
-            f"| {r.timing['total_s']:.1f} |"
+            f"| {r.scene} | {'yes' if r.found else 'no'} | {_cell(m, 'path_length', '.3f')} "
+            f"| {_cell(m, 'optimal_length', '.3f')} | {_cell(m, 'l2_length', '.3f')} "
+            f"| {_cell(m, 'min_distance', '.4f')} "
+            f"| {format(max(errors), '.1e') if errors else ''} "
+            f"| {r.solver_stats.get('attempts', '')} | {total} |"
         )
     return 0
+
+
+def _cell(values, key: str, spec: str) -> str:
+    """``values[key]`` formatted with ``spec``; empty if it is missing."""
+    value = values.get(key)
+    return "" if value is None else format(value, spec)
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -272,8 +372,6 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     methods = args.methods.split(",") if args.methods else None
     unknown = set(methods or []) - set(compare.METHODS)
     if unknown:
-        from varplan_pin.core.errors import InputError
-
         raise InputError(f"unknown method(s) {sorted(unknown)}; available: {list(compare.METHODS)}")
     _writable_folder(args.out, "--out")
     from tqdm import tqdm
@@ -323,7 +421,6 @@ def _scene(spec):
 
     if isinstance(spec, str) and spec.startswith(MBM_PREFIX):
         from varplan_pin.bench import mbm
-        from varplan_pin.core.errors import InputError
 
         family_index, _, goal = spec[len(MBM_PREFIX) :].rpartition(":")
         if goal not in mbm.GOAL_MODES or not family_index:
@@ -338,12 +435,16 @@ def _scene(spec):
 
 def _scene_of(result_path: str) -> str:
     """The scene file a saved result was planned for."""
-    from varplan_pin.core.errors import InputError
     from varplan_pin.planning.result import Result
 
     source = Result.from_json(result_path).scene_file
     if not source:
         raise InputError("the result names no scene file; pass --scene", source=result_path)
+    if not source.startswith((MBM_PREFIX, "paper:")) and not os.path.isfile(source):
+        state = "is a folder" if os.path.isdir(source) else "does not exist"
+        raise InputError(
+            f"the scene file {source!r} {state}; pass --scene", result_path, "scene_file"
+        )
     return source
 
 
@@ -379,6 +480,7 @@ def _cmd_time(args: argparse.Namespace) -> int:
     from varplan_pin.scene.saved_results import parse_limits_option, retime_saved_result
 
     scene = _scene(args.scene or _scene_of(args.result))
+    _not_an_input({"--out": args.out, "--plot": args.plot}, [args.result, scene.source])
     _writable_file(args.out, "--out")
     _writable_file(args.plot, "--plot")
     code, summary = retime_saved_result(
@@ -447,6 +549,19 @@ class _OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
 
+def _as_typed(exc: VarplanError) -> str:
+    """The message of ``exc``, naming the flag the user typed rather than the
+    library's argument it set (``--rate`` for ``rate_hz``)."""
+    text = " ".join(str(exc).split())
+    field = getattr(exc, "field", None)
+    if getattr(exc, "source", None) or not field:
+        return text
+    flag = FLAGS.get(field.split("[")[0])
+    if flag is None or not text.startswith(f"{field}: "):
+        return text
+    return f"{flag}: {text[len(field) + 2 :]}"
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _OneLineParser(
         prog="varplan", description="Direct variational path planner (Shukla et al. 2013)."
@@ -462,11 +577,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mbm", metavar="FAMILY:INDEX", help="a MotionBenchMaker problem instead")
     p.add_argument("--goal", choices=["pose", "config"], default="pose", help="MBM goal mode")
     p.add_argument("--out", help="write the result as JSON to this file")
-    p.add_argument("--seed", type=int, default=None, help="seed (default: the scene's, else 0)")
-    p.add_argument("--time-limit", type=float, default=None, help="wall-clock budget [s]")
+    p.add_argument("--seed", type=_seed, default=None, help="seed (default: the scene's, else 0)")
+    p.add_argument("--time-limit", type=_time_limit, default=None, help="wall-clock budget [s]")
     p.add_argument("--solver", default=None, help="backend name (see `varplan solvers`)")
     p.add_argument("--timing", choices=["scale", "toppra"], default=None, help="time the path")
-    p.add_argument("--rate", type=float, default=100.0, help="trajectory sample rate [Hz]")
+    p.add_argument("--rate", type=_rate, default=100.0, help="trajectory sample rate [Hz]")
     _add_view_flags(p, "show the path in a live meshcat viewer on localhost (Ctrl-C to quit)")
     p.set_defaults(func=_cmd_plan)
     v = sub.add_parser("show", help="view a result JSON: HTML page, figures or live meshcat")
@@ -479,7 +594,9 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="run a benchmark suite: JSON lines and a summary table")
     b.add_argument("suite", choices=["mbm"], help="mbm: MotionBenchMaker Panda (699 problems)")
     b.add_argument("--families", default=None, help="comma-separated families (default all)")
-    b.add_argument("--per-family", type=int, default=None, help="first N problems per family")
+    b.add_argument(
+        "--per-family", type=_integer(1, 10**6), default=None, help="first N problems per family"
+    )
     b.add_argument(
         "--solver",
         default="al",
@@ -492,16 +609,21 @@ def build_parser() -> argparse.ArgumentParser:
         "pose, config, pose_set, pose_free_z",
     )
     b.add_argument("--peers", default=None, help="comma-separated peers to run too, e.g. ompl")
-    b.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    b.add_argument(
+        "--workers",
+        type=_integer(1, MAX_WORKERS),
+        default=None,
+        help="processes (default: all cores)",
+    )
     b.add_argument("--dask", default=None, metavar="ADDRESS", help="local or tcp://HOST:PORT")
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--seed", type=_seed, default=0)
     b.add_argument(
         "--time-limit",
-        type=float,
+        type=_time_limit,
         default=None,
         help="our wall-clock safety net per problem [s] (default: the library's)",
     )
-    b.add_argument("--peer-time-limit", type=float, default=5.0, help="peer budget [s]")
+    b.add_argument("--peer-time-limit", type=_time_limit, default=5.0, help="peer budget [s]")
     b.add_argument("--out", default="out/bench_mbm.jsonl", help="JSON lines output")
     b.add_argument("--summary", default=None, help="also write the summary table here")
     b.set_defaults(func=_cmd_bench)
@@ -511,7 +633,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=_cmd_table)
     c = sub.add_parser("compare", help="Method I (al, ipopt) against Method II over seeds")
     c.add_argument("scenes", nargs="+", help="scene YAML files")
-    c.add_argument("--seeds", type=int, default=5, help="seeds 0..N-1 per scene (default 5)")
+    c.add_argument(
+        "--seeds",
+        type=_integer(1, MAX_SEEDS),
+        default=5,
+        help="seeds 0..N-1 per scene (default 5)",
+    )
     c.add_argument("--methods", default=None, help="comma-separated subset of I-al,I-ipopt,II")
     c.add_argument("--out", default="out/compare", help="folder for compare.json / compare.md")
     c.add_argument("--no-figures", action="store_true", help="skip the Method I vs II figures")
@@ -527,7 +654,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c.add_argument(
         "--time-limit",
-        type=float,
+        type=_time_limit,
         default=60.0,
         help="with --same-start: wall-clock safety net of each solve [s] (default 60)",
     )
@@ -551,7 +678,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="scale (quintic, no dependency; default) or toppra (time-optimal, "
         "pip install 'varplan_pin[timing]')",
     )
-    tm.add_argument("--rate", type=float, default=100.0, help="sample rate [Hz] (default 100)")
+    tm.add_argument("--rate", type=_rate, default=100.0, help="sample rate [Hz] (default 100)")
     tm.add_argument(
         "--max-velocity",
         default=None,
@@ -585,7 +712,11 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except VarplanError as exc:
         # Bad input: one clear line, no traceback.
-        print(f"varplan: error: {exc}", file=sys.stderr)
+        print(f"varplan: error: {_as_typed(exc)}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a file the commands read or write, outside the checked paths
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"varplan: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # The reader went away (`varplan solvers | head`): nothing left to say.

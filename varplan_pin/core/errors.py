@@ -40,6 +40,27 @@ class InputError(VarplanError, ValueError):
 
 MAX_MESSAGE = 600  # characters of an InputError message
 
+# Lines of C++ libraries' exception texts that locate the library's own
+# source (Coal, Pinocchio: "From file: .../assimp.cpp", "in function: ...",
+# "at line: 91") or give generic advice: they say nothing about the input.
+_LIBRARY_NOISE = ("from file:", "in function:", "at line:", "hint:")
+
+
+def library_message(exc: BaseException) -> str:
+    """The part of a library exception's text that is about the input, on one line.
+
+    ``"From file: /src/assimp.cpp / in function: ... / message: Could not
+    load resource x.stl / File is empty"`` becomes ``"Could not load resource
+    x.stl: File is empty"``; the exception's type name if nothing is left.
+    """
+    lines = []
+    for line in str(exc).splitlines():
+        line = line.strip()
+        if not line or line.lower().startswith(_LIBRARY_NOISE):
+            continue
+        lines.append(line.removeprefix("message:").strip())
+    return ": ".join(line.rstrip(".") for line in lines if line) or type(exc).__name__
+
 
 class OutputError(VarplanError, OSError):
     """An output file could not be written (full disk, permissions, a folder in

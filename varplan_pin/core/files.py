@@ -38,9 +38,11 @@ def _is_special(path: Path) -> bool:
     return not stat.S_ISREG(mode) and not stat.S_ISDIR(mode)
 
 
-def _failure(path: str | Path, exc: OSError, what: str) -> OutputError:
+def _failure(path: str | Path, exc: OSError, what: str, existed: bool | None) -> OutputError:
+    """The error of a failed write; ``existed`` None for a device or pipe written in place."""
     why = exc.strerror or type(exc).__name__
-    return OutputError(f"cannot write {what} ({why}); nothing was written", source=str(path))
+    after = {None: "", True: "; the existing file is unchanged", False: "; no file was written"}
+    return OutputError(f"cannot write {what} ({why}){after[existed]}", source=str(path))
 
 
 @contextlib.contextmanager
@@ -72,15 +74,16 @@ def atomic_output(
             with open(target, mode, **open_args) as stream:  # noqa: PTH123
                 yield stream
         except OSError as exc:
-            raise _failure(path, exc, what) from None
+            raise _failure(path, exc, what, None) from None
         return
+    existed = target.exists()
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         temporary = target.parent / f".{target.name}.{secrets.token_hex(4)}.tmp"
         # 0o666 and the umask, as open() gives a new file (not mkstemp's 0o600).
         descriptor = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     except OSError as exc:
-        raise _failure(path, exc, what) from None
+        raise _failure(path, exc, what, existed) from None
     try:
         with os.fdopen(descriptor, mode, **open_args) as stream:
             yield stream
@@ -91,7 +94,7 @@ def atomic_output(
         os.replace(temporary, target)
     except OSError as exc:
         _remove(temporary)
-        raise _failure(path, exc, what) from None
+        raise _failure(path, exc, what, existed) from None
     except BaseException:
         _remove(temporary)
         raise

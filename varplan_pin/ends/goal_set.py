@@ -18,6 +18,7 @@ import numpy as np
 
 from varplan_pin.core.errors import InputError
 from varplan_pin.ends.base import EndCondition
+from varplan_pin.ends.position import Position
 
 #: Most members of a goal set: each costs IK starts in every round of the
 #: end-candidate search, and a transcription when an attempt plans to it.
@@ -76,7 +77,15 @@ class GoalSet(EndCondition):
 
     def member_index(self, robot: Robot, q: np.ndarray) -> int:
         """Index in :attr:`members` of :meth:`member_of`."""
-        errors = [m.error(robot, q) for m in self.members]
+        point = None
+        errors = []
+        for m in self.members:
+            if type(m) is Position:  # the same value as m.error, one kinematics pass for all
+                if point is None:
+                    point = robot.tool_position(q)
+                errors.append(float(np.linalg.norm(point - m.target)))
+            else:
+                errors.append(m.error(robot, q))
         return int(np.argmin(errors))
 
     # ------------------------------------------------------------ the equation

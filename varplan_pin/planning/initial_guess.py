@@ -37,6 +37,11 @@ DISTINCT_PAIR_GAP = 0.25  # [rad] see spread_out
 # Patient IK starts that measure how far an end without any solution is out
 # of reach (one per member of a goal set, at least this many in all).
 CLOSEST_MISS_STARTS = 8
+# A goal set's members share the rounds' IK starts: with more members than
+# this, the rounds are cut so that all of them together make at most as many
+# starts as this many members would (the search stays bounded by counts, and
+# goal sets of a few members are searched as before).
+FULL_BUDGET_MEMBERS = 16
 
 
 @dataclass
@@ -106,6 +111,10 @@ def end_candidates(
     the path constraints' (:meth:`PathConstraint.margins`): a solution that
     fails it counts as colliding, and slides stop before it.
 
+    A goal set of more than :data:`FULL_BUDGET_MEMBERS` members gets fewer
+    rounds (each round starts IK for every member), so that its search costs
+    as many starts as one of that many members.
+
     ``deadline`` (a ``time.perf_counter()`` value) is the safety net: no
     round, start or slide begins after it (the first round always runs);
     the counts above shape the answer.
@@ -135,6 +144,9 @@ def end_candidates(
     seeds = [np.asarray(q, dtype=float) for q in (near or [])]
 
     rounds = max(1, attempts // 4)
+    members = len(end.end_members)
+    if members > FULL_BUDGET_MEMBERS:
+        rounds = max(1, rounds * FULL_BUDGET_MEMBERS // members)
     slid = 0  # collision-free solutions slid, duplicates included
     timed_out = False
     for round_index in range(2 * rounds + len(seeds)):
@@ -200,17 +212,17 @@ def end_candidates(
 def _closest_miss(robot: Robot, end: EndCondition, rng, late, timed_out: bool) -> EndCandidates:
     """No candidates: how close patient IK starts get, member by member.
 
-    :data:`CLOSEST_MISS_STARTS` starts at least, one per member of a goal
-    set at least, in member order; the closest member and its residual are
-    recorded (so that the reason names the member the tool came nearest).
+    One start per member (in member order), then the rest of
+    :data:`CLOSEST_MISS_STARTS` on the member that came closest, so that the
+    reason names the member the tool came nearest and how near.
     """
     members = end.end_members
     best, best_member, closest, tried = np.inf, 0, None, 0
-    for k in range(max(CLOSEST_MISS_STARTS, len(members))):
+    for k in range(len(members) + CLOSEST_MISS_STARTS - 1):
         if k > 0 and late():
             timed_out = True
             break
-        index = k % len(members)
+        index = k if k < len(members) else best_member
         member = members[index]
         q, _ = member.solve_ik(
             robot, robot.random_configuration(rng), max_iterations=500, stall_iterations=None

@@ -12,7 +12,13 @@ import numpy as np
 
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
-from varplan_pin.core.fields import FieldReader, as_finite_float, read_text_file, short_repr
+from varplan_pin.core.fields import (
+    MAX_COORDINATE,
+    FieldReader,
+    as_finite_float,
+    read_text_file,
+    short_repr,
+)
 from varplan_pin.core.files import write_text
 from varplan_pin.core.jsonable import to_jsonable
 from varplan_pin.core.options import INTEGER_RANGES
@@ -207,24 +213,46 @@ _REQUIRED = {"found", "joint_names", "order", "control_points", "s", "samples"}
 
 
 def _checked_array(r: FieldReader, value: Any, key: str, ndim: int) -> np.ndarray:
-    """``value`` as a finite float array of ``ndim`` dimensions (an empty one reshaped)."""
+    """``value`` as a float array of ``ndim`` dimensions (an empty one reshaped) whose
+    entries are finite and at most :data:`MAX_COORDINATE` in size (joint values
+    [rad or m], parameters in [0, 1])."""
     if not isinstance(value, list):
         raise r.error(key, f"expected a list, got {short_repr(value)}")
     try:
         array = np.asarray(value, dtype=float)
     except (ValueError, TypeError, OverflowError):  # ragged, text, or 10**400
+        where, item = _first_odd_entry(value, ndim)
         raise r.error(
-            key, f"expected a {ndim}-D array of numbers, got {short_repr(value)}"
+            key, f"expected a {ndim}-D array of numbers; {short_repr(item)} at {where}"
         ) from None
     if array.size == 0:
         array = array.reshape((0,) * ndim)
     if array.ndim != ndim:
         raise r.error(key, f"expected a {ndim}-D array, got shape {array.shape}")
-    bad = np.argwhere(~np.isfinite(array))
+    bad = np.argwhere(~(np.abs(array) <= MAX_COORDINATE))  # NaN and inf included
     if bad.size:
         index = tuple(int(i) for i in bad[0])
-        raise r.error(key, f"non-finite value {array[index]} at {list(index)}")
+        kind = "non-finite" if not np.isfinite(array[index]) else "out-of-range"
+        raise r.error(key, f"{kind} value {array[index]} at {list(index)}")
     return array
+
+
+def _first_odd_entry(value: list, ndim: int) -> tuple[list[int], Any]:
+    """The index and value of the first entry of ``value`` that is not a float-range
+    number in a regular ``ndim``-D nest (for messages)."""
+    rows = value if ndim == 2 else [value]
+    width = len(rows[0]) if ndim == 2 and rows and isinstance(rows[0], list) else None
+    for i, row in enumerate(rows):
+        if ndim == 2 and (not isinstance(row, list) or len(row) != width):
+            return [i], row
+        for j, item in enumerate(row):
+            if (
+                isinstance(item, bool)
+                or as_finite_float(item) is None
+                and not (isinstance(item, float))
+            ):
+                return ([i, j] if ndim == 2 else [j]), item
+    return [], value
 
 
 def _checked_metrics(r: FieldReader, value: Any) -> Metrics:

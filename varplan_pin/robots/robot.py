@@ -16,15 +16,18 @@ import numpy as np
 import pinocchio as pin
 
 from varplan_pin.core.errors import InputError
-from varplan_pin.core.fields import read_text_file
+from varplan_pin.core.fields import as_finite_float, finite_array, read_text_file
 
 TOOL_FRAME_NAME = "varplan_tool"
-#: Most links (and most joints) a robot may have. Checked on the URDF text
-#: before Pinocchio parses it: Pinocchio's parser recurses once per link and
-#: overflows the stack (a crash, not an exception) near 10,000, and the
-#: planner's self-collision pairs grow with the square of the links (see
-#: docs/limits.md for what a chain of this size costs).
+#: Most links (and most joints) a robot may have, and most collision
+#: geometries. Checked on the URDF text before Pinocchio parses it:
+#: Pinocchio's parser recurses once per link and crashes (a stack overflow,
+#: not an exception) near 10,000 links, and the planner's self-collision
+#: pairs grow with the square of the geometries: a chain of 200 links with
+#: one geometry each peaks near 2 GB in a plan, one of 400 needs 9 GB to
+#: build its collision world (docs/limits.md).
 MAX_LINKS = 200
+MAX_COLLISION_GEOMETRIES = 200
 
 
 def _make_continuous_revolute(urdf_xml: str, source: str) -> str:
@@ -51,13 +54,20 @@ def _make_continuous_revolute(urdf_xml: str, source: str) -> str:
         raise InputError(f"malformed URDF XML ({exc})", source=source) from None
     if root.tag != "robot":
         raise InputError(f"root element is <{root.tag}>, expected <robot>", source=source)
-    for element in ("link", "joint"):
+    for element, cap in (("link", MAX_LINKS), ("joint", MAX_LINKS)):
         count = sum(1 for _ in root.iter(element))
-        if count > MAX_LINKS:
+        if count > cap:
             raise InputError(
-                f"the URDF has {count} <{element}> elements; at most {MAX_LINKS} are accepted",
+                f"the URDF has {count} <{element}> elements; at most {cap} are accepted",
                 source=source,
             )
+    count = sum(1 for link in root.iter("link") for _ in link.iter("collision"))
+    if count > MAX_COLLISION_GEOMETRIES:
+        raise InputError(
+            f"the URDF has {count} <collision> elements; at most {MAX_COLLISION_GEOMETRIES} "
+            "are accepted (the self-collision pairs grow with their square)",
+            source=source,
+        )
     changed = False
     for joint in root.iter("joint"):
         if joint.get("type") == "continuous":
@@ -226,6 +236,8 @@ class Robot:
         """
         source = source or name
         urdf_xml = _make_continuous_revolute(urdf_xml, source)
+        locked_joints = _checked_locked_joints(locked_joints, source)
+        tool_offset = _checked_tool_offset(tool_offset, source)
         try:
             full = pin.buildModelFromXML(urdf_xml)
         except (RuntimeError, ValueError) as exc:
@@ -290,6 +302,15 @@ class Robot:
                 a missing tool frame or locked joint.
         """
         name = name or model.name or "robot"
+        if model.njoints - 1 > MAX_LINKS or collision_model.ngeoms > MAX_COLLISION_GEOMETRIES:
+            raise InputError(
+                f"{model.njoints - 1} joints and {collision_model.ngeoms} collision geometries; "
+                f"at most {MAX_LINKS} and {MAX_COLLISION_GEOMETRIES} are accepted",
+                source=name,
+                field="model",
+            )
+        locked_joints = _checked_locked_joints(locked_joints, name)
+        tool_offset = _checked_tool_offset(tool_offset, name)
         for jid in range(1, model.njoints):
             joint = model.joints[jid]
             if joint.nq != joint.nv:
@@ -485,6 +506,36 @@ class Robot:
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         q = np.asarray(q)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
+
+
+def _checked_locked_joints(locked: dict | None, source: str) -> dict[str, float]:
+    """``locked`` as ``{joint name: finite value}``; an InputError naming the joint otherwise."""
+    if locked is None:
+        return {}
+    if not isinstance(locked, dict):
+        raise InputError(
+            f"expected a mapping of joint names to values, got {type(locked).__name__}",
+            source,
+            "locked_joints",
+        )
+    out = {}
+    for joint, value in locked.items():
+        number = as_finite_float(value)
+        if not isinstance(joint, str) or number is None:
+            raise InputError(
+                f"expected a finite value [rad or m], got {value!r:.40}",
+                source,
+                f"locked_joints.{joint}",
+            )
+        out[joint] = number
+    return out
+
+
+def _checked_tool_offset(offset, source: str) -> np.ndarray | None:
+    """``offset`` as 3 finite numbers [m] (None stays None)."""
+    if offset is None:
+        return None
+    return finite_array(offset, source, "tool.offset", (3,))
 
 
 def urdf_spec(

@@ -56,6 +56,20 @@ def load_result_for_scene(
         result.path  # noqa: B018  validates the order against the control points
     except ValueError as exc:
         raise InputError(str(exc), source, "order") from None
+    # A path slightly outside the joint limits is for the verification to
+    # report; one a whole joint range beyond them is not a path of this robot
+    # (and its dense check would take hours).
+    lo, hi = scene.robot.lower, scene.robot.upper
+    span = np.where(np.isfinite(hi - lo), hi - lo, np.inf)
+    far = np.argwhere((p < lo - span) | (p > hi + span))
+    if far.size:
+        i, j = (int(k) for k in far[0])
+        raise InputError(
+            f"{p[i, j]:.6g} at [{i}, {j}] is more than a joint range outside the limits "
+            f"[{lo[j]:.6g}, {hi[j]:.6g}] of joint {names[j]!r}",
+            source,
+            "control_points",
+        )
     return result, scene
 
 

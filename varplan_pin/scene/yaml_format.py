@@ -31,7 +31,7 @@ from typing import Any
 
 from varplan_pin import data
 from varplan_pin.constraints import path_constraints_from_data
-from varplan_pin.core.errors import InputError
+from varplan_pin.core.errors import InputError, library_message
 from varplan_pin.core.fields import (
     MAX_COORDINATE,
     FieldReader,
@@ -88,10 +88,9 @@ def _obstacle(
             if geometry.num_tris == 0:
                 raise ValueError("no triangles")
         except Exception as exc:  # Coal raises bare exceptions on unreadable meshes
-            first = next((line.strip() for line in str(exc).splitlines() if line.strip()), "")
             raise r.error(
                 f"{where}.file",
-                f"cannot load mesh {params['file']!r} ({first or type(exc).__name__})",
+                f"cannot load mesh {params['file']!r} ({library_message(exc)})",
             ) from None
     return obstacle
 

@@ -149,6 +149,7 @@ register_backend(
         # (docs/benchmarks.md). The module's own default is 1000.
         planner_defaults={"ipopt.max_iter": 120},
         budget_cap=120,
+        option_check="check_options",
     )
 )
 

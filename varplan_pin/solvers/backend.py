@@ -120,6 +120,10 @@ class Backend:
             set is not capped.
         present: Optional check, run when listing, that what it needs beyond
             ``requires`` is there (e.g. that CasADi has the plugin).
+        option_check: Name of a function of ``module``, ``check(options) ->
+            (key, why) | None``, checking what the declared types cannot
+            (e.g. that a library an option names can be loaded); run by
+            :meth:`check_options` after the type checks.
     """
 
     name: str
@@ -136,6 +140,7 @@ class Backend:
     planner_defaults: Mapping[str, Any] = field(default_factory=dict)
     budget_cap: int | None = None
     present: Callable[[], bool] | None = None
+    option_check: str | None = None
 
     @property
     def available(self) -> bool:
@@ -180,6 +185,11 @@ class Backend:
             why = spec.problem_with(value)
             if why:
                 raise InputError(f"{short_repr(value)} is invalid; {why}", source, f"{field}.{key}")
+        if self.option_check and self.available:
+            problem = getattr(self.load(), self.option_check)(options)
+            if problem:
+                key, why = problem
+                raise InputError(why, source, f"{field}.{key}")
 
     def warm_start(self, previous: Problem, refined: Problem, output: SolverOutput) -> dict:
         """Options resuming ``output`` (a solve of ``previous``) on ``refined``."""

@@ -171,6 +171,106 @@ PROXIMAL_MAX = 10.0
 
 # Options of other backends that callers pass generically (see module docstring).
 IGNORED = ("max_outer",)
+
+# Ipopt's linear solvers. The CasADi wheel ships MUMPS (the default) and
+# SPRAL; the HSL ones are loaded at run time from libhsl, Pardiso from its
+# own library: without them Ipopt stops at once with "Invalid_Option" and the
+# planner would see a failed solve, not the missing library.
+HSL_SOLVERS = ("ma27", "ma57", "ma77", "ma86", "ma97")
+LINEAR_SOLVERS = (*HSL_SOLVERS, "pardiso", "pardisomkl", "spral", "mumps", "custom")
+_LINEAR_SOLVER_PROBLEMS: dict[tuple[str, Any], str | None] = {}
+
+
+def check_options(options: Mapping[str, Any]) -> tuple[str, str] | None:
+    """``(key, why)`` of the first option Ipopt would refuse at solve time, or None.
+
+    Only the linear solver is checked here (Ipopt checks the others when the
+    solver is built, :func:`nlp_solver`): it must be one Ipopt knows and can
+    load on this machine.
+    """
+    entries = []
+    if "ipopt.linear_solver" in options:
+        entries.append(("ipopt.linear_solver", options["ipopt.linear_solver"]))
+    nested = options.get("ipopt_options")
+    if isinstance(nested, Mapping) and "linear_solver" in nested:
+        entries.append(("ipopt_options.linear_solver", nested["linear_solver"]))
+    library = options.get("ipopt.hsllib")
+    if isinstance(nested, Mapping):
+        library = nested.get("hsllib", library)
+    for key, name in entries:
+        if not isinstance(name, str):
+            return key, f"expected a linear solver's name, got {name!r}"
+        why = linear_solver_problem(name, library if isinstance(library, str) else None)
+        if why:
+            return key, why
+    return None
+
+
+def linear_solver_problem(name: str, hsllib: str | None = None) -> str | None:
+    """Why Ipopt cannot use the linear solver ``name`` here, or None.
+
+    A solver Ipopt knows is tried once per process on a one-variable problem
+    (its output silenced), with ``hsllib`` (Ipopt's option naming the HSL
+    library) if given: a missing library shows as ``Invalid_Option``.
+    """
+    if name not in LINEAR_SOLVERS:
+        return f"{name!r} is not one of Ipopt's linear solvers ({', '.join(LINEAR_SOLVERS)})"
+    if name == "custom":
+        return None  # the caller brings its own solver object
+    key = (name, hsllib)
+    if key not in _LINEAR_SOLVER_PROBLEMS:
+        loads = _linear_solver_loads(name, hsllib)
+        _LINEAR_SOLVER_PROBLEMS[key] = None if loads else _install_hint(name)
+    return _LINEAR_SOLVER_PROBLEMS[key]
+
+
+def _install_hint(name: str) -> str:
+    if name in HSL_SOLVERS:
+        library = (
+            "the HSL library (libhsl.so from https://licences.stfc.ac.uk/product/coin-hsl, "
+            "on LD_LIBRARY_PATH or given by ipopt.hsllib)"
+        )
+    else:
+        library = "its library (see Ipopt's documentation)"
+    return (
+        f"Ipopt cannot load the linear solver {name!r} here: it needs {library}; "
+        "mumps (the default) comes with CasADi"
+    )
+
+
+def _linear_solver_loads(name: str, hsllib: str | None) -> bool:
+    import contextlib
+    import os
+    import sys
+
+    x = ca.MX.sym("x")
+    options = {"ipopt.linear_solver": name, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+    if hsllib is not None:
+        options["ipopt.hsllib"] = hsllib
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)  # Ipopt prints from C, past Python's streams
+        os.dup2(devnull, 2)
+        with contextlib.suppress(RuntimeError):
+            probe = ca.nlpsol(
+                "linear_solver_probe",
+                "ipopt",
+                {"x": x, "f": (x - 1) ** 2},
+                {**options, "print_time": False},
+            )
+            probe(x0=0.0)
+            return bool(probe.stats()["success"])
+        return False
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
 CACHE_SIZE = 4
 # Push off the bounds of a warm start on a refined problem (see warm_start_options).
 WARM_PUSH = 1e-6
