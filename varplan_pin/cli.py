@@ -556,10 +556,11 @@ def _as_typed(exc: VarplanError) -> str:
     field = getattr(exc, "field", None)
     if getattr(exc, "source", None) or not field:
         return text
-    flag = FLAGS.get(field.split("[")[0])
+    name, bracket, index = field.partition("[")
+    flag = FLAGS.get(name)
     if flag is None or not text.startswith(f"{field}: "):
         return text
-    return f"{flag}: {text[len(field) + 2 :]}"
+    return f"{flag}{bracket}{index}: {text[len(field) + 2 :]}"
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -82,7 +82,7 @@ def test_export_and_verify_a_saved_result(tmp_path):
     assert json.loads(ros.read_text())["points"][-1]["time_from_start"]["sec"] >= 0
     proc = run("export", str(result), "--out", str(out), "--max-velocity", "0")
     assert proc.returncode == 2
-    assert "max_velocity[0]" in proc.stderr
+    assert "--max-velocity[0]: " in proc.stderr  # the flag, not the library's argument
 
 
 def test_an_mbm_result_verifies_and_exports_without_naming_its_scene(tmp_path):

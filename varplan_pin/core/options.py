@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from varplan_pin.core.errors import InputError
-from varplan_pin.core.fields import as_finite_float, short_repr, unknown_message
+from varplan_pin.core.fields import MAX_COORDINATE, as_finite_float, short_repr, unknown_message
 
 MEASURES = ("signed_distance", "paper")
 # Caps on the sizes that set memory and time before the time limit can act
@@ -25,6 +25,7 @@ INTEGER_RANGES = {
     "ik_candidates": (1, 64),
     "refinement_evaluations": (1, 10**6),
 }
+LENGTHS = ("clearance", "activation_distance", "end_tolerance")  # [m], at most MAX_COORDINATE
 MAX_JOINT_WEIGHTS = 1000  # more than any robot's joints (robots.robot.MAX_LINKS)
 MIN_CHECK_STEP = 1e-4  # [rad] finest verification step (each step is one exact check)
 MAX_TIME_LIMIT = 86400.0  # [s]
@@ -137,6 +138,8 @@ class PlannerOptions:
             number = as_finite_float(value) if isinstance(value, int | float) else None
             if number is None or not number > 0:
                 raise bad(name, value, "a finite number > 0")
+            if name in LENGTHS and number > MAX_COORDINATE:
+                raise bad(name, value, f"a length of at most {MAX_COORDINATE:g} m")
         if self.check_step < MIN_CHECK_STEP:
             raise bad("check_step", self.check_step, f"a step of at least {MIN_CHECK_STEP} rad")
         if self.time_limit > MAX_TIME_LIMIT:

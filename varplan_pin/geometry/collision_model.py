@@ -256,7 +256,9 @@ class CollisionModel:
         active[self.pairs[:, 0], self.pairs[:, 1]] = True
         for target in (self.exact_model, self.opt_model):
             target.setCollisionPairs(active, True)
-        self.parent_joint = np.array([g.parentJoint for g in self.opt_model.geometryObjects])
+        self.parent_joint = np.array(
+            [g.parentJoint for g in self.opt_model.geometryObjects], dtype=int
+        )
         self.support_mask = robot_part.support_mask
         # Bounding spheres in each geometry's frame, for culling far pairs.
         centres, radii = list(robot_part.local_centres), list(robot_part.radii)
