@@ -715,11 +715,11 @@ def main(argv: list[str] | None = None) -> int:
         # Bad input: one clear line, no traceback.
         print(f"varplan: error: {_as_typed(exc)}", file=sys.stderr)
         return 2
-    except OSError as exc:  # a file the commands read or write, outside the checked paths
-        where = f"{exc.filename}: " if exc.filename else ""
-        print(f"varplan: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 2
     except BrokenPipeError:
         # The reader went away (`varplan solvers | head`): nothing left to say.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as exc:  # a file the commands read or write, outside the checked paths
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"varplan: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2

@@ -544,7 +544,10 @@ def test_a_goal_set_search_stops_at_the_time_limit():
     members = tuple(Position([100.0 + i, 0.0, 0.0]) for i in range(1000))
     result = plan(scene, goal=GoalSet(members), time_limit=0.3)
     assert not result.found
-    assert result.reason.startswith("time limit of 0.3 s reached during the goal's IK; goal")
+    assert result.reason.startswith(
+        "time limit of 0.3 s reached during the goal's IK; no IK solution of the goal was found"
+    )
+    assert "out of reach" not in result.reason  # the search was cut short: no verdict
     # The clock is a safety net: checked before every IK start (a loaded
     # machine may add a little).
     assert result.timing["total_s"] < 0.3 + 2.0

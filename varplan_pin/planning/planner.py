@@ -778,18 +778,17 @@ def _unreachable(
     q = candidates.closest
     distance = candidates.best_error if q is None else member.position_error(robot, q)
     target = np.round(np.asarray(member.target_position(robot), dtype=float), 6).tolist()
-    text = (
-        f"{clock}{label} is out of reach: the closest tool position found is "
-        f"{distance:.4g} m from the target {target}"
-    )
+    closest = f"the closest tool position found is {distance:.4g} m from the target {target}"
     if len(members) > 1:
-        text += (
+        closest += (
             f" of member {candidates.best_member}, the closest of "
             f"{candidates.members_tried} of the {len(members)} members"
         )
     if abs(candidates.best_error - distance) > 1e-9 + 1e-6 * distance:
-        text += f" (end-condition residual {candidates.best_error:.4g})"
-    return text
+        closest += f" (end-condition residual {candidates.best_error:.4g})"
+    if candidates.timed_out:  # not a verdict on reachability: the search was cut short
+        return f"{clock}no IK solution of the {label} was found in time ({closest})"
+    return f"{label} is out of reach: {closest}"
 
 
 def _blocking(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator, MutableMapping
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -209,7 +209,6 @@ class Result:
 # ------------------------------------------------------------------ reading
 _TEXT_FIELDS = ("reason", "scene", "solver", "scene_file")
 _MAPPING_FIELDS = ("solver_stats", "timing", "options")
-_REQUIRED = {"found", "joint_names", "order", "control_points", "s", "samples"}
 
 
 def _checked_array(r: FieldReader, value: Any, key: str, ndim: int) -> np.ndarray:
@@ -281,7 +280,10 @@ def _checked_numbers(r: FieldReader, values: Any, where: str) -> None:
 
 def _checked_result(cls, data: Any, r: FieldReader) -> Result:
     allowed = {f.name for f in fields(cls)}
-    values = dict(r.mapping(data, "", allowed, _REQUIRED))
+    required = {
+        f.name for f in fields(cls) if f.default is MISSING and f.default_factory is MISSING
+    }
+    values = dict(r.mapping(data, "", allowed, required))
     if not isinstance(values["found"], bool):
         raise r.error("found", f"expected true or false, got {short_repr(values['found'])}")
     for key in _TEXT_FIELDS:
