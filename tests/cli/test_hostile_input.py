@@ -674,3 +674,44 @@ def test_sigterm_stops_the_meshcat_server_of_show_viz(saved):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_the_collision_pairs_are_capped_before_the_world_is_built(tmp_path, monkeypatch):
+    """Sizes: candidate pairs = robot pairs + robot geometries x obstacles,
+    checked before the collision world (whose memory grows with them) is
+    built, for scene files and for the Python API. (The cap is lowered here:
+    a scene at the real cap takes thousands of obstacles.)"""
+    import varplan_pin.planning.planner as planner_module
+    from varplan_pin import Planner, load_scene
+    from varplan_pin.geometry.obstacles import Obstacle
+
+    robot = load_scene(PLANAR).robot
+    g = robot.collision_model.ngeoms
+    cap = g * (g - 1) // 2 + 5 * g  # five obstacles fit, six do not
+    monkeypatch.setattr(planner_module, "MAX_CANDIDATE_PAIRS", cap)
+    balls = [
+        {"name": f"b{i}", "type": "sphere", "radius": 0.1, "xyz": [100.0 + i, 0, 0]}
+        for i in range(6)
+    ]
+    path = scene_file(tmp_path, lambda d: d.update(obstacles=balls))
+    code, _, err = run("plan", str(path))
+    assert code == 2
+    one_error_line(err, str(path), "obstacles", f"{cap + g} candidate", f"at most {cap}")
+    obstacles = [
+        Obstacle.sphere(f"b{i}", 0.1, pin.SE3(np.eye(3), np.array([100.0 + i, 0, 0])))
+        for i in range(6)
+    ]
+    with pytest.raises(InputError, match="candidate collision pairs"):
+        Planner(robot, obstacles)
+    assert Planner(robot, obstacles[:5]).world.num_pairs <= cap
+
+
+def test_an_oversized_input_file_is_refused_before_it_is_read_whole(tmp_path):
+    from varplan_pin.core.fields import MAX_TEXT_BYTES
+
+    big = tmp_path / "big.json"
+    with big.open("wb") as stream:
+        stream.truncate(MAX_TEXT_BYTES + 10)  # sparse: no disk used
+    code, _, err = run("table", str(big))
+    assert code == 2
+    one_error_line(err, str(big), "larger than 64 MiB")

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from varplan_pin.bench.provenance import header
+from varplan_pin.core.files import write_text
 from varplan_pin.planning.method_ii import plan_method_ii
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import load_scene, plan
@@ -181,12 +182,12 @@ def write(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / "compare.json", out / "compare.md"
-    js.write_text(json.dumps([r.__dict__ for r in rows], indent=1))
+    write_text(js, json.dumps([r.__dict__ for r in rows], indent=1), "the comparison")
     text = header() + "\n" + markdown(rows) + "\n"
     if figures:
         text += "\n## Method I (al) against Method II, seed 0\n\n"
         for path in figures:
             relative = Path(path).resolve().relative_to(out.resolve())
             text += f"![{Path(path).stem}]({relative.as_posix()})\n\n"
-    md.write_text(text)
+    write_text(md, text, "the comparison")
     return js, md

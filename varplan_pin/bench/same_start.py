@@ -20,6 +20,7 @@ import numpy as np
 
 from varplan_pin.bench.provenance import header
 from varplan_pin.core.bspline import BSplinePath
+from varplan_pin.core.files import write_text
 from varplan_pin.geometry.verification import verify_path
 from varplan_pin.planning.initial_guess import end_candidates, interpolate, ranked_pairs
 from varplan_pin.scene import Scene, load_scene
@@ -183,6 +184,6 @@ def write(rows: list[SolverRow], out_dir: str | Path) -> tuple[Path, Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / "same_start.json", out / "same_start.md"
-    js.write_text(json.dumps([asdict(r) for r in rows], indent=1))
-    md.write_text(header() + "\n" + markdown(rows) + "\n")
+    write_text(js, json.dumps([asdict(r) for r in rows], indent=1), "the comparison")
+    write_text(md, header() + "\n" + markdown(rows) + "\n", "the comparison")
     return js, md

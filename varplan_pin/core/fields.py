@@ -65,6 +65,11 @@ def unknown_message(unknown: list, allowed: set[str]) -> str:
     return f"{text} (allowed: {', '.join(sorted(allowed))})"
 
 
+#: Largest text input read (scene, result, DH table, URDF) [bytes]: a result
+#: of a long path is a few MB; the cap keeps a wrong file from filling memory.
+MAX_TEXT_BYTES = 64 * 2**20
+
+
 def read_text_file(path: str | Path, what: str) -> str:
     """The UTF-8 text of ``path``; an :class:`InputError` naming it if unreadable.
 
@@ -73,7 +78,12 @@ def read_text_file(path: str | Path, what: str) -> str:
         what: What it should be (``"scene"``, ``"DH table"``, ...), for the message.
     """
     try:
-        raw = Path(path).read_bytes()
+        with Path(path).open("rb") as stream:
+            raw = stream.read(MAX_TEXT_BYTES + 1)
+        if len(raw) > MAX_TEXT_BYTES:
+            raise InputError(
+                f"{what} file is larger than {MAX_TEXT_BYTES // 2**20} MiB", source=str(path)
+            )
     except OSError as exc:
         raise InputError(f"cannot read {what} ({exc.strerror})", source=str(path)) from None
     try:

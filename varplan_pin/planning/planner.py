@@ -113,6 +113,7 @@ class Planner:
                     f"expected an Obstacle, got {type(obstacle).__name__}",
                     field=f"obstacles[{i}]",
                 )
+        check_collision_size(robot, len(self.obstacles))
         if self.obstacles and robot.collision_model.ngeoms == 0:
             # Nothing of the robot could touch them: every path would pass.
             raise InputError(
@@ -216,6 +217,34 @@ class Planner:
             return _plan(
                 self, start, goal, merged, initial_control_points, name, source, constraints
             )
+
+
+#: Most candidate collision pairs (robot geometry pairs plus robot geometry x
+#: obstacle) a planner is built for. The collision world's memory grows with
+#: the pairs (and with joints x pairs): 20,000 pairs of a 200-link chain took
+#: 1.4 GB to build and peaked at 1.9 GB in a plan; 80,000 took 9 GB to build
+#: (docs/limits.md).
+MAX_CANDIDATE_PAIRS = 25_000
+
+
+def check_collision_size(robot: Robot, num_obstacles: int, source: str | None = None) -> None:
+    """Refuse a robot and obstacles whose candidate pairs exceed :data:`MAX_CANDIDATE_PAIRS`.
+
+    Checked before the collision world is built (its memory grows with them).
+
+    Raises:
+        InputError: Naming ``source`` and the field ``obstacles``.
+    """
+    g = robot.collision_model.ngeoms
+    pairs = g * (g - 1) // 2 + g * num_obstacles
+    if pairs > MAX_CANDIDATE_PAIRS:
+        raise InputError(
+            f"{g} robot collision geometries and {num_obstacles} obstacles make {pairs} "
+            f"candidate collision pairs; at most {MAX_CANDIDATE_PAIRS} are accepted (merge "
+            "obstacles, or leave out those the robot cannot reach)",
+            source,
+            "obstacles",
+        )
 
 
 def polish_ends(problem: Problem, control_points: np.ndarray) -> np.ndarray:

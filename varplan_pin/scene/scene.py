@@ -18,6 +18,7 @@ import yaml
 
 from varplan_pin.constraints import PathConstraint
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.files import write_text
 from varplan_pin.core.options import PlannerOptions
 from varplan_pin.ends import EndCondition
 from varplan_pin.geometry.obstacles import Obstacle
@@ -98,7 +99,7 @@ class Scene:
         """
         text = yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
         if path is not None:
-            Path(path).write_text(text, encoding="utf-8")
+            write_text(path, text, "the scene")
         return text
 
     def replaced(self, **changes: Any) -> Scene:

@@ -42,6 +42,7 @@ from varplan_pin.core.options import PlannerOptions
 from varplan_pin.core.yaml_input import load_yaml
 from varplan_pin.ends import EndCondition, end_from_data
 from varplan_pin.geometry.obstacles import SHAPES, Obstacle
+from varplan_pin.planning.planner import check_collision_size
 from varplan_pin.robots.robot import Robot
 from varplan_pin.robots.sources import robot_from_data
 from varplan_pin.scene.scene import Scene
@@ -123,6 +124,7 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
     obstacles_data = data.get("obstacles", []) or []
     if not isinstance(obstacles_data, list):
         raise r.error("obstacles", f"expected a list, got {obstacles_data!r}")
+    check_collision_size(robot, len(obstacles_data), source)  # before any mesh is read
     obstacles = [_obstacle(r, o, i, base) for i, o in enumerate(obstacles_data)]
     names = [o.name for o in obstacles]
     duplicates = sorted({n for n in names if names.count(n) > 1})
