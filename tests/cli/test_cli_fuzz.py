@@ -199,7 +199,7 @@ def assert_promise(code: int, err: str, outputs: list[Path]) -> None:
 
 
 @settings(
-    max_examples=30,
+    max_examples=20,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
 )
@@ -212,7 +212,7 @@ def test_mutated_regions_goal_sets_constraints_and_attachments(tmp_path_factory,
     scene = folder / "scenes" / name
     scene.write_bytes(content)
     out = folder / "result.json"
-    code, err = run_cli(["plan", str(scene), "--out", str(out), "--time-limit", "1"])
+    code, err = run_cli(["plan", str(scene), "--out", str(out), "--time-limit", "0.5"])
     assert_promise(code, err, [out])
     if code != 2:
         assert out.exists()

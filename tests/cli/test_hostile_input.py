@@ -316,11 +316,11 @@ def test_an_axis_whose_norm_overflows_is_normalised_exactly(tmp_path):
     (constraint,) = load_scene(path).path_constraints
     assert np.allclose(constraint.to_value()["direction"], [0.5**0.5, 0.5**0.5, 0.0])
     assert np.allclose(constraint.to_value()["axis"], [0.0, 0.0, -1.0])
-    goal = {"region": {"xyz": [0.45, 0.35, 0.42], "orientation": {"free_axis": [1e308, 0, 1e308]}}}
-    region = load_scene(carry_file(tmp_path, lambda d: d["task"].update(goal=goal))).goal
+    goal = {"region": {"xyz": [30, 10, 0], "orientation": {"free_axis": [1e308, 0, 1e308]}}}
+    region = load_scene(scene_file(tmp_path, lambda d: d["task"].update(goal=goal))).goal
     assert np.allclose(region.to_value()["orientation"]["free_axis"], [0.5**0.5, 0.0, 0.5**0.5])
-    pose = {"pose": {"xyz": [0.45, 0.35, 0.42], "quat_xyzw": [1e308, 0, 0, 1e308]}}
-    target = load_scene(carry_file(tmp_path, lambda d: d["task"].update(goal=pose))).goal.target
+    pose = {"pose": {"xyz": [30, 10, 0], "quat_xyzw": [1e308, 0, 0, 1e308]}}
+    target = load_scene(scene_file(tmp_path, lambda d: d["task"].update(goal=pose))).goal.target
     assert np.allclose(target.rotation, pin.utils.rpyToMatrix(np.pi / 2, 0, 0))
 
 

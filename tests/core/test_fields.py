@@ -49,7 +49,8 @@ def test_the_direction_of_a_huge_vector_is_exact():
     unit, norm = unit_vector(np.array([1e308, 1e308, 0.0]))
     assert np.allclose(unit, [math.sqrt(0.5), math.sqrt(0.5), 0.0], rtol=0, atol=1e-15)
     assert norm == pytest.approx(math.sqrt(2.0) * 1e308, rel=1e-15)  # numpy's norm gives inf
-    assert np.linalg.norm(np.array([1e308, 1e308, 0.0])) == math.inf
+    with np.errstate(over="ignore"):
+        assert np.linalg.norm(np.array([1e308, 1e308, 0.0])) == math.inf
     axis = axis_from_data(FieldReader("f"), [1e308, 1e308, 0], "axis")
     assert np.allclose(axis, [math.sqrt(0.5), math.sqrt(0.5), 0.0])
 
