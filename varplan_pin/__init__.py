@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 # tools that only need a submodule do not pay for Pinocchio and Coal.
 _PUBLIC = {
     "InputError": "varplan_pin.core.errors",
+    "OutputError": "varplan_pin.core.errors",
     "SolverNotFound": "varplan_pin.core.errors",
     "VarplanError": "varplan_pin.core.errors",
     "PlannerOptions": "varplan_pin.core.options",
@@ -43,7 +44,7 @@ _PUBLIC = {
 }
 
 if TYPE_CHECKING:
-    from varplan_pin.core.errors import InputError, SolverNotFound, VarplanError
+    from varplan_pin.core.errors import InputError, OutputError, SolverNotFound, VarplanError
     from varplan_pin.core.options import PlannerOptions
     from varplan_pin.ends import Configuration, EndCondition, Pose, Position
     from varplan_pin.geometry.obstacles import Obstacle
@@ -75,6 +76,7 @@ __all__ = [
     "EndCondition",
     "InputError",
     "Obstacle",
+    "OutputError",
     "Planner",
     "PlannerOptions",
     "Pose",

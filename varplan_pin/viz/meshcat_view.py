@@ -340,7 +340,9 @@ def serve(scene, result, *, zmq_url: str | None = None, wait: bool = False, **op
         result: A found result.
         zmq_url: An already running ``meshcat-server``; by default a new one is
             started (it stops when this Python process exits).
-        wait: Block until interrupted (Ctrl-C), for command-line use.
+        wait: Block until interrupted (Ctrl-C, SIGTERM or SIGHUP), for
+            command-line use; the server started here is then stopped
+            before returning (or before ``SystemExit(128 + signal)``).
         **options: Passed to :func:`draw`.
 
     Returns:
