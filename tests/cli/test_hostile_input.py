@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -715,3 +716,78 @@ def test_an_oversized_input_file_is_refused_before_it_is_read_whole(tmp_path):
     code, _, err = run("table", str(big))
     assert code == 2
     one_error_line(err, str(big), "larger than 64 MiB")
+
+
+def _api_cases():
+    from varplan_pin import Configuration, Pose, Position
+    from varplan_pin.ends import GoalSet, Region
+    from varplan_pin.geometry.obstacles import Obstacle
+    from varplan_pin.robots.robot import Robot
+
+    nan_place = pin.SE3(np.eye(3), np.array([np.nan, 0.0, 0.0]))
+    skew_place = pin.SE3(np.diag([1.0, 2.0, 1.0]), np.zeros(3))
+    urdf = urdf_chain(3)
+    return [
+        ("Position: target", lambda: Position([1.0, 2.0])),
+        ("Position: target", lambda: Position([1.0, np.nan, 2.0])),
+        ("Configuration: q", lambda: Configuration([0.0, np.inf])),
+        ("Configuration: q", lambda: Configuration(np.zeros((2, 2)))),
+        ("Pose: target", lambda: Pose(np.eye(4))),
+        ("Pose: target", lambda: Pose(nan_place)),
+        ("Pose: target", lambda: Pose(skew_place)),
+        ("Region: radius", lambda: Region(pin.SE3.Identity(), position="ball", radius=-1.0)),
+        ("Region: placement", lambda: Region(nan_place)),
+        ("GoalSet: members[0]", lambda: GoalSet((np.zeros(3),))),
+        ("GoalSet: members", lambda: GoalSet(())),
+        ("obstacle 'o': placement", lambda: Obstacle("o", "box", {"size": [1, 1, 1]}, nan_place)),
+        ("Obstacle: size", lambda: Obstacle.box("o", [1.0, 2.0])),
+        ("Obstacle: radius", lambda: Obstacle.sphere("o", float("nan"))),
+        (
+            "locked_joints.j1",
+            lambda: Robot.from_urdf_string(
+                urdf, name="c", tool_frame="l0", locked_joints={"j1": float("nan")}
+            ),
+        ),
+        (
+            "tool.offset",
+            lambda: Robot.from_urdf_string(
+                urdf, name="c", tool_frame="l0", tool_offset=[0.0, np.nan, 0.0]
+            ),
+        ),
+    ]
+
+
+@pytest.mark.parametrize("index", range(16))
+def test_the_python_api_raises_input_error_naming_the_argument(index):
+    """The Python API: constructors check their arguments (NaN placements were
+    reported as collisions; wrong shapes raised ValueError, TypeError or
+    AttributeError deep inside)."""
+    cases = _api_cases()
+    assert len(cases) == 16
+    where, make = cases[index]
+    with pytest.raises(InputError) as info:
+        make()
+    assert where in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("start", "goal", "where"),
+    [
+        (np.zeros(8), None, "start: expected an end condition"),
+        (None, [30.0, 10.0, 0.0], "goal: expected an end condition"),
+        ("short", None, "start: a configuration of 3 joint values"),
+        ("outside", None, "start[0]: 10.0 is outside the limits"),
+    ],
+)
+def test_plan_checks_its_ends_against_the_robot(start, goal, where):
+    from varplan_pin import Configuration, load_scene
+
+    scene = load_scene(PLANAR)
+    planner = scene.planner()
+    start = {
+        "short": Configuration(np.zeros(3)),
+        "outside": Configuration(np.full(8, 10.0)),
+        None: scene.start,
+    }.get(start if isinstance(start, str | type(None)) else "", start)
+    with pytest.raises(InputError, match=re.escape(where)):
+        planner.plan(start, scene.goal if goal is None else goal)

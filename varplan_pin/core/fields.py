@@ -130,9 +130,10 @@ def finite_array(value: Any, owner: str, name: str, shape: tuple[int, ...] | Non
         raise InputError(
             f"expected shape {shape}, got {array.shape}: {array.tolist()!r:.80}", owner, name
         )
-    bad = np.argwhere(~np.isfinite(array))
-    if bad.size:
-        index = [int(i) for i in bad[0]]
+    if not np.all(np.isfinite(array)):
+        if array.ndim == 0:
+            raise InputError(f"non-finite value {float(array)}", owner, name)
+        index = [int(i) for i in np.argwhere(~np.isfinite(array))[0]]
         raise InputError(f"non-finite value {array[tuple(index)]} at {index}", owner, name)
     return array
 
