@@ -142,8 +142,9 @@ def checked_placement(value: Any, owner: str, name: str) -> pin.SE3:
     """A copy of ``value``, a ``pin.SE3`` with a finite translation and a rotation matrix.
 
     Raises:
-        InputError: Not an SE3, a non-finite entry, or a rotation that is not
-            orthonormal with determinant 1 (to 1e-6).
+        InputError: Not an SE3, a non-finite entry, a translation beyond
+            :data:`MAX_COORDINATE`, or a rotation that is not orthonormal
+            with determinant 1 (to 1e-6).
     """
     if not isinstance(value, pin.SE3):
         raise InputError(
@@ -153,6 +154,13 @@ def checked_placement(value: Any, owner: str, name: str) -> pin.SE3:
             name,
         )
     matrix = finite_array(value.homogeneous, owner, name, (4, 4))
+    if np.any(np.abs(matrix[:3, 3]) > MAX_COORDINATE):
+        raise InputError(
+            f"translation {matrix[:3, 3].tolist()} is out of range; expected at most "
+            f"{MAX_COORDINATE:g} m in size",
+            owner,
+            name,
+        )
     rotation = matrix[:3, :3]
     if not (
         np.allclose(rotation.T @ rotation, np.eye(3), atol=1e-6)

@@ -7,7 +7,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from varplan_pin.core.fields import finite_array
+from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import MAX_COORDINATE, finite_array
 from varplan_pin.ends.base import EndCondition
 
 if TYPE_CHECKING:
@@ -23,7 +24,14 @@ class Position(EndCondition):
     key = "position"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "target", finite_array(self.target, "Position", "target", (3,)))
+        target = finite_array(self.target, "Position", "target", (3,))
+        if np.any(np.abs(target) > MAX_COORDINATE):
+            raise InputError(
+                f"{target.tolist()} is out of range; expected at most {MAX_COORDINATE:g} m in size",
+                "Position",
+                "target",
+            )
+        object.__setattr__(self, "target", target)
 
     @property
     def size(self) -> int:
@@ -56,4 +64,4 @@ class Position(EndCondition):
     def from_value(
         cls, reader: FieldReader, value: Any, where: str, robot: Robot | None
     ) -> Position:
-        return cls(reader.vector(value, where, 3))
+        return cls(reader.vector(value, where, 3, bound=MAX_COORDINATE))

@@ -19,6 +19,7 @@ import pinocchio as pin
 
 from varplan_pin.core.errors import InputError
 from varplan_pin.core.fields import (
+    MAX_COORDINATE,
     as_finite_float,
     axis_from_data,
     checked_placement,
@@ -224,10 +225,14 @@ class Region(EndCondition):
             if len(spec) != 1:
                 raise reader.error(f"{where}.position", f"give one of ball, box; got {spec!r}")
             if "ball" in spec:
-                radius = reader.number(spec["ball"], f"{where}.position.ball", positive=True)
+                radius = reader.number(
+                    spec["ball"], f"{where}.position.ball", positive=True, bound=MAX_COORDINATE
+                )
                 kwargs.update(position="ball", radius=radius)
             else:
-                extents = reader.vector(spec["box"], f"{where}.position.box", 3)
+                extents = reader.vector(
+                    spec["box"], f"{where}.position.box", 3, bound=MAX_COORDINATE
+                )
                 if np.any(extents < 0):
                     raise reader.error(
                         f"{where}.position.box",

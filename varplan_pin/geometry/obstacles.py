@@ -63,15 +63,7 @@ class Obstacle:
                 f"expected one of {sorted(SHAPES)}, got {self.type!r}", "Obstacle", "type"
             )
         where = f"obstacle {self.name!r}"
-        placement = checked_placement(self.placement, where, "placement")
-        if np.any(np.abs(placement.translation) > MAX_COORDINATE):
-            raise InputError(
-                f"translation {placement.translation.tolist()} is out of range; expected at "
-                f"most {MAX_COORDINATE:g} m in size",
-                where,
-                "placement",
-            )
-        object.__setattr__(self, "placement", placement)
+        object.__setattr__(self, "placement", checked_placement(self.placement, where, "placement"))
 
     def geometry(self) -> coal.CollisionGeometry:
         """A new Coal geometry of the exact shape (meshes as BVH of triangles)."""
