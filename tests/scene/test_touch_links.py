@@ -65,7 +65,7 @@ def test_unknown_touch_link_in_python_is_an_input_error(ur5):
     table = Obstacle.box("table", TABLE_SIZE, TABLE_AT, touch_links=["base"])
     with pytest.raises(InputError, match=r"obstacle 'table': touch_links \['base'\] are not"):
         Planner(ur5, [table])
-    with pytest.raises(ValueError, match="touch_links must be link names"):
+    with pytest.raises(ValueError, match="expected link names"):
         Obstacle.box("table", TABLE_SIZE, TABLE_AT, touch_links=[3])
 
 

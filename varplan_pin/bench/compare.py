@@ -22,6 +22,7 @@ import numpy as np
 
 from varplan_pin import data
 from varplan_pin.bench.provenance import header
+from varplan_pin.core.files import write_text
 from varplan_pin.planning.method_ii import DEFAULT_BUDGET, MethodIIBudget, plan_method_ii
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import load_scene, plan
@@ -245,12 +246,12 @@ def write(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     js, md = out / "compare.json", out / "compare.md"
-    js.write_text(json.dumps([r.__dict__ for r in rows], indent=1))
+    write_text(js, json.dumps([r.__dict__ for r in rows], indent=1), "the comparison")
     text = header() + "\n" + markdown(rows, budget) + "\n"
     if figures:
         text += "\n## Method I (al) against Method II, seed 0\n\n"
         for path in figures:
             relative = Path(path).resolve().relative_to(out.resolve())
             text += f"![{Path(path).stem}]({relative.as_posix()})\n\n"
-    md.write_text(text)
+    write_text(md, text, "the comparison")
     return js, md

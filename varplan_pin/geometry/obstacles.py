@@ -32,6 +32,8 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import MAX_COORDINATE, checked_placement, finite_array
 from varplan_pin.core.meshes import read_mesh
 
 SHAPES = {
@@ -72,8 +74,19 @@ class Obstacle:
             links = (self.touch_links,) if isinstance(self.touch_links, str) else self.touch_links
             links = tuple(links)
             if not all(isinstance(link, str) and link for link in links):
-                raise ValueError(f"touch_links must be link names, got {self.touch_links!r}")
+                raise InputError(
+                    f"expected link names, got {self.touch_links!r}", "Obstacle", "touch_links"
+                )
             object.__setattr__(self, "touch_links", links)
+        # A NaN placement would make every distance NaN: read as a collision.
+        if not isinstance(self.name, str) or not self.name:
+            raise InputError(f"expected a non-empty name, got {self.name!r}", "Obstacle", "name")
+        if self.type not in SHAPES:
+            raise InputError(
+                f"expected one of {sorted(SHAPES)}, got {self.type!r}", "Obstacle", "type"
+            )
+        where = f"obstacle {self.name!r}"
+        object.__setattr__(self, "placement", checked_placement(self.placement, where, "placement"))
 
     def geometry(self) -> coal.CollisionGeometry:
         """A Coal geometry of the exact shape (meshes as BVH of triangles).
@@ -204,15 +217,18 @@ class Obstacle:
 def _placement(placement: pin.SE3 | None) -> pin.SE3:
     if placement is None:
         return pin.SE3.Identity()
-    if not isinstance(placement, pin.SE3):
-        raise TypeError(f"placement must be a pinocchio.SE3, got {type(placement).__name__}")
-    return pin.SE3(placement)
+    return checked_placement(placement, "Obstacle", "placement")
 
 
 def _positive(value: Any, size: int | None, name: str):
-    array = np.asarray(value, dtype=float)
+    array = finite_array(value, "Obstacle", name, None)
     if size is not None and array.shape != (size,) or size is None and array.ndim != 0:
-        raise ValueError(f"{name} must be {'a number' if size is None else f'{size} numbers'}")
-    if not np.all(np.isfinite(array)) or np.any(array <= 0):
-        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        expected = "a number" if size is None else f"{size} numbers"
+        raise InputError(f"expected {expected}, got {value!r:.80}", "Obstacle", name)
+    if np.any(array <= 0) or np.any(np.abs(array) > MAX_COORDINATE):
+        raise InputError(
+            f"expected finite numbers in (0, {MAX_COORDINATE:g}], got {value!r:.80}",
+            "Obstacle",
+            name,
+        )
     return float(array) if size is None else array

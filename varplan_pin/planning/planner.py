@@ -22,8 +22,9 @@ from threadpoolctl import ThreadpoolController
 from varplan_pin.constraints import PathConstraint
 from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import finite_array
 from varplan_pin.core.options import PlannerOptions
-from varplan_pin.ends import Configuration, EndCondition
+from varplan_pin.ends import Configuration, EndCondition, check_end
 from varplan_pin.geometry.infringement import PaperMeasure
 from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.geometry.verification import (
@@ -103,8 +104,25 @@ class Planner:
         obstacles: Sequence[Obstacle] = (),
         options: PlannerOptions | None = None,
     ):
+        if not isinstance(robot, Robot):
+            raise InputError(f"expected a Robot, got {type(robot).__name__}", field="robot")
         self.robot = robot
         self.obstacles = list(obstacles)
+        for i, obstacle in enumerate(self.obstacles):
+            if not isinstance(obstacle, Obstacle):
+                raise InputError(
+                    f"expected an Obstacle, got {type(obstacle).__name__}",
+                    field=f"obstacles[{i}]",
+                )
+        check_collision_size(robot, len(self.obstacles))
+        if self.obstacles and robot.collision_model.ngeoms == 0:
+            # Nothing of the robot could touch them: every path would pass.
+            raise InputError(
+                f"robot {robot.name!r} has no collision geometry, so no path can be checked "
+                f"against the {len(self.obstacles)} obstacle(s); give its links <collision> "
+                "elements (or plan without obstacles)",
+                field="robot",
+            )
         self.options = options or PlannerOptions()
         self._world = CollisionWorld(robot, self.obstacles)
         self._world_queried = False
@@ -186,17 +204,53 @@ class Planner:
         a call made while another thread plans for the same robot waits for
         it, and both get the answers they would get one after the other.
         """
+        start = check_end(start, self.robot, "start")
+        goal = check_end(goal, self.robot, "goal")
+        merged = merged_options(self.options, options, overrides)
+        constraints = tuple(path_constraints)
+        for i, constraint in enumerate(constraints):
+            if not isinstance(constraint, PathConstraint):
+                raise InputError(
+                    f"expected a PathConstraint, got {type(constraint).__name__}",
+                    field=f"path_constraints[{i}]",
+                )
+        if initial_control_points is not None:
+            shape = (merged.num_control_points, self.robot.num_joints)
+            initial_control_points = finite_array(
+                initial_control_points, "plan", "initial_control_points", shape
+            )
         with self.robot.planning_lock, _one_blas_thread():
             return _plan(
-                self,
-                start,
-                goal,
-                merged_options(self.options, options, overrides),
-                initial_control_points,
-                name,
-                source,
-                tuple(path_constraints),
+                self, start, goal, merged, initial_control_points, name, source, constraints
             )
+
+
+#: Most candidate collision pairs (robot geometry pairs plus robot geometry x
+#: obstacle) a planner is built for. The collision world's memory grows with
+#: the pairs (and with joints x pairs): 20,000 pairs of a 200-link chain took
+#: 1.4 GB to build and peaked at 1.9 GB in a plan; 80,000 took 9 GB to build
+#: (docs/limits.md).
+MAX_CANDIDATE_PAIRS = 25_000
+
+
+def check_collision_size(robot: Robot, num_obstacles: int, source: str | None = None) -> None:
+    """Refuse a robot and obstacles whose candidate pairs exceed :data:`MAX_CANDIDATE_PAIRS`.
+
+    Checked before the collision world is built (its memory grows with them).
+
+    Raises:
+        InputError: Naming ``source`` and the field ``obstacles``.
+    """
+    g = robot.collision_model.ngeoms
+    pairs = g * (g - 1) // 2 + g * num_obstacles
+    if pairs > MAX_CANDIDATE_PAIRS:
+        raise InputError(
+            f"{g} robot collision geometries and {num_obstacles} obstacles make {pairs} "
+            f"candidate collision pairs; at most {MAX_CANDIDATE_PAIRS} are accepted (merge "
+            "obstacles, or leave out those the robot cannot reach)",
+            source,
+            "obstacles",
+        )
 
 
 def polish_ends(problem: Problem, control_points: np.ndarray) -> np.ndarray:
@@ -296,12 +350,26 @@ def _plan(
         ik_start = constraint.ik_end(robot, ik_start)
         ik_goal = constraint.ik_end(robot, ik_goal)
     starts = end_candidates(
-        robot, world, ik_start, rng, near=fixed_goal, wanted_free=wanted, admissible=admissible
+        robot,
+        world,
+        ik_start,
+        rng,
+        near=fixed_goal,
+        wanted_free=wanted,
+        admissible=admissible,
+        deadline=deadline,
     )
     pairs_free = zip(starts.configurations, starts.collision_free, strict=True)
     near_start = [q for q, ok in pairs_free if ok][:2]
     goals = end_candidates(
-        robot, world, ik_goal, rng, near=near_start, wanted_free=wanted, admissible=admissible
+        robot,
+        world,
+        ik_goal,
+        rng,
+        near=near_start,
+        wanted_free=wanted,
+        admissible=admissible,
+        deadline=deadline,
     )
     t_ik = time.perf_counter()
     timing = {"setup_s": t_setup - t0, "ik_s": t_ik - t_setup}
@@ -748,8 +816,14 @@ def _unreachable(
     options: PlannerOptions,
     path_constraints: tuple[PathConstraint, ...] = (),
 ) -> str:
-    """Why ``end`` cannot be planned to, naming the obstacle, pair or constraint; "" if it can."""
+    """Why ``end`` cannot be planned to, naming the obstacle, pair, path
+    constraint or closest goal-set member; "" if it can."""
     robot = planner.robot
+    clock = (
+        f"time limit of {options.time_limit:g} s reached during the {label}'s IK; "
+        if candidates.timed_out
+        else ""
+    )
     if candidates.configurations:
         if any(candidates.collision_free):
             return ""
@@ -764,13 +838,25 @@ def _unreachable(
             planner.world, candidates.configurations, options, path_constraints
         )
         if end.fixed_configuration is not None:
-            return f"{label} configuration {_FIXED_END_FAILS[kind]}: {cause}"
+            return f"{clock}{label} configuration {_FIXED_END_FAILS[kind]}{cause}"
         count = len(candidates.configurations)
-        return f"{label} is reached only by {_FREE_END_FAILS[kind].format(count)} ({cause})"
-    return (
-        f"{label} is out of reach: the closest tool position found is "
-        f"{candidates.best_error:.4g} m from the target {end.target_position(robot).tolist()}"
-    )
+        return f"{clock}{label} is reached only by {_FREE_END_FAILS[kind].format(count)} ({cause})"
+    members = end.end_members
+    member = members[candidates.best_member]
+    q = candidates.closest
+    distance = candidates.best_error if q is None else member.position_error(robot, q)
+    target = np.round(np.asarray(member.target_position(robot), dtype=float), 6).tolist()
+    closest = f"the closest tool position found is {distance:.4g} m from the target {target}"
+    if len(members) > 1:
+        closest += (
+            f" of member {candidates.best_member}, the closest of "
+            f"{candidates.members_tried} of the {len(members)} members"
+        )
+    if abs(candidates.best_error - distance) > 1e-9 + 1e-6 * distance:
+        closest += f" (end-condition residual {candidates.best_error:.4g})"
+    if candidates.timed_out:  # not a verdict on reachability: the search was cut short
+        return f"{clock}no IK solution of the {label} was found in time ({closest})"
+    return f"{label} is out of reach: {closest}"
 
 
 def _blocking_cause(
@@ -793,7 +879,9 @@ def _blocking_cause(
         if pairs:
             key = ("collision", f"{pairs[0].name_a!r} collides with {pairs[0].name_b!r}")
         elif broken:
-            key = ("constraint", f"{broken[0].key}: {broken[0].describe(robot, q)}")
+            k = path_constraints.index(broken[0])
+            text = f"outside path constraint {k} ({broken[0].key}): {broken[0].describe(robot, q)}"
+            key = ("constraint", text)
         else:
             d, k = world.exact_min_distance(q)
             info = world.pair_info[k] if k >= 0 else None
@@ -807,14 +895,14 @@ def _blocking_cause(
 
 # How an end that no admissible configuration reaches is described, by kind.
 _FIXED_END_FAILS = {
-    "collision": "is in collision",
-    "constraint": "violates a path constraint",
-    "margin": "is closer than the safety margin",
+    "collision": "is in collision: ",
+    "constraint": "is ",
+    "margin": "is closer than the safety margin: ",
 }
 _FREE_END_FAILS = {
     "collision": "colliding configurations: none of {} IK solutions is collision-free",
-    "constraint": "configurations that violate a path constraint: none of {} IK solutions "
-    "satisfies it",
+    "constraint": "configurations outside the path constraints: none of {} IK solutions "
+    "is within them",
     "margin": "configurations closer than the safety margin: none of {} IK solutions keeps it",
 }
 

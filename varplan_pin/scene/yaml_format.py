@@ -30,8 +30,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from varplan_pin import data
 from varplan_pin.constraints import path_constraints_from_data
 from varplan_pin.core.errors import InputError
@@ -42,8 +40,10 @@ from varplan_pin.core.fields import (
     read_text_file,
 )
 from varplan_pin.core.options import PlannerOptions
+from varplan_pin.core.yaml_input import load_yaml
 from varplan_pin.ends import EndCondition, end_from_data
 from varplan_pin.geometry.obstacles import SHAPES, Obstacle
+from varplan_pin.planning.planner import check_collision_size
 from varplan_pin.robots.robot import Robot
 from varplan_pin.robots.sources import robot_from_data
 from varplan_pin.scene.scene import Scene
@@ -155,6 +155,7 @@ def scene_from_dict(data: Any, source: str = "<scene>", base: Path | None = None
     obstacles_data = data.get("obstacles", []) or []
     if not isinstance(obstacles_data, list):
         raise r.error("obstacles", f"expected a list, got {obstacles_data!r}")
+    check_collision_size(robot, len(obstacles_data), source)  # before any mesh is read
     obstacles = [_obstacle(r, o, i, base) for i, o in enumerate(obstacles_data)]
     names = [o.name for o in obstacles]
     duplicates = sorted({n for n in names if names.count(n) > 1})
@@ -268,8 +269,5 @@ def load_scene(path: str | Path) -> Scene:
     if path.is_dir():
         raise InputError("is a folder, not a scene file", source=str(path))
     text = read_text_file(path, "scene")
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise InputError(f"malformed YAML ({exc})".replace("\n", " "), source=str(path)) from None
+    data = load_yaml(text, str(path))
     return scene_from_dict(data, source=str(path), base=path.parent.resolve())

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from varplan_pin.core.errors import InputError
+from varplan_pin.core.fields import as_finite_float, short_repr
 
 if TYPE_CHECKING:
     from varplan_pin.solvers.solution import SolverOutput
@@ -83,7 +84,7 @@ class OptionSpec:
         if self.choices is not None and value not in self.choices:
             return f"expected one of {list(self.choices)}"
         if self.kind in ("int", "float"):
-            if not np.isfinite(value):
+            if as_finite_float(value) is None:
                 return "expected a finite number"
             if self.positive and value <= 0:
                 return f"expected {EXPECTED[self.kind]} > 0"
@@ -119,6 +120,10 @@ class Backend:
             set is not capped.
         present: Optional check, run when listing, that what it needs beyond
             ``requires`` is there (e.g. that CasADi has the plugin).
+        option_check: Name of a function of ``module``, ``check(options) ->
+            (key, why) | None``, checking what the declared types cannot
+            (e.g. that a library an option names can be loaded); run by
+            :meth:`check_options` after the type checks.
     """
 
     name: str
@@ -135,6 +140,7 @@ class Backend:
     planner_defaults: Mapping[str, Any] = field(default_factory=dict)
     budget_cap: int | None = None
     present: Callable[[], bool] | None = None
+    option_check: str | None = None
 
     @property
     def available(self) -> bool:
@@ -178,7 +184,12 @@ class Backend:
                 )
             why = spec.problem_with(value)
             if why:
-                raise InputError(f"{value!r} is invalid; {why}", source, f"{field}.{key}")
+                raise InputError(f"{short_repr(value)} is invalid; {why}", source, f"{field}.{key}")
+        if self.option_check and self.available:
+            problem = getattr(self.load(), self.option_check)(options)
+            if problem:
+                key, why = problem
+                raise InputError(why, source, f"{field}.{key}")
 
     def warm_start(self, previous: Problem, refined: Problem, output: SolverOutput) -> dict:
         """Options resuming ``output`` (a solve of ``previous``) on ``refined``."""
