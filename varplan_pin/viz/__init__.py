@@ -4,6 +4,15 @@ meshcat and matplotlib are imported only when a view is made.
 """
 
 from varplan_pin.viz.figures import Figures, comparison_figures, paper_figures
-from varplan_pin.viz.meshcat_view import draw, serve, static_html
+from varplan_pin.viz.meshcat_view import draw, serve, show, static_html, write_html
 
-__all__ = ["Figures", "comparison_figures", "draw", "paper_figures", "serve", "static_html"]
+__all__ = [
+    "Figures",
+    "comparison_figures",
+    "draw",
+    "paper_figures",
+    "serve",
+    "show",
+    "static_html",
+    "write_html",
+]

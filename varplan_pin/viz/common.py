@@ -1,18 +1,86 @@
-"""Geometry shared by the meshcat view and the figures (numpy and Pinocchio only)."""
+"""What a view shows, and geometry shared by the meshcat view and the figures."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
+from varplan_pin.core.errors import InputError
+
+
+@dataclass(frozen=True)
+class Shown:
+    """What a view of a plan draws besides the path itself.
+
+    Attributes:
+        robot: The robot planned for (:class:`~varplan_pin.robots.robot.Robot`).
+        obstacles: The obstacles (:class:`~varplan_pin.geometry.obstacles.Obstacle`).
+        start: The start condition, or None (the path's first configuration is shown).
+        goal: The goal condition, or None (the path's last configuration is shown).
+        path_constraints: Conditions along the path, drawn as glyphs.
+    """
+
+    robot: object
+    obstacles: tuple = ()
+    start: object = None
+    goal: object = None
+    path_constraints: tuple = ()
+
+
+def shown(
+    planner,
+    obstacles: Sequence | None = None,
+    start=None,
+    goal=None,
+    path_constraints: Sequence | None = None,
+) -> Shown:
+    """What to draw, from a Planner, a Scene or a Robot.
+
+    Args:
+        planner: A :class:`~varplan_pin.planning.planner.Planner` (its robot
+            and obstacles), a :class:`~varplan_pin.scene.Scene` (also its end
+            conditions and path constraints) or a
+            :class:`~varplan_pin.robots.robot.Robot`.
+        obstacles: Obstacles drawn instead of the planner's or scene's (the
+            only ones with a Robot).
+        start: Start condition drawn (a Scene's by default).
+        goal: Goal condition drawn (a Scene's by default).
+        path_constraints: Path constraints drawn (a Scene's by default).
+
+    Raises:
+        InputError: ``planner`` is none of these.
+    """
+    from varplan_pin.planning.planner import Planner
+    from varplan_pin.robots.robot import Robot
+    from varplan_pin.scene import Scene
+
+    if isinstance(planner, Scene):
+        start = planner.start if start is None else start
+        goal = planner.goal if goal is None else goal
+        if path_constraints is None:
+            path_constraints = planner.path_constraints
+    elif not isinstance(planner, Planner | Robot):
+        raise InputError(
+            f"expected a Planner, a Scene or a Robot to draw the result with, "
+            f"not {type(planner).__name__}",
+            field="planner",
+        )
+    robot = planner if isinstance(planner, Robot) else planner.robot
+    if obstacles is None:
+        obstacles = () if isinstance(planner, Robot) else planner.obstacles
+    return Shown(robot, tuple(obstacles), start, goal, tuple(path_constraints or ()))
+
 
 def check_result(scene, result, metrics: bool = False) -> None:
-    """Raise ValueError unless ``result`` is a path (with ``metrics``) for ``scene``'s robot."""
+    """Raise InputError unless ``result`` is a path (with ``metrics``) for ``scene``'s robot."""
     if result.control_points.size == 0 or (metrics and not result.metrics):
-        raise ValueError(f"result for {result.scene!r} has no path ({result.reason})")
+        raise InputError(f"result for {result.scene!r} has no path ({result.reason})")
     if list(result.joint_names) != scene.robot.joint_names:
-        raise ValueError(
-            f"result joints {list(result.joint_names)} are not the scene robot's "
+        raise InputError(
+            f"result joints {list(result.joint_names)} are not the robot's "
             f"{scene.robot.joint_names}"
         )
 
