@@ -54,7 +54,9 @@ def baxter_query():
         locked_joints={name: 0.0 for name in list(model.names)[1:] if name not in arm},
         name="baxter",
     )
-    table = vp.Obstacle.box("table", [0.6, 0.8, 0.05], pin.SE3(np.eye(3), np.array([0.9, 0.4, -0.25])))
+    table = vp.Obstacle.box(
+        "table", [0.6, 0.8, 0.05], pin.SE3(np.eye(3), np.array([0.9, 0.4, -0.25]))
+    )
     start = np.array([0.0, -0.5, 0.0, 1.0, 0.0, 0.5, 0.0])
     goal = np.array([0.8, -0.3, -0.5, 1.2, 0.3, 0.8, 0.0])
     return vp.Planner(robot, [table]), start, goal
@@ -68,14 +70,18 @@ def stored_triangles(page: Path) -> int:
     import umsgpack
 
     total = 0
-    for blob in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", page.read_text()):
+    for blob in re.findall(
+        r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", page.read_text()
+    ):
         command = umsgpack.unpackb(base64.b64decode(blob))
         if command.get("type") != "set_object":
             continue
         for geometry in command["object"].get("geometries", []):
             index = geometry.get("data", {}).get("index")
             if index is not None:
-                total += len(index["array"].data) // np.dtype(index["type"][:-5].lower()).itemsize // 3
+                total += (
+                    len(index["array"].data) // np.dtype(index["type"][:-5].lower()).itemsize // 3
+                )
     return total
 
 

@@ -1,31 +1,33 @@
 """Views of a planned path: the paper's figures and the meshcat page.
 
 One plan of the planar scene (about 2 s) feeds every test; the headless
-Chromium render is skipped when /usr/bin/chromium is missing.
+Chromium render is skipped when no Chromium is installed. The pages of
+example-robot-data robots are tested in test_pages.py.
 """
 
 from __future__ import annotations
 
-import base64
 import dataclasses
 import re
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import box, cylinder, sphere
+from page_reader import commands, hexcolor, robot_object
 
 from varplan_pin.geometry.obstacles import Obstacle
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import load_scene, plan
 from varplan_pin.viz import comparison_figures, paper_figures, serve, static_html
+from varplan_pin.viz.browser import drawn, find_chromium, screenshot
+from varplan_pin.viz.common import surface_points
 from varplan_pin.viz.meshcat_view import GHOST_COLOR, OBSTACLE_COLOR, ROBOT_COLOR
 
 ROOT = Path(__file__).resolve().parents[2]
 SCENE = ROOT / "scenes" / "planar_three_obstacles.yaml"
-CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM = find_chromium()
 
 
 @pytest.fixture(scope="module")
@@ -187,17 +189,6 @@ def test_figures_refuse_a_result_without_a_path(planned, tmp_path):
 NAMESPACES = {"http://www.w3.org/1999/xhtml", "http://www.w3.org/2000/svg"}
 
 
-def _commands(html: str) -> list[dict]:
-    import umsgpack
-
-    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
-    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
-
-
-def _hex(rgba) -> int:
-    return int(rgba[0] * 255) * 65536 + int(rgba[1] * 255) * 256 + int(rgba[2] * 255)
-
-
 def test_static_html_is_self_contained_and_holds_the_motion(planned, tmp_path):
     scene, result = planned
     path = static_html(scene, result, tmp_path / "sub" / "planar.html", fps=10, duration=3.0)
@@ -208,41 +199,53 @@ def test_static_html_is_self_contained_and_holds_the_motion(planned, tmp_path):
     assert not re.search(r"<link[^>]*\shref\s*=", html)
     assert "@import" not in html
 
-    commands = _commands(html)
-    objects = {c["path"]: c for c in commands if c["type"] == "set_object"}
-
-    def color(c):
-        return c["object"]["materials"][0]["color"]
-
-    obstacles = [p for p in objects if p.startswith("/meshcat/obstacles/visuals/")]
+    drawn_commands = commands(html)
+    objects = {c["path"]: c for c in drawn_commands if c["type"] == "set_object"}
+    obstacles = [p for p in objects if p.startswith("/meshcat/obstacles/")]
     assert sorted(p.rsplit("/", 1)[1] for p in obstacles) == sorted(o.name for o in scene.obstacles)
-    assert all(color(objects[p]) == _hex(OBSTACLE_COLOR) for p in obstacles)
-    links = [g.name for g in scene.robot.visual_model.geometryObjects]
-    robot = [f"/meshcat/robot/visuals/{n}" for n in links]
-    assert all(color(objects[p]) == _hex(ROBOT_COLOR) for p in robot)
-    ghosts = [p for p in objects if p.startswith("/meshcat/ghosts/")]
-    assert len(ghosts) == len(result.control_points) * len(links)
-    opacities = {objects[p]["object"]["materials"][0]["opacity"] for p in ghosts}
-    assert opacities and all(o == pytest.approx(GHOST_COLOR[3]) for o in opacities)
+    for p in obstacles:
+        assert objects[p]["object"]["materials"][0]["color"] == hexcolor(OBSTACLE_COLOR)
+        placement = scene.obstacles[[o.name for o in scene.obstacles].index(p.rsplit("/")[-1])]
+        matrix = np.reshape(objects[p]["object"]["object"]["matrix"], (4, 4), order="F")
+        np.testing.assert_allclose(matrix, placement.placement.homogeneous, atol=1e-12)
     assert "/meshcat/trace" in objects
 
-    # The animation: every robot link, fps * duration + 1 frames, ending at
-    # the goal configuration.
-    (animation,) = [c for c in commands if c["type"] == "set_animation"]
-    tracks = {a["path"]: a["clip"] for a in animation["animations"]}
-    assert set(tracks) == set(robot)
+    # The arm: a group per visual geometry, in the robot colour (a DH robot
+    # is made of primitives); a ghost per control point, faint.
+    robot = robot_object(drawn_commands)
+    materials = {m["uuid"]: m for m in robot["materials"]}
+    arm, ghosts = robot["object"]["children"]
+    links = [g.name for g in scene.robot.visual_model.geometryObjects]
+    assert [link["name"] for link in arm["children"]] == links
+    for link in arm["children"]:
+        for mesh in link["children"]:
+            assert materials[mesh["material"]]["color"] == hexcolor(ROBOT_COLOR)
+            assert materials[mesh["material"]]["opacity"] == 1.0
+    assert len(ghosts["children"]) == len(result.control_points)
+    for ghost in ghosts["children"]:
+        assert len(ghost["children"]) == len(links)  # every planar link moves
+        for mesh in ghost["children"]:
+            material = materials[mesh["material"]]
+            assert material["color"] == hexcolor(GHOST_COLOR)
+            assert material["opacity"] == pytest.approx(GHOST_COLOR[3])
+
+    # The animation: every link, fps * duration + 1 frames, ending at the
+    # goal configuration; tracks name the arm's link groups by uuid.
+    (animation,) = [c for c in drawn_commands if c["type"] == "set_animation"]
+    (clip,) = animation["animations"]
+    assert clip["path"] == "/meshcat/robot/<object>" and clip["clip"]["fps"] == 10
+    tracks = {t["name"]: t for t in clip["clip"]["tracks"]}
     model, data = scene.robot.model, scene.robot.model.createData()
     gdata = scene.robot.visual_model.createData()
     pin.forwardKinematics(model, data, result.path(1.0))
     pin.updateGeometryPlacements(model, data, scene.robot.visual_model, gdata)
-    for i, name in enumerate(links):
-        clip = tracks[f"/meshcat/robot/visuals/{name}"]
-        assert clip["fps"] == 10
-        (position,) = [t for t in clip["tracks"] if t["name"] == ".position"]
+    for i, link in enumerate(arm["children"]):
+        position = tracks[f"{link['uuid']}.position"]
         assert len(position["keys"]) == 31
         np.testing.assert_allclose(
             position["keys"][-1]["value"], gdata.oMg[i].translation, atol=1e-5
         )
+    assert len(tracks) == 2 * len(links)
 
 
 def test_static_html_draws_every_obstacle_type(planned, tmp_path):
@@ -266,48 +269,34 @@ def test_static_html_draws_every_obstacle_type(planned, tmp_path):
     html = static_html(
         dataclasses.replace(scene, obstacles=obstacles), result, tmp_path / "all.html", ghosts=False
     )
-    objects = {c["path"]: c for c in _commands(html.read_text()) if c["type"] == "set_object"}
-    for name in "bsckm":
-        obj = objects[f"/meshcat/obstacles/visuals/{name}"]
-        assert obj["object"]["materials"][0]["color"] == _hex(OBSTACLE_COLOR)
-        assert obj["object"]["geometries"], name
-    assert not any(p.startswith("/meshcat/ghosts") for p in objects)
+    drawn_commands = commands(html.read_text())
+    objects = {c["path"]: c for c in drawn_commands if c["type"] == "set_object"}
+    for obstacle in obstacles:
+        obj = objects[f"/meshcat/obstacles/{obstacle.name}"]["object"]
+        assert obj["materials"][0]["color"] == hexcolor(OBSTACLE_COLOR)
+        # The drawn triangles span the shape: its surface points' box, in its frame.
+        (geometry,) = obj["geometries"]
+        vertices = np.frombuffer(geometry["data"]["attributes"]["position"]["array"].data, "<f4")
+        vertices = vertices.reshape(-1, 3).astype(float)
+        placement = obstacle.placement
+        local = (surface_points(obstacle, 48) - placement.translation) @ placement.rotation
+        np.testing.assert_allclose(vertices.min(axis=0), local.min(axis=0), atol=0.02)
+        np.testing.assert_allclose(vertices.max(axis=0), local.max(axis=0), atol=0.02)
+    assert robot_object(drawn_commands)["object"]["children"][1]["children"] == []  # no ghosts
 
 
-@pytest.mark.skipif(not CHROMIUM.exists(), reason="needs /usr/bin/chromium")
+@pytest.mark.skipif(CHROMIUM is None, reason="needs chromium")
 def test_headless_chromium_renders_the_page(planned, tmp_path):
     from PIL import Image
     from scipy import ndimage
 
     scene, result = planned
     page = static_html(scene, result, tmp_path / "planar.html")
-    shot = tmp_path / "shot.png"
-    profile = tmp_path / "profile"
-    command = [
-        str(CHROMIUM),
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-quic",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--disable-component-update",
-        "--disable-sync",
-        f"--user-data-dir={profile}",
-        "--window-size=800,600",
-        "--virtual-time-budget=10000",
-        # No network at all: the page must render from the file alone.
-        "--host-resolver-rules=MAP * ~NOTFOUND",
-        "--proxy-server=127.0.0.1:9",
-        f"--screenshot={shot}",
-        page.as_uri(),
-    ]
-    run = subprocess.run(command, capture_output=True, text=True, timeout=90)
-    assert shot.exists(), run.stderr[-2000:]
-    rgb = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    shot = screenshot(page, tmp_path / "shot.png", timeout_s=120)
+    rgb = np.asarray(Image.open(shot.path).convert("RGB")).astype(int)
     assert rgb.shape == (600, 800, 3)
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
-    assert rgb.std() > 10 and len(np.unique(rgb.reshape(-1, 3), axis=0)) > 50  # not blank
+    assert drawn(shot.path).mean() > 0.02 and len(np.unique(rgb.reshape(-1, 3), axis=0)) > 50
 
     red = (r > 90) & (r > 2 * g) & (r > 2 * b)
     blue = (b > 90) & (b > 1.6 * r) & (b > 1.15 * g)
@@ -329,8 +318,12 @@ def test_serve_starts_meshcats_server_and_prints_the_url(planned, capsys):
         assert url in capsys.readouterr().out
         page = urllib.request.urlopen(url, timeout=10).read().decode()
         assert "MeshCat.Viewer" in page
-        objects = {c["path"] for c in _commands(vis.static_html()) if c["type"] == "set_object"}
-        assert "/meshcat/obstacles/visuals/between" in objects
+        drawn_commands = commands(vis.static_html())
+        objects = {c["path"] for c in drawn_commands if c["type"] == "set_object"}
+        assert "/meshcat/obstacles/between" in objects
+        assert len(robot_object(drawn_commands)["object"]["children"][1]["children"]) == len(
+            result.control_points
+        )
     finally:
         vis.window.server_proc.kill()
         vis.window.server_proc.wait(timeout=10)
@@ -351,7 +344,7 @@ def test_page_shows_goal_set_frames_the_member_reached_and_the_cone(tmp_path):
     with_set = dataclasses.replace(scene, goal=goal_set)
     result.solver_stats["goal_member"] = 1  # the member its end reaches
     html = static_html(with_set, result, tmp_path / "set.html", ghosts=False)
-    objects = {c["path"]: c for c in _commands(html.read_text()) if c["type"] == "set_object"}
+    objects = {c["path"]: c for c in commands(html.read_text()) if c["type"] == "set_object"}
 
     def opacity(member):
         material = objects[f"/meshcat/targets/goal/{member}/z"]["object"]["materials"][0]

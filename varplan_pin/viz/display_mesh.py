@@ -2,8 +2,9 @@
 
 What a page or a viewer draws of a geometry: its triangles in the
 geometry's own frame (mesh scale applied), split into parts of one colour,
-decimated to at most ``max_faces`` triangles in all, with normals that are
-smooth within a part's faces and sharp across its creases.
+decimated towards ``max_faces`` triangles in all (quadric decimation, which
+stops early on some non-manifold parts: those keep more), with normals that
+are smooth within a part's faces and sharp across its creases.
 
 Display only: nothing here touches the geometry the planner checks. A
 visual mesh file is read with trimesh (which keeps the file's colours); the
@@ -24,9 +25,9 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-#: Triangles of one geometry's display mesh, all its parts together.
+#: Triangles a geometry's display mesh is simplified to, all its parts together.
 DISPLAY_FACES = 4000
-#: Triangles of a ghost's (a semi-transparent copy drawn at each control point).
+#: Likewise for a ghost's (a semi-transparent copy drawn at each control point).
 GHOST_FACES = 500
 #: Faces meeting at a larger angle [rad] get their own normals (a visible edge).
 CREASE_ANGLE = np.radians(35.0)
@@ -75,7 +76,7 @@ def geometry_object_parts(
 
     Args:
         geometry_object: A visual (or collision) geometry object.
-        max_faces: Most triangles of the result, all parts together.
+        max_faces: Triangles to simplify to, all parts together.
 
     Returns:
         Its parts, in the geometry's frame; empty for a shape that cannot be
@@ -108,7 +109,7 @@ def shape_parts(geometry, max_faces: int = DISPLAY_FACES) -> tuple[MeshPart, ...
 
     Args:
         geometry: A ``coal.CollisionGeometry`` (meshes already scaled).
-        max_faces: Most triangles of the result.
+        max_faces: Triangles to simplify to.
 
     Returns:
         One part without colour, or none for an unsupported type (with a warning).
@@ -213,32 +214,35 @@ def _color_of(visual) -> tuple[float, float, float, float] | None:
 
 
 def _parts(pieces, max_faces: int, key: str) -> tuple[MeshPart, ...]:
-    """Each (vertices, faces, colour) simplified to its share of ``max_faces``, with normals."""
+    """Each (vertices, faces, colour) simplified to its share of ``max_faces``, with normals.
+
+    The shares are in proportion to the pieces' triangles (4 at least).
+    """
     total = sum(len(f) for _, f, _ in pieces)
     parts = []
     for i, (vertices, faces, color) in enumerate(pieces):
         target = len(faces) if total <= max_faces else max(4, len(faces) * max_faces // total)
         mesh = simplified(vertices, faces, target)
-        if mesh is None:
-            continue
-        v, f, n = mesh
-        parts.append(MeshPart(v, f, n, color, f"{key}@{max_faces}#{i}"))
+        if mesh is not None:
+            parts.append(MeshPart(*mesh, color, f"{key}@{max_faces}#{i}"))
     return tuple(parts)
 
 
 def simplified(
     vertices: np.ndarray, faces: np.ndarray, max_faces: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """A triangle mesh decimated to at most ``max_faces`` triangles, with crease normals.
+    """A triangle mesh decimated towards ``max_faces`` triangles, with crease normals.
 
     Coincident vertices are merged first (mesh files split them along their
     normals and texture seams), so that the quadric decimation sees one
-    connected surface.
+    connected surface. A small closed component (a screw) keeps a few
+    triangles however far it is decimated: if the components together keep
+    too many, the smallest (by area) are left out.
 
     Args:
         vertices: (V, 3) positions [m].
         faces: (F, 3) vertex indices.
-        max_faces: Most triangles kept.
+        max_faces: Triangles to keep (the decimation may stop above it).
 
     Returns:
         (vertices float32 (V', 3), faces uint32 (F', 3), unit normals float32
@@ -249,11 +253,17 @@ def simplified(
     mesh = trimesh.Trimesh(np.asarray(vertices, dtype=float), np.asarray(faces), process=True)
     if len(mesh.faces) > max_faces:
         mesh = mesh.simplify_quadric_decimation(face_count=max_faces)
-        mesh.remove_unreferenced_vertices()
+    if len(mesh.faces) > max_faces:
+        mesh = _largest_components(mesh, max_faces)
+    mesh.update_faces(mesh.nondegenerate_faces())  # no area: no normal, nothing to see
+    mesh.remove_unreferenced_vertices()
     if len(mesh.faces) == 0:
         return None
     smooth = trimesh.graph.smooth_shade(mesh, angle=CREASE_ANGLE, facet_minarea=None)
     normals = np.asarray(smooth.vertex_normals, dtype=np.float32)
+    # Opposite faces meeting at a vertex can cancel: give it any unit normal.
+    flat = np.linalg.norm(normals, axis=1) < 0.5
+    normals[flat] = (0.0, 0.0, 1.0)
     return (
         np.asarray(smooth.vertices, dtype=np.float32),
         np.asarray(smooth.faces, dtype=np.uint32),
@@ -280,3 +290,20 @@ def _same_box(box: tuple[np.ndarray, np.ndarray], geometry) -> bool:
 def _corners(triangle) -> list[int]:
     """The three vertex indices of a Coal ``Triangle``."""
     return [int(triangle[0]), int(triangle[1]), int(triangle[2])]
+
+
+def _largest_components(mesh, max_faces: int):
+    """The mesh's largest connected components (by area) within ``max_faces`` triangles.
+
+    The largest one is always kept.
+    """
+    import trimesh
+
+    components = sorted(mesh.split(only_watertight=False), key=lambda c: -c.area)
+    kept, count = [], 0
+    for component in components:
+        if kept and count + len(component.faces) > max_faces:
+            continue
+        kept.append(component)
+        count += len(component.faces)
+    return trimesh.util.concatenate(kept)

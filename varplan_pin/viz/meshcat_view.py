@@ -234,7 +234,10 @@ class _RobotDrawing:
                 _group(
                     self.link_uuid(i),
                     names[i],
-                    [_mesh(f"arm/{i}/{k}", f"{names[i]}_{k}", g, m) for k, (g, m) in enumerate(meshes)],
+                    [
+                        _mesh(f"arm/{i}/{k}", f"{names[i]}_{k}", g, m)
+                        for k, (g, m) in enumerate(meshes)
+                    ],
                     placement,
                 )
             )
@@ -287,7 +290,10 @@ class _RobotDrawing:
             "type": "set_animation",
             "path": "",
             "animations": [
-                {"path": f"{path}/<object>", "clip": {"fps": fps, "name": "default", "tracks": tracks}}
+                {
+                    "path": f"{path}/<object>",
+                    "clip": {"fps": fps, "name": "default", "tracks": tracks},
+                }
             ],
             "options": {"play": play, "repetitions": repetitions},
         }
