@@ -45,6 +45,7 @@ nav:
   - Method: method.md
   - Scene files: scenes.md
   - Command line: cli.md
+  - Looking at a plan: viz.md
   - Benchmarks:
       - Running the benchmarks: benchmarks.md
       - "MotionBenchMaker results (generated)": bench_mbm.md

@@ -8,6 +8,8 @@
   that subcommand and is checked against its parser instead.
 - ``README.md`` stays a short quickstart (at most 250 lines) and carries no
   history: no commit hashes next to the word "commit".
+- The Python code blocks of the pages in :data:`RUNNABLE_DOCS` run as
+  written, in order, in one namespace, in an empty working folder.
 """
 
 from __future__ import annotations
@@ -135,3 +137,34 @@ def test_commit_like_words_are_detected():
 def test_readme_has_no_commit_hashes():
     found = commit_like_words(README.read_text())
     assert not found, f"README.md names commits {found}; history belongs in commit messages"
+
+
+# Pages whose ```python blocks are a worked example, run as written.
+RUNNABLE_DOCS = ["viz.md"]
+PYTHON_BLOCK = re.compile(r"^```python\n(.*?)^```", re.MULTILINE | re.DOTALL)
+
+
+def _stop_meshcat_servers(namespace: dict) -> None:
+    """End the meshcat servers a page's code started (``viz.show``)."""
+    for value in namespace.values():
+        server = getattr(getattr(value, "window", None), "server_proc", None)
+        if server is not None:
+            server.kill()
+            server.wait(timeout=10)
+
+
+@pytest.mark.parametrize("page", RUNNABLE_DOCS)
+def test_doc_code_blocks_run(page, tmp_path, monkeypatch):
+    blocks = PYTHON_BLOCK.findall((ROOT / "docs" / page).read_text())
+    assert blocks, f"docs/{page} has no ```python blocks"
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": f"docs.{page}"}
+    try:
+        for i, block in enumerate(blocks):
+            exec(compile(block, f"docs/{page} block {i + 1}", "exec"), namespace)
+    finally:
+        _stop_meshcat_servers(namespace)
+    if page == "viz.md":  # the pages it writes
+        for name in ("ur10.html", "ur10_goal.html", "baxter.html"):
+            assert (tmp_path / name).stat().st_size > 500_000, name
+        assert namespace["result"].found and namespace["baxter_result"].found
