@@ -59,13 +59,13 @@ class ToolX(EndCondition):
 CALLS: list[dict[str, Any]] = []
 
 
-def solve(problem, x0, deadline=None, **options):
+def solve(evaluator, x0, deadline=None, *, budget=None, **options):
     """The toy backend: the augmented Lagrangian, with every call recorded."""
     from varplan_pin.solvers.augmented_lagrangian import solve as al_solve
 
     tag = options.pop("tag", "")
-    CALLS.append({"tag": tag, "options": dict(options)})
-    return al_solve(problem, x0, deadline, **options)
+    CALLS.append({"tag": tag, "options": dict(options), "budget": budget})
+    return al_solve(evaluator, x0, deadline, budget=budget, **options)
 
 
 @pytest.fixture(scope="module")
@@ -116,9 +116,10 @@ def test_a_new_backend_gets_its_options_and_no_foreign_budgets(registered, plana
     assert result.found, result.reason
     assert result.solver == "toy"
     assert CALLS and all(call["tag"] == "mine" for call in CALLS)
-    # It declares no evaluation budget and no warm-up options: it gets none.
+    # It declares no budget and the planner has no policy for it: no budget, no warm-up options.
     assert all("max_evaluations" not in c["options"] for c in CALLS)
     assert all("max_outer" not in c["options"] for c in CALLS)
+    assert all(c["budget"] is None for c in CALLS)
 
 
 def test_a_new_backends_options_are_checked(registered, planar):

@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 from varplan_pin.ends import Position
 from varplan_pin.geometry.verification import monotonic_optimum
 from varplan_pin.geometry.world import CollisionWorld
+from varplan_pin.planning import attempt as attempt_module
+from varplan_pin.planning import planner, policy, seeding
 from varplan_pin.planning.initial_guess import end_candidates, interpolate, ranked_pairs
 from varplan_pin.planning.result import Result
 from varplan_pin.scene import load_scene, plan
@@ -31,10 +33,14 @@ def best_pair_line(scene, count: int):
 
 
 def spy_on_solves(monkeypatch, hook):
-    """Route every solve of ``plan`` through ``hook(solve, problem, x0, *args, **kwargs)``."""
-    from varplan_pin.planning import planner
+    """Route every solve of ``plan`` through ``hook(solve, problem, x0, *args, **kwargs)``.
 
-    real = planner.get_backend
+    The hook sees the solved problem and the solve's options (its count
+    budget as ``budget``), and calls ``solve(problem, x0, *args, **kwargs)``.
+    """
+    from varplan_pin.planning import query
+
+    real = query.get_backend
 
     class SpiedBackend:
         def __init__(self, backend):
@@ -43,10 +49,13 @@ def spy_on_solves(monkeypatch, hook):
         def __getattr__(self, name):
             return getattr(self.backend, name)
 
-        def solve(self, problem, x0, *args, **kwargs):
-            return hook(self.backend.solve, problem, x0, *args, **kwargs)
+        def solve(self, evaluator, x0, deadline=None, budget=None, **kwargs):
+            def solve(problem, x0, *args, **options):
+                return self.backend.solve(problem.evaluator(), x0, *args, **options)
 
-    monkeypatch.setattr(planner, "get_backend", lambda name: SpiedBackend(real(name)))
+            return hook(solve, evaluator.problem, x0, deadline, budget=budget, **kwargs)
+
+    monkeypatch.setattr(query, "get_backend", lambda name: SpiedBackend(real(name)))
 
 
 def test_the_four_paper_scenes_are_shipped():
@@ -177,7 +186,7 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
 
     from varplan_pin.ends import Configuration
     from varplan_pin.geometry.obstacles import Obstacle
-    from varplan_pin.planning.planner import _free_end_blocked, _with_fixed_ends
+    from varplan_pin.planning.attempt import _free_end_blocked, _with_fixed_ends
     from varplan_pin.solvers.solution import SolverOutput
 
     scene, line = _planar_line()
@@ -209,7 +218,7 @@ def test_a_free_end_in_collision_is_detected_and_fixed_ends_replace_free_ones():
 def test_a_free_end_that_misses_its_target_is_detected():
     """A free end away from its end condition (e.g. held at a joint limit) calls for
     the fixed-end retry too; ends on their targets and fixed ends do not."""
-    from varplan_pin.planning.planner import (
+    from varplan_pin.planning.attempt import (
         Attempt,
         _free_end_missed,
         _with_fixed_ends,
@@ -234,7 +243,6 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
     import dataclasses
 
     from varplan_pin.ends import Configuration
-    from varplan_pin.planning import planner
 
     scene, line = _planar_line()
     problems = []
@@ -245,15 +253,15 @@ def test_an_unconverged_blocked_seeded_solve_is_retried_from_the_seed_with_fixed
         # The first solve "fails" at a blocked free end (and its check, below).
         return dataclasses.replace(out, converged=False) if len(problems) == 1 else out
 
-    real_verify = planner._verify
+    real_verify = attempt_module.certify
 
     def failing_first_verify(*args, **kwargs):
         attempt = real_verify(*args, **kwargs)
         return dataclasses.replace(attempt, ok=False) if len(problems) == 1 else attempt
 
     spy_on_solves(monkeypatch, spy)
-    monkeypatch.setattr(planner, "_verify", failing_first_verify)
-    monkeypatch.setattr(planner, "_free_end_blocked", lambda problem, output: True)
+    monkeypatch.setattr(attempt_module, "certify", failing_first_verify)
+    monkeypatch.setattr(attempt_module, "_free_end_blocked", lambda problem, output: True)
     result = plan(scene, initial_control_points=line, seed=0)
     assert result.found, result.reason
     assert len(problems) >= 2
@@ -268,29 +276,28 @@ def test_a_failed_first_seed_falls_back_to_the_line_with_a_small_budget(monkeypa
     straight line stands in with FALLBACK_EVALUATIONS (LATER_FALLBACK_EVALUATIONS
     for later seeds), and later seeds get SEED_SAMPLES, doubled for every seed
     that found nothing before."""
-    from varplan_pin.planning import planner
 
     scene = load_scene(SCENES[0].parent / "shelves.yaml")
     samples, budgets = [], []
     monkeypatch.setattr(
-        planner.ConnectSearch, "grow", lambda self, rng, count, **k: samples.append(count) or None
+        seeding.ConnectSearch, "grow", lambda self, rng, count, **k: samples.append(count) or None
     )
-    monkeypatch.setattr(planner, "edge_free", lambda *a, **k: False)  # the line collides
+    monkeypatch.setattr(seeding, "edge_free", lambda *a, **k: False)  # the line collides
 
     def spy(solve, problem, x0, *args, **kwargs):
         if problem.with_obstacles:
-            budgets.append(kwargs.get("max_evaluations"))
+            budgets.append(kwargs.get("budget"))
         return solve(problem, x0, *args, **kwargs)
 
     spy_on_solves(monkeypatch, spy)
     plan(scene, seed=0, initial_guess="auto", max_restarts=3, time_limit=30)
-    assert samples[0] == planner.FIRST_SEED_SAMPLES < planner.SEED_SAMPLES
-    assert budgets[0] == planner.FALLBACK_EVALUATIONS
-    assert budgets[1] == planner.LATER_FALLBACK_EVALUATIONS
+    assert samples[0] == seeding.FIRST_SEED_SAMPLES < seeding.SEED_SAMPLES
+    assert budgets[0] == policy.FALLBACK_EVALUATIONS
+    assert budgets[1] == policy.LATER_FALLBACK_EVALUATIONS
     assert len(samples) >= 3  # every attempt seeds first here, and every seed fails
     for failed_before, count in enumerate(samples[1:], start=1):
-        doublings = min(failed_before, planner.MAX_SEED_DOUBLINGS)
-        assert count == planner.SEED_SAMPLES * 2**doublings
+        doublings = min(failed_before, seeding.MAX_SEED_DOUBLINGS)
+        assert count == seeding.SEED_SAMPLES * 2**doublings
 
 
 def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(monkeypatch):
@@ -298,8 +305,6 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
     failed guess are skipped: every line solved with obstacles differs from the
     others by at least SAME_GUESS, and the plan still reports its failure."""
     import dataclasses
-
-    from varplan_pin.planning import planner
 
     scene, _ = _planar_line()
     free_guesses, line_guesses = [], []
@@ -311,11 +316,13 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
         )
         return out
 
-    real_verify = planner._verify
+    real_verify = attempt_module.certify
     spy_on_solves(monkeypatch, spy)
-    monkeypatch.setattr(planner.ConnectSearch, "grow", lambda *a, **k: None)  # lines only
+    monkeypatch.setattr(seeding.ConnectSearch, "grow", lambda *a, **k: None)  # lines only
     monkeypatch.setattr(
-        planner, "_verify", lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False)
+        attempt_module,
+        "certify",
+        lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False),
     )
     # Straight lines only, all with one budget ("auto" gives the line that
     # stands in for a failed first seed a smaller one, and a larger budget
@@ -329,7 +336,7 @@ def test_a_line_guess_that_settles_where_a_failed_one_did_is_not_solved_again(mo
     assert 1 <= len(line_guesses) < len(free_guesses)
     for i, a in enumerate(line_guesses):
         for b in line_guesses[i + 1 :]:
-            assert np.max(np.abs(a - b)) >= planner.SAME_GUESS
+            assert np.max(np.abs(a - b)) >= attempt_module.SAME_GUESS
 
 
 def test_pairs_rank_collision_free_ends_first_then_the_shortest_line():
@@ -350,8 +357,6 @@ def _line_solves(monkeypatch, fallback_evaluations: int) -> list[tuple]:
     whose every seed fails and whose every answer is rejected."""
     import dataclasses
 
-    from varplan_pin.planning import planner
-
     scene, _ = _planar_line()
     solved = []
 
@@ -359,17 +364,19 @@ def _line_solves(monkeypatch, fallback_evaluations: int) -> list[tuple]:
         out = solve(problem, x0, *args, **kwargs)
         if problem.with_obstacles:
             guess = problem.control_points(x0)
-            budget = kwargs.get("max_evaluations")
+            budget = kwargs.get("budget")
             solved.append((guess, budget, out.status, len(problem.sample_params)))
         return out
 
-    real_verify = planner._verify
+    real_verify = attempt_module.certify
     spy_on_solves(monkeypatch, spy)
-    monkeypatch.setattr(planner, "FALLBACK_EVALUATIONS", fallback_evaluations)
-    monkeypatch.setattr(planner.ConnectSearch, "grow", lambda *a, **k: None)
-    monkeypatch.setattr(planner, "edge_free", lambda *a, **k: False)  # seeds are wanted
+    monkeypatch.setattr(policy, "FALLBACK_EVALUATIONS", fallback_evaluations)
+    monkeypatch.setattr(seeding.ConnectSearch, "grow", lambda *a, **k: None)
+    monkeypatch.setattr(seeding, "edge_free", lambda *a, **k: False)  # seeds are wanted
     monkeypatch.setattr(
-        planner, "_verify", lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False)
+        attempt_module,
+        "certify",
+        lambda *a, **k: dataclasses.replace(real_verify(*a, **k), ok=False),
     )
     result = plan(scene, seed=0, max_restarts=6, initial_guess="auto")
     assert not result.found
@@ -381,27 +388,25 @@ def test_a_line_stopped_by_its_budget_is_solved_again_with_a_larger_one(monkeypa
     """The line standing in for a failed first seed has a small budget: when
     that budget stopped it, the same guess later, with the larger budget, is a
     different solve and runs."""
-    from varplan_pin.planning import planner
 
     solved = _line_solves(monkeypatch, fallback_evaluations=3)
-    assert [b for _, b, _ in solved[:2]] == [3, planner.LATER_FALLBACK_EVALUATIONS]
+    assert [b for _, b, _ in solved[:2]] == [3, policy.LATER_FALLBACK_EVALUATIONS]
     assert solved[0][2] == "max_evaluations"
     for i, (a, budget_a, status_a) in enumerate(solved):
         for b, budget_b, _ in solved[i + 1 :]:
-            same = np.max(np.abs(a - b)) < planner.SAME_GUESS
+            same = np.max(np.abs(a - b)) < attempt_module.SAME_GUESS
             assert not same or (budget_b > budget_a and status_a == "max_evaluations")
 
 
 def test_a_line_that_stopped_before_its_budget_is_not_solved_again(monkeypatch):
     """A line solve that converged (or got stuck) before its budget would retrace
     the same iterations with a larger one: no line guess is solved twice."""
-    from varplan_pin.planning import planner
 
-    solved = _line_solves(monkeypatch, fallback_evaluations=planner.FALLBACK_EVALUATIONS)
-    assert solved and all(status in planner.BUDGET_FREE_STOPS for _, _, status in solved)
+    solved = _line_solves(monkeypatch, fallback_evaluations=policy.FALLBACK_EVALUATIONS)
+    assert solved and all(status in attempt_module.BUDGET_FREE_STOPS for _, _, status in solved)
     for i, (a, _, _) in enumerate(solved):
         for b, _, _ in solved[i + 1 :]:
-            assert np.max(np.abs(a - b)) >= planner.SAME_GUESS
+            assert np.max(np.abs(a - b)) >= attempt_module.SAME_GUESS
 
 
 @settings(max_examples=60, deadline=None)
@@ -450,31 +455,32 @@ def test_line_budgets_keep_their_shares_under_a_backend_cap(name):
     """A backend whose budget is capped below LINE_EVALUATIONS gets the three line
     budgets scaled together (the cap is the line's); the options' value is final."""
     from varplan_pin.core.options import PlannerOptions
-    from varplan_pin.planning import planner
     from varplan_pin.solvers import get_backend
 
     backend = get_backend(name)
-    options = PlannerOptions()
+    solves = policy.Solves(backend, PlannerOptions())
+    cap = solves.policy.budget_cap
     budgets = [
-        planner._line_budget(options, backend, replaces_seed, first)
+        solves.line_budget(replaces_seed, first)
         for replaces_seed, first in ((True, True), (True, False), (False, True))
     ]
-    if backend.budget_cap is None:
+    if cap is None:
         assert budgets == [
-            planner.FALLBACK_EVALUATIONS,
-            planner.LATER_FALLBACK_EVALUATIONS,
-            planner.LINE_EVALUATIONS,
+            policy.FALLBACK_EVALUATIONS,
+            policy.LATER_FALLBACK_EVALUATIONS,
+            policy.LINE_EVALUATIONS,
         ]
     else:
-        assert budgets[-1] == backend.budget_cap
-        shares = np.array(budgets) / backend.budget_cap
+        assert budgets[-1] == cap
+        shares = np.array(budgets) / cap
         expected = (
-            np.array([planner.FALLBACK_EVALUATIONS, planner.LATER_FALLBACK_EVALUATIONS])
-            / planner.LINE_EVALUATIONS
+            np.array([policy.FALLBACK_EVALUATIONS, policy.LATER_FALLBACK_EVALUATIONS])
+            / policy.LINE_EVALUATIONS
         )
-        np.testing.assert_allclose(shares[:2], expected, atol=1.0 / backend.budget_cap)
-    given_options = PlannerOptions(solver_options={backend.evaluation_budget: 7})
-    assert planner._line_budget(given_options, backend, True, True) == 7
+        np.testing.assert_allclose(shares[:2], expected, atol=1.0 / cap)
+    given = policy.Solves(backend, PlannerOptions(solver_options={backend.budget_option: 7}))
+    assert given.line_budget(True, True) == 7
+    assert given.budget(given.line_budget(True, True)) is None  # the option itself sets it
 
 
 def test_a_refinement_that_did_not_converge_is_not_refined_again(monkeypatch):
@@ -507,14 +513,13 @@ def test_a_seed_with_a_detour_is_compared_with_a_second_one(monkeypatch):
     meets a second search's between the same roots; the guess is fitted to
     the shorter of the two. Seeds closer to the line are used as found."""
     from varplan_pin.bench import mbm
-    from varplan_pin.planning import planner
 
     rounds = []  # per fitted guess: the shortcut paths made for it, the path fitted
 
     def length(path):
         return float(np.sum(np.linalg.norm(np.diff(np.asarray(path), axis=0), axis=1)))
 
-    real_shortcut, real_fit = planner.shortcut, planner.fit_control_points
+    real_shortcut, real_fit = seeding.shortcut, seeding.fit_control_points
     made = []
 
     def spied_shortcut(*args, **kwargs):
@@ -526,8 +531,8 @@ def test_a_seed_with_a_detour_is_compared_with_a_second_one(monkeypatch):
         made.clear()
         return real_fit(path, *args, **kwargs)
 
-    monkeypatch.setattr(planner, "shortcut", spied_shortcut)
-    monkeypatch.setattr(planner, "fit_control_points", spied_fit)
+    monkeypatch.setattr(seeding, "shortcut", spied_shortcut)
+    monkeypatch.setattr(seeding, "fit_control_points", spied_fit)
     compared = 0
     for index in (5, 28):  # cage problems with two ways around the bars
         scene = mbm.problem_scene(mbm.get_problem("cage", index), "config")
@@ -535,7 +540,7 @@ def test_a_seed_with_a_detour_is_compared_with_a_second_one(monkeypatch):
     for candidates, fitted in rounds:
         first = candidates[0]
         detour = length(first) / float(np.linalg.norm(first[-1] - first[0]))
-        if detour <= planner.SEED_DETOUR:
+        if detour <= seeding.SEED_DETOUR:
             assert len(candidates) == 1 and fitted is first
         else:
             assert len(candidates) <= 2

@@ -15,9 +15,15 @@ from varplan_pin.ends import Configuration, Position
 from varplan_pin.geometry.verification import monotonic_optimum, path_length
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.solvers import get_backend
-from varplan_pin.solvers.augmented_lagrangian import solve
+from varplan_pin.solvers.augmented_lagrangian import solve as _al_solve
 from varplan_pin.solvers.solution import SolverOutput
 from varplan_pin.transcription.problem import Problem
+
+
+def solve(problem, x0, *args, **kwargs):
+    """The backend on ``problem``'s evaluator."""
+    return _al_solve(problem.evaluator(), x0, *args, **kwargs)
+
 
 # Defaults of the backend, and its alternative inner methods when it has them.
 INNER = [{}]
@@ -277,8 +283,8 @@ def test_iteration_limit_is_reported(planar8):
 
 def test_registered_as_al():
     backend = get_backend("al")
-    assert backend.load().solve is solve
-    assert backend.evaluation_budget == "max_evaluations"
+    assert backend.load().solve is _al_solve
+    assert backend.budget_unit == "evaluations" and backend.budget_option == "max_evaluations"
 
 
 def test_a_fixed_end_closer_than_the_clearance_does_not_block_the_solve():

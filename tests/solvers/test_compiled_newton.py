@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from varplan_pin.bench.mbm import get_problem, problem_scene
+from varplan_pin.planning.policy import AL_DEFAULTS
 from varplan_pin.scene import load_scene
 from varplan_pin.solvers import augmented_lagrangian as al
-from varplan_pin.solvers import get_backend
 from varplan_pin.transcription.problem import Problem
 
 pytestmark = pytest.mark.skipif(al._newton is None, reason="the _newton extension is not built")
@@ -62,7 +62,7 @@ def _both(problem, x0, options, monkeypatch):
         problem._curvature.clear()
         problem._compiled = None  # the compiled constraints' own reuse and bounds
         problem.world.geometry.build_batch()
-        out.append(al.solve(problem, x0, None, **options))
+        out.append(al.solve(problem.evaluator(), x0, None, **options))
     return out
 
 
@@ -73,7 +73,7 @@ def test_compiled_loop_takes_the_python_loops_steps_on_a_benchmark_problem(
     problem = mbm_problem
     bend = np.sin(np.linspace(0.0, np.pi, problem.num_control_points))[:, None]
     x0 = (problem.near_path + 0.2 * bend).ravel()  # pushed into the obstacles and back
-    options = dict(get_backend("al").planner_defaults)
+    options = dict(AL_DEFAULTS)
     compiled, python = _both(problem, x0, options, monkeypatch)
     assert compiled.status == python.status
     assert compiled.function_evaluations == python.function_evaluations
@@ -88,7 +88,7 @@ def test_compiled_loop_on_a_paper_scene_with_free_ends(monkeypatch):
     problem = planner.problem(scene.start, scene.goal)
     result = planner.plan(scene.start, scene.goal, seed=0)
     x0 = np.asarray(result.control_points).ravel() + 0.01
-    options = dict(get_backend("al").planner_defaults)
+    options = dict(AL_DEFAULTS)
     compiled, python = _both(problem, x0, options, monkeypatch)
     assert compiled.status == python.status
     assert compiled.function_evaluations == python.function_evaluations

@@ -19,9 +19,21 @@ from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.robots.dh import chain_from_dict, chain_to_robot
 from varplan_pin.scene import load_scene, plan
 from varplan_pin.solvers import available_solvers, get_backend, get_solver
-from varplan_pin.solvers.ipopt_ import build, solve
+from varplan_pin.solvers.ipopt_ import build as _build
+from varplan_pin.solvers.ipopt_ import solve as _ipopt_solve
 from varplan_pin.solvers.solution import SolverOutput
 from varplan_pin.transcription.problem import Problem
+
+
+def solve(problem, x0, *args, **kwargs):
+    """The backend on ``problem``'s evaluator."""
+    return _ipopt_solve(problem.evaluator(), x0, *args, **kwargs)
+
+
+def build(problem, *args, **kwargs):
+    """The CasADi view of ``problem``'s evaluator."""
+    return _build(problem.evaluator(), *args, **kwargs)
+
 
 BACKENDS = ("al", "ipopt")
 
@@ -30,7 +42,7 @@ def precise_solver(name: str):
     """Backend ``name`` with its module's own (tight) defaults, not the planner's."""
     backend = get_backend(name)
     return lambda problem, x0, **kw: backend.load().solve(
-        problem, x0, None, **backend.fixed_options, **kw
+        problem.evaluator(), x0, None, **backend.fixed_options, **kw
     )
 
 
@@ -239,7 +251,7 @@ def test_unknown_solver_lists_the_available_ones():
         get_solver("nope")
     message = str(info.value)
     assert "'nope'" in message and "'al'" in message and "'ipopt'" in message
-    assert get_backend("ipopt").load().solve is solve
+    assert get_backend("ipopt").load().solve is _ipopt_solve
 
 
 def small_problem(planar3) -> Problem:
@@ -431,7 +443,7 @@ def test_proximal_term_shortens_the_steps_and_keeps_the_solution(planar, x_near)
 # ------------------------------------------------------------ budgets and warm starts
 def test_ipopt_declares_an_iteration_budget_and_warm_starts():
     backend = get_backend("ipopt")
-    assert backend.evaluation_budget == "ipopt.max_iter"
+    assert backend.budget_unit == "iterations" and backend.budget_option == "ipopt.max_iter"
     assert backend.warm_starts
     backend.check_options({"hessian": "lbfgs", "lam_g0": [0.0], "ipopt.max_iter": 5})
     with pytest.raises(InputError):
@@ -440,7 +452,7 @@ def test_ipopt_declares_an_iteration_budget_and_warm_starts():
 
 def test_iteration_budget_stops_a_solve(planar, x_near):
     _, problem = planar
-    out = get_backend("ipopt").solve(problem, x_near, **{"ipopt.max_iter": 3})
+    out = get_backend("ipopt").solve(problem.evaluator(), x_near, **{"ipopt.max_iter": 3})
     assert out.iterations == 3 and out.status == "max_iterations"
 
 
@@ -449,9 +461,9 @@ def test_a_solve_whose_objective_passes_the_bound_is_abandoned(planar, x_near, f
     """``abandon_above``: Ipopt stops once the objective exceeds the factor times
     its start (below 1 at once), and a bound never reached changes nothing."""
     _, problem = planar
-    free = get_backend("ipopt").solve(problem, x_near, **{"ipopt.max_iter": 20})
+    free = get_backend("ipopt").solve(problem.evaluator(), x_near, **{"ipopt.max_iter": 20})
     watched = get_backend("ipopt").solve(
-        problem, x_near, abandon_above=factor, **{"ipopt.max_iter": 20}
+        problem.evaluator(), x_near, abandon_above=factor, **{"ipopt.max_iter": 20}
     )
     if factor < 1:
         assert watched.status == "abandoned" and not watched.converged
@@ -476,7 +488,7 @@ def test_warm_start_keeps_the_old_samples_multipliers(planar):
     params = problem.sample_params
     extra_s = 0.5 * (params[3:6] + params[4:7])
     refined = problem.replaced(sample_params=np.concatenate([params, extra_s]))
-    warm = backend.warm_start(problem, refined, previous)
+    warm = backend.warm_start(problem.evaluator(), refined.evaluator(), previous)
     assert warm["ipopt.warm_start_init_point"] == "yes"
     assert warm["abandon_above"] > 1 and warm["ipopt.mu_strategy"] == "monotone"
     lam = warm["lam_g0"]
@@ -491,11 +503,11 @@ def test_warm_start_keeps_the_old_samples_multipliers(planar):
 
 def test_solve_records_the_multipliers_a_warm_start_needs(planar, x_near):
     _, problem = planar
-    out = get_backend("ipopt").solve(problem, x_near, **{"ipopt.max_iter": 20})
+    out = get_backend("ipopt").solve(problem.evaluator(), x_near, **{"ipopt.max_iter": 20})
     assert out.extra["lam_g"].shape == (problem.num_equalities + len(problem.sample_params),)
     assert out.extra["lam_x"].shape == (problem.num_variables,)
     resumed = get_backend("ipopt").solve(
-        problem,
+        problem.evaluator(),
         out.x,
         lam_g0=out.extra["lam_g"],
         lam_x0=out.extra["lam_x"],

@@ -23,6 +23,7 @@ from varplan_pin.core.bspline import BSplinePath
 from varplan_pin.core.files import write_text
 from varplan_pin.geometry.verification import verify_path
 from varplan_pin.planning.initial_guess import end_candidates, interpolate, ranked_pairs
+from varplan_pin.planning.policy import Solves
 from varplan_pin.scene import Scene, load_scene
 from varplan_pin.solvers import get_backend
 
@@ -83,9 +84,14 @@ def solve_row(scene: Scene, backend_name: str, seed: int, x0: np.ndarray, time_l
     planner = scene.planner()
     options = scene.options
     problem = planner.problem(scene.start, scene.goal, options)
-    solver_options = dict(options.solver_options) if options.solver == backend_name else {}
+    # The planner's policy for the backend (its defaults and budget), under
+    # the scene's own options when they are for this backend.
+    own = options if options.solver == backend_name else options.replace(solver_options={})
+    solves = Solves(backend, own)
     t0 = time.perf_counter()
-    out = backend.solve(problem, x0.copy(), t0 + time_limit, **solver_options)
+    out = backend.solve(
+        problem.evaluator(), x0.copy(), t0 + time_limit, solves.budget(), **solves.solver_options()
+    )
     seconds = time.perf_counter() - t0
     p = problem.control_points(out.x)
     robot = planner.robot

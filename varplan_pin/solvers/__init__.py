@@ -41,36 +41,6 @@ _CASADI_NLP_OPTIONS = {
     "ks_distance": OptionSpec("float", positive=True, nullable=True),
 }
 
-#: The options the planner runs the augmented Lagrangian method with (unless its
-#: ``solver_options`` set them), chosen on MotionBenchMaker subsets for
-#: fewer evaluations with the same paths, checked on the full set and on the
-#: paper's scenes (docs/benchmarks.md, "One set of defaults"):
-#:
-#: - Primal tolerances 1e-4 (scaled units: 0.1 mm of end error or 0.1 mm
-#:   into a 1 cm margin). The planner polishes the ends by Newton steps
-#:   afterwards; tighter tolerances only grind at the noise floor of the
-#:   distances, and a looser ``eq_tol`` loses problems whose attempts stop
-#:   farther off a goal pose than the polish closes.
-#: - ``penalty_init`` 3e3: fewer evaluations than 1e4 with slightly shorter
-#:   paths; 1e3 has a longer tail.
-#: - ``penalty_max`` 1e5 and ``objective_rtol`` 1e-3: with distances the
-#:   Lagrangian is only piecewise smooth, and larger penalties or tighter
-#:   stationarity only run the inner solver to its iteration limit.
-#: - ``first_inner_gtol`` 1e-2: the first inner solve has zero multipliers,
-#:   so precision there is wasted.
-#: - ``inner_rtol`` 3e-4: after a step into an obstacle the trust radius
-#:   collapses and regrows by doubling, and a first inner solve can spend
-#:   most of its iterations on its last percent.
-AL_PLANNER_DEFAULTS = {
-    "inner_rtol": 3e-4,
-    "eq_tol": 1e-4,
-    "ineq_tol": 1e-4,
-    "penalty_init": 3000.0,
-    "penalty_max": 1e5,
-    "objective_rtol": 1e-3,
-    "first_inner_gtol": 1e-2,
-}
-
 register_backend(
     Backend(
         name="al",
@@ -98,12 +68,9 @@ register_backend(
             "inequality_multipliers": _multipliers,
             "verbose": OptionSpec("bool"),
         },
-        evaluation_budget="max_evaluations",
-        # The obstacle-free warm-up only settles the free ends: a few outer
-        # iterations are enough.
-        warm_up_options={"max_outer": 8},
+        budget_unit="evaluations",
+        budget_option="max_evaluations",
         warm_starts=True,
-        planner_defaults=AL_PLANNER_DEFAULTS,
     )
 )
 register_backend(
@@ -140,15 +107,9 @@ register_backend(
         option_prefixes=("ipopt.",),
         # Iterations, each one or a few problem evaluations (the Hessian is
         # the problem's model, not a quasi-Newton estimate built from them).
-        evaluation_budget="ipopt.max_iter",
+        budget_unit="iterations",
+        budget_option="ipopt.max_iter",
         warm_starts=True,
-        # An iteration costs a few evaluations; 120 iterations a solve, every
-        # solve (seeded, lines, refinements), gave the same successes on the
-        # paper scenes (5 seeds each) as the planner's evaluation budgets,
-        # in less time, and no bars plan reaches the 60 s clock any more
-        # (docs/benchmarks.md). The module's own default is 1000.
-        planner_defaults={"ipopt.max_iter": 120},
-        budget_cap=120,
         option_check="check_options",
     )
 )

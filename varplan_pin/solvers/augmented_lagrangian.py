@@ -34,7 +34,8 @@ largest penalty makes no progress on the infeasibility.
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.linalg import lapack
@@ -42,6 +43,7 @@ from scipy.optimize import minimize
 
 from varplan_pin.core.extensions import pure_python
 from varplan_pin.solvers.solution import SolverOutput
+from varplan_pin.transcription.evaluator import EvaluationStop
 
 try:
     from varplan_pin.solvers import _newton
@@ -49,7 +51,7 @@ except ImportError:  # not built (no compiler, or no Eigen headers, at install t
     _newton = None
 
 if TYPE_CHECKING:
-    from varplan_pin.transcription.problem import Problem
+    from varplan_pin.transcription.evaluator import Evaluator
 
 MULTIPLIER_CAP = 1e8
 INNER_WINDOW = 4  # inner iterations over which ``inner_rtol`` measures the decrease
@@ -61,324 +63,403 @@ INNER_WINDOW = 4  # inner iterations over which ``inner_rtol`` measures the decr
 STUCK_AT_MAX = 1
 
 
-_NO_HITS = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros((0, 0)))
+@dataclass(frozen=True)
+class Settings:
+    """The options of :func:`solve` (see there), checked once."""
 
+    max_outer: int = 25
+    inner: str = "newton"
+    inner_max_iterations: int = 50
+    inner_gtol: float = 1e-7
+    first_inner_gtol: float = 1e-3
+    max_step: float = 0.25
+    inner_rtol: float = 0.0
+    max_evaluations: int = 1500
+    penalty_init: float = 1000.0
+    penalty_growth: float = 10.0
+    penalty_max: float = 1e7
+    feasibility_ratio: float = 0.5
+    eq_tol: float = 1e-7
+    ineq_tol: float = 1e-6
+    dual_tol: float = 1e-3
+    objective_rtol: float = 1e-5
+    equality_multipliers: np.ndarray | None = None
+    inequality_multipliers: np.ndarray | None = None
+    verbose: bool = False
 
-class _Deadline(Exception):
-    pass
+    def __post_init__(self) -> None:
+        if self.inner not in ("newton", "lbfgsb"):
+            raise ValueError(f"inner must be 'newton' or 'lbfgsb', got {self.inner!r}")
 
 
 def solve(
-    problem: Problem,
+    evaluator: Evaluator,
     x0: np.ndarray,
     deadline: float | None = None,
     *,
-    max_outer: int = 25,
-    inner: str = "newton",
-    inner_max_iterations: int = 50,
-    inner_gtol: float = 1e-7,
-    first_inner_gtol: float = 1e-3,
-    max_step: float = 0.25,
-    inner_rtol: float = 0.0,
-    max_evaluations: int = 1500,
-    penalty_init: float = 1000.0,
-    penalty_growth: float = 10.0,
-    penalty_max: float = 1e7,
-    feasibility_ratio: float = 0.5,
-    eq_tol: float = 1e-7,
-    ineq_tol: float = 1e-6,
-    dual_tol: float = 1e-3,
-    objective_rtol: float = 1e-5,
-    equality_multipliers: np.ndarray | None = None,
-    inequality_multipliers: np.ndarray | None = None,
-    verbose: bool = False,
+    budget: int | None = None,
+    **options: Any,
 ) -> SolverOutput:
-    """Minimise ``problem`` from ``x0`` by the augmented Lagrangian method.
+    """Minimise the program of ``evaluator`` from ``x0`` by the augmented Lagrangian method.
 
-    These defaults solve tightly (the method as a general solver); the
-    planner gives its own (``planner_defaults`` of the ``al`` backend's
-    declaration in :mod:`varplan_pin.solvers`).
+    The options' defaults solve tightly (the method as a general solver); the
+    planner gives its own (:mod:`varplan_pin.planning.policy`).
 
     Args:
-        problem: The transcription.
+        evaluator: The program (:meth:`Problem.evaluator
+            <varplan_pin.transcription.problem.Problem.evaluator>`).
         x0: Initial control points (row-major); clipped to the bounds.
         deadline: ``time.perf_counter()`` value at which to stop.
-        max_outer: Outer (multiplier) iterations at most.
-        inner: ``"newton"`` (projected Gauss-Newton) or ``"lbfgsb"``.
-        inner_max_iterations: Inner iterations per outer iteration.
-        inner_gtol: Inner projected-gradient tolerance (tightest).
-        first_inner_gtol: Inner tolerance of the first outer iteration; it
-            tightens tenfold per outer iteration down to ``inner_gtol``.
-        max_step: Largest step of any variable in one Newton iteration
-            (trust radius) [rad].
-        inner_rtol: Also end an inner minimisation when its last
-            :data:`INNER_WINDOW` iterations lowered the augmented Lagrangian by
-            at most this, relatively (0, the default: never). Near contacts
-            the trust radius collapses after each step into an obstacle and
-            regrows by doubling, and inner solves spend most of their
-            iterations on the last fraction of a percent.
-        max_evaluations: Function evaluations at most (a deterministic budget;
-            the deadline is the wall-clock one).
-        penalty_init: Initial penalty ``D``.
-        penalty_growth: Factor applied to ``D`` on insufficient progress.
-        penalty_max: Upper bound of ``D``.
-        feasibility_ratio: Required shrink of infeasibility per outer step.
-        eq_tol: Equality tolerance [m or rad].
-        ineq_tol: Inequality tolerance (in penalty units).
-        dual_tol: Tolerance on the projected Lagrangian gradient.
-        objective_rtol: Also stop (converged) when the iterate is feasible
-            (``eq_tol``, ``ineq_tol``) and the objective changed by less than
-            this, relatively, over one outer iteration: with distances the
-            Lagrangian is only piecewise smooth (witness features switch),
-            and the dual residual can stall far above ``dual_tol`` at a
-            point that no longer moves.
-        equality_multipliers: Initial ``lambda`` (warm start), default zeros.
-        inequality_multipliers: Initial ``mu >= 0`` (warm start), default zeros.
-            The final ones are in ``extra["equality_multipliers"]`` and
-            ``extra["inequality_multipliers"]``.
-        verbose: Print one line per outer iteration.
+        budget: Counted evaluations at most (a deterministic budget; the
+            deadline is the wall-clock one); ``max_evaluations`` when None.
+        **options: The fields of :class:`Settings`:
+
+            * ``max_outer``: outer (multiplier) iterations at most;
+            * ``inner``: ``"newton"`` (projected Gauss-Newton) or ``"lbfgsb"``;
+            * ``inner_max_iterations``: inner iterations per outer iteration;
+            * ``inner_gtol``: inner projected-gradient tolerance (tightest);
+            * ``first_inner_gtol``: the first outer iteration's; it tightens
+              tenfold per outer iteration down to ``inner_gtol``;
+            * ``max_step``: largest step of any variable in one Newton
+              iteration (trust radius) [rad];
+            * ``inner_rtol``: also end an inner minimisation when its last
+              :data:`INNER_WINDOW` iterations lowered the augmented Lagrangian
+              by at most this, relatively (0: never). Near contacts the trust
+              radius collapses after each step into an obstacle and regrows
+              by doubling, and inner solves spend most of their iterations on
+              the last fraction of a percent;
+            * ``max_evaluations``: the budget when ``budget`` is None;
+            * ``penalty_init``, ``penalty_growth``, ``penalty_max``: the
+              penalty ``D``, its factor on insufficient progress, its bound;
+            * ``feasibility_ratio``: required shrink of infeasibility per outer step;
+            * ``eq_tol`` [m or rad], ``ineq_tol`` (penalty units), ``dual_tol``
+              (projected Lagrangian gradient): the stopping tolerances;
+            * ``objective_rtol``: also stop (converged) when the iterate is
+              feasible and the objective changed by less than this,
+              relatively, over one outer iteration: with distances the
+              Lagrangian is only piecewise smooth (witness features switch),
+              and the dual residual can stall far above ``dual_tol`` at a
+              point that no longer moves;
+            * ``equality_multipliers``, ``inequality_multipliers``: initial
+              ``lambda`` and ``mu >= 0`` (warm start), zeros by default; the
+              final ones are in ``extra``;
+            * ``verbose``: print one line per outer iteration.
     """
-    if inner not in ("newton", "lbfgsb"):
-        raise ValueError(f"inner must be 'newton' or 'lbfgsb', got {inner!r}")
+    settings = Settings(**options)
     t0 = time.perf_counter()
-    lo, hi = problem.lower, problem.upper
-    x = np.clip(np.asarray(x0, dtype=float).copy(), lo, hi)
-    lam = _initial_multipliers(equality_multipliers, problem.num_equalities, "equality")
-    mu = np.maximum(
-        _initial_multipliers(inequality_multipliers, problem.num_inequalities, "inequality"), 0.0
-    )
-    penalty = penalty_init
-    bounds = list(zip(lo, hi, strict=True))
-    evaluations = 0
-    previous_infeasibility = np.inf
-    previous_objective = np.inf
-    status, message = "max_iterations", f"no convergence in {max_outer} outer iterations"
-    history = []
-    iteration = 0
-
-    def tick() -> None:
-        """Counts one evaluation, after checking the budgets."""
-        nonlocal evaluations
-        if deadline is not None and time.perf_counter() > deadline:
-            raise _Deadline("time_limit", "time limit reached")
-        if evaluations >= max_evaluations:
-            raise _Deadline("max_evaluations", f"{max_evaluations} evaluations reached")
-        evaluations += 1
-
-    def augmented(xv: np.ndarray, want_hessian: bool = False, counted: bool = True):
-        # counted=False: the derivatives at a point whose value ``merit`` just
-        # counted (one evaluation of the point, as a trial with derivatives was).
-        if counted:
-            tick()
-        f, grad = problem.objective(xv)
-        h, jh = problem.equalities(xv, dense=True)
-        g, jg = problem.inequalities(xv)
-        shifted = np.maximum(0.0, mu + penalty * g)
-        value = (
-            f + lam @ h + 0.5 * penalty * (h @ h) + (shifted @ shifted - mu @ mu) / (2.0 * penalty)
-        )
-        grad = grad + jh.T @ (lam + penalty * h)
-        if g.size:
-            grad = grad + jg.rmatvec(shifted)
-        if not want_hessian:
-            return float(value), grad
-        hess = problem.objective_hessian(xv) + penalty * (jh.T @ jh)
-        # Curvature of the end conditions (forward kinematics) weighted by the
-        # current multiplier estimate: without it Gauss-Newton stalls on the
-        # free-end constraints once the multipliers grow.
-        hess += problem.equality_curvature(xv, lam + penalty * h)
-        if g.size:
-            hess += penalty * jg.active_gram(shifted)
-        return float(value), grad, hess
-
-    def merit(xv: np.ndarray) -> float:
-        tick()
-        f, _ = problem.objective(xv)
-        h, _ = problem.equalities(xv, dense=True)  # dense: no sparse copy to discard
-        g, _ = problem.inequalities(xv, gradient=False)
-        shifted = np.maximum(0.0, mu + penalty * g)
-        return float(
-            f + lam @ h + 0.5 * penalty * (h @ h) + (shifted @ shifted - mu @ mu) / (2.0 * penalty)
-        )
-
-    # The inner loop compiled, with the constraints asked of the problem
-    # (values at trial points; Jacobians and end curvature at accepted ones).
-    compiled = constraints = None
-    if inner == "newton" and _newton is not None and not pure_python():
-        compiled = _newton.Objective(**problem.objective_terms())
-        # The constraints too where they have a compiled form: the inner loop
-        # then runs without a Python call per point but `tick`.
-        if hasattr(_newton, "Constraints"):
-            constraints = problem.compiled_constraints(_newton)
-
-    def values(xv: np.ndarray):
-        tick()
-        h, _ = problem.equalities(xv, dense=True)
-        g, _ = problem.inequalities(xv, gradient=False)
-        return h, g
-
-    def derivatives(xv: np.ndarray, counted: bool):
-        if counted:
-            tick()
-        h, jh = problem.equalities(xv, dense=True)
-        g, jg = problem.inequalities(xv)
-        hit_s, hit_c, grads = jg.hits() if g.size else _NO_HITS
-        curvature = problem.equality_curvature(xv, lam + penalty * h)
-        return h, jh, g, hit_s, hit_c, grads, curvature
-
-    inner_ok = False
-    stalled = at_max = no_gain = 0
-    best_feasible: tuple[np.ndarray | None, float] = (None, np.inf)
-    for iteration in range(1, max_outer + 1):
-        # Loose early, tight once the multipliers settle.
-        gtol = max(inner_gtol, first_inner_gtol * 0.1 ** (iteration - 1))
-        if constraints is not None:
-            problem.lend_to(constraints)
+    run = _Run(evaluator, x0, settings)
+    evaluator.set_budget(settings.max_evaluations if budget is None else budget, deadline)
+    inner = _inner_method(evaluator, settings)
+    status, message = "max_iterations", f"no convergence in {settings.max_outer} outer iterations"
+    for iteration in range(1, settings.max_outer + 1):
+        run.iteration = iteration
         try:
-            if compiled is not None:
-                x, nit, inner_ok, inner_message = _newton.projected_newton(
-                    compiled,
-                    x,
-                    lo,
-                    hi,
-                    lam,
-                    mu,
-                    penalty,
-                    problem.sample_basis,
-                    max(problem.num_inequality_columns, 1),
-                    values,
-                    derivatives,
-                    inner_max_iterations,
-                    gtol,
-                    max_step,
-                    inner_rtol,
-                    INNER_WINDOW,
-                    constraints,
-                    tick,
-                )
-            elif inner == "newton":
-                x, nit, inner_ok, inner_message = _projected_newton(
-                    augmented, merit, x, lo, hi, inner_max_iterations, gtol, max_step, inner_rtol
-                )
-            else:
-                res = minimize(
-                    augmented,
-                    x,
-                    jac=True,
-                    method="L-BFGS-B",
-                    bounds=bounds,
-                    options={"maxiter": inner_max_iterations, "gtol": gtol, "ftol": 1e-12},
-                )
-                x, nit, inner_ok, inner_message = (
-                    res.x,
-                    int(res.nit),
-                    bool(res.success),
-                    res.message,
-                )
-        except _Deadline as stop:
-            status, message = stop.args
+            nit, inner_message = inner(run)
+        except EvaluationStop as stop:
+            status, message = stop.status, stop.message
             break
-        finally:
-            if constraints is not None:
-                problem.take_back(constraints)
-        h, _ = problem.equalities(x, dense=True)
-        g, _ = problem.inequalities(x, gradient=False)
-        lam = np.clip(lam + penalty * h, -MULTIPLIER_CAP, MULTIPLIER_CAP)
-        mu = np.clip(mu + penalty * g, 0.0, MULTIPLIER_CAP)
+        verdict = run.after_inner(nit, inner_message)
+        if verdict is not None:
+            status, message = verdict
+            break
+    return run.output(status, message, time.perf_counter() - t0)
+
+
+class _Run:
+    """The state of one augmented Lagrangian run: iterate, multipliers, penalty, tests."""
+
+    def __init__(self, evaluator: Evaluator, x0: np.ndarray, settings: Settings):
+        self.evaluator, self.settings = evaluator, settings
+        lo, hi = evaluator.lower, evaluator.upper
+        self.x = np.clip(np.asarray(x0, dtype=float).copy(), lo, hi)
+        self.lam = _initial_multipliers(
+            settings.equality_multipliers, evaluator.num_equalities, "equality"
+        )
+        self.mu = np.maximum(
+            _initial_multipliers(
+                settings.inequality_multipliers, evaluator.num_inequalities, "inequality"
+            ),
+            0.0,
+        )
+        self.penalty = settings.penalty_init
+        self.iteration = 0
+        self.history: list[dict] = []
+        self.inner_ok = False
+        self.previous_infeasibility = np.inf
+        self.previous_objective = np.inf
+        self.stalled = self.at_max = self.no_gain = 0
+        self.best_feasible: tuple[np.ndarray | None, float] = (None, np.inf)
+
+    @property
+    def gtol(self) -> float:
+        """This outer iteration's inner tolerance: loose early, tight later."""
+        s = self.settings
+        return max(s.inner_gtol, s.first_inner_gtol * 0.1 ** (self.iteration - 1))
+
+    def lagrangian(self) -> _Lagrangian:
+        return _Lagrangian(self.evaluator, self.lam, self.mu, self.penalty)
+
+    def after_inner(self, nit: int, inner_message: str) -> tuple[str, str] | None:
+        """Multiplier and penalty updates after an inner solve; a stop ``(status, message)``."""
+        s, ev, x = self.settings, self.evaluator, self.x
+        h, _ = ev.equalities(x)
+        g, _ = ev.inequalities(x, gradient=False)
+        penalty = self.penalty
+        self.lam = np.clip(self.lam + penalty * h, -MULTIPLIER_CAP, MULTIPLIER_CAP)
+        self.mu = np.clip(self.mu + penalty * g, 0.0, MULTIPLIER_CAP)
         eq_violation = float(np.max(np.abs(h), initial=0.0))
         ineq_violation = float(np.max(g, initial=0.0))
         infeasibility = max(
-            eq_violation, float(np.max(np.abs(np.maximum(g, -mu / penalty)), initial=0.0))
+            eq_violation,
+            float(np.max(np.abs(np.maximum(g, -self.mu / penalty)), initial=0.0)),
         )
-        dual = _projected_lagrangian_gradient(problem, x, lam, mu)
-        history.append(
+        dual = _projected_lagrangian_gradient(ev, x, self.lam, self.mu)
+        objective = ev.objective(x)[0]
+        self.history.append(
             {
-                "iteration": iteration,
+                "iteration": self.iteration,
                 "penalty": penalty,
                 "eq_violation": eq_violation,
                 "ineq_violation": ineq_violation,
                 "dual": dual,
-                "objective": problem.objective(x)[0],
+                "objective": objective,
                 "inner_iterations": nit,
             }
         )
-        if verbose:
+        if s.verbose:
             print(
-                f"AL {iteration:3d} D={penalty:8.1e} |h|={eq_violation:8.2e} "
-                f"g+={ineq_violation:8.2e} dual={dual:8.2e} f={history[-1]['objective']:.4f} "
+                f"AL {self.iteration:3d} D={penalty:8.1e} |h|={eq_violation:8.2e} "
+                f"g+={ineq_violation:8.2e} dual={dual:8.2e} f={objective:.4f} "
                 f"nit={nit} {inner_message}"
             )
-        if eq_violation <= eq_tol and ineq_violation <= ineq_tol and dual <= dual_tol:
-            status, message = "converged", "primal and dual residuals below tolerance"
-            break
-        objective = history[-1]["objective"]
-        feasible = eq_violation <= eq_tol and ineq_violation <= ineq_tol
-        if feasible and abs(objective - previous_objective) <= objective_rtol * max(
-            1.0, abs(objective)
-        ):
-            status, message = "converged", "feasible, objective stationary"
-            break
+        feasible = eq_violation <= s.eq_tol and ineq_violation <= s.ineq_tol
+        if feasible and dual <= s.dual_tol:
+            return "converged", "primal and dual residuals below tolerance"
+        stop = self._feasible_stop(feasible, objective)
+        if stop is not None:
+            return stop
+        self.stalled = self.stalled + 1 if nit == 0 else 0
+        if self.stalled >= 3:
+            return "stalled", "the inner minimisation makes no progress"
+        return self._raise_penalty(eq_violation, ineq_violation, infeasibility)
+
+    def _feasible_stop(self, feasible: bool, objective: float) -> tuple[str, str] | None:
+        """The stops of a feasible iterate: a stationary objective, or no gain on the best."""
+        rtol = self.settings.objective_rtol
+        if feasible and abs(objective - self.previous_objective) <= rtol * max(1.0, abs(objective)):
+            return "converged", "feasible, objective stationary"
         if feasible:
             # Near contacts the iterates can cycle between two sets of witness
             # features (in a cage, feasible every other outer iteration): stop
             # at the best feasible iterate once two feasible ones in a row did
             # not improve on it.
-            best = best_feasible[1]
-            if best_feasible[0] is None or objective < best - objective_rtol * max(1.0, abs(best)):
-                best_feasible, no_gain = (x.copy(), objective), 0
+            best = self.best_feasible[1]
+            if self.best_feasible[0] is None or objective < best - rtol * max(1.0, abs(best)):
+                self.best_feasible, self.no_gain = (self.x.copy(), objective), 0
             else:
-                no_gain += 1
-                if no_gain >= 2:
-                    x = best_feasible[0]
-                    status, message = "converged", "feasible, no gain on the best feasible iterate"
-                    break
-        previous_objective = objective
-        stalled = stalled + 1 if nit == 0 else 0
-        if stalled >= 3:
-            status, message = "stalled", "the inner minimisation makes no progress"
-            break
-        # Raise the penalty only after an inner solve that converged: an
-        # unfinished one says nothing about the penalty being too small.
+                self.no_gain += 1
+                if self.no_gain >= 2:
+                    self.x = self.best_feasible[0]
+                    return "converged", "feasible, no gain on the best feasible iterate"
+        self.previous_objective = objective
+        return None
+
+    def _raise_penalty(
+        self, eq_violation: float, ineq_violation: float, infeasibility: float
+    ) -> tuple[str, str] | None:
+        """Raise the penalty after an inner solve that converged without enough progress.
+
+        An unfinished inner solve says nothing about the penalty being too
+        small. At the largest penalty the run stops as infeasible: a local
+        minimiser of the infeasibility (e.g. a free end pushed into an
+        obstacle by its own end condition), where such runs would idle to
+        ``max_outer`` with one inner step per outer iteration.
+        """
+        s = self.settings
         slow = (
-            max(eq_violation / eq_tol, ineq_violation / ineq_tol) > 1.0
-            and infeasibility > feasibility_ratio * previous_infeasibility
+            max(eq_violation / s.eq_tol, ineq_violation / s.ineq_tol) > 1.0
+            and infeasibility > s.feasibility_ratio * self.previous_infeasibility
         )
-        if inner_ok and slow:
-            if penalty >= penalty_max:
-                # The largest penalty no longer buys feasibility: a local
-                # minimiser of the infeasibility (e.g. a free end pushed
-                # into an obstacle by its own end condition). Without this
-                # stop such runs idle to max_outer with one inner step per
-                # outer iteration.
-                at_max += 1
-                if at_max >= STUCK_AT_MAX:
-                    status, message = "infeasible", "stuck at an infeasible point"
-                    break
-            penalty = min(penalty * penalty_growth, penalty_max)
+        if self.inner_ok and slow:
+            if self.penalty >= s.penalty_max:
+                self.at_max += 1
+                if self.at_max >= STUCK_AT_MAX:
+                    return "infeasible", "stuck at an infeasible point"
+            self.penalty = min(self.penalty * s.penalty_growth, s.penalty_max)
         else:
-            at_max = 0
-        previous_infeasibility = infeasibility
-    h, _ = problem.equalities(x, dense=True)
-    g, _ = problem.inequalities(x, gradient=False)
-    primal = max(float(np.max(np.abs(h), initial=0.0)), float(np.max(g, initial=0.0)))
-    return SolverOutput(
-        x=x,
-        converged=status == "converged",
-        status=status,
-        message=message,
-        iterations=iteration,
-        function_evaluations=evaluations,
-        primal_residual=primal,
-        dual_residual=_projected_lagrangian_gradient(problem, x, lam, mu),
-        wall_time=time.perf_counter() - t0,
-        extra={
-            "history": history,
-            "final_penalty": penalty,
-            "inner_converged": inner_ok,
-            "equality_multipliers": lam,
-            "inequality_multipliers": mu,
-        },
-    )
+            self.at_max = 0
+        self.previous_infeasibility = infeasibility
+        return None
+
+    def output(self, status: str, message: str, wall_time: float) -> SolverOutput:
+        ev, x = self.evaluator, self.x
+        h, _ = ev.equalities(x)
+        g, _ = ev.inequalities(x, gradient=False)
+        primal = max(float(np.max(np.abs(h), initial=0.0)), float(np.max(g, initial=0.0)))
+        return SolverOutput(
+            x=x,
+            converged=status == "converged",
+            status=status,
+            message=message,
+            iterations=self.iteration,
+            function_evaluations=ev.evaluations,
+            primal_residual=primal,
+            dual_residual=_projected_lagrangian_gradient(ev, x, self.lam, self.mu),
+            wall_time=wall_time,
+            extra={
+                "history": self.history,
+                "final_penalty": self.penalty,
+                "inner_converged": self.inner_ok,
+                "equality_multipliers": self.lam,
+                "inequality_multipliers": self.mu,
+            },
+        )
+
+
+class _Lagrangian:
+    """The augmented Lagrangian of one outer iteration, at any point.
+
+    ``F(x) = f + lambda . h + D/2 |h|^2 + 1/(2D) sum_l [max(0, mu_l + D g_l)^2 - mu_l^2]``.
+    """
+
+    def __init__(self, evaluator: Evaluator, lam: np.ndarray, mu: np.ndarray, penalty: float):
+        self.evaluator, self.lam, self.mu, self.penalty = evaluator, lam, mu, penalty
+
+    def _value(self, f: float, h: np.ndarray, g: np.ndarray) -> tuple[float, np.ndarray]:
+        shifted = np.maximum(0.0, self.mu + self.penalty * g)
+        lam, mu, penalty = self.lam, self.mu, self.penalty
+        value = (
+            f + lam @ h + 0.5 * penalty * (h @ h) + (shifted @ shifted - mu @ mu) / (2.0 * penalty)
+        )
+        return float(value), shifted
+
+    def value_and_model(self, x: np.ndarray, want_hessian: bool = False, counted: bool = True):
+        """``F``, its gradient and (if asked) the Newton model's Hessian.
+
+        ``counted=False``: the derivatives at a point whose value :meth:`merit`
+        just counted (one evaluation of the point, as a trial with
+        derivatives was).
+        """
+        ev = self.evaluator
+        if counted:
+            ev.count()
+        f, grad = ev.objective(x)
+        h, jh = ev.equalities(x)
+        g, jg = ev.inequalities(x)
+        value, shifted = self._value(f, h, g)
+        grad = grad + jh.T @ (self.lam + self.penalty * h)
+        if g.size:
+            grad = grad + jg.rmatvec(shifted)
+        if not want_hessian:
+            return value, grad
+        hess = ev.objective_hessian(x) + self.penalty * (jh.T @ jh)
+        # Curvature of the end conditions (forward kinematics) weighted by the
+        # current multiplier estimate: without it Gauss-Newton stalls on the
+        # free-end constraints once the multipliers grow.
+        hess += ev.curvature(x, self.lam + self.penalty * h)
+        if g.size:
+            hess += self.penalty * jg.active_gram(shifted)
+        return value, grad, hess
+
+    def merit(self, x: np.ndarray) -> float:
+        """``F(x)`` alone (a line search's trial point; counted)."""
+        f, h, g = self.evaluator.values(x)
+        return self._value(f, h, g)[0]
+
+    # The compiled loop's callbacks, for constraints without a compiled form.
+    def values(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        ev = self.evaluator
+        ev.count()
+        return ev.equalities(x)[0], ev.inequalities(x, gradient=False)[0]
+
+    def derivatives(self, x: np.ndarray, counted: bool):
+        ev = self.evaluator
+        if counted:
+            ev.count()
+        h, _ = ev.equalities(x)
+        d = ev.derivatives(x, counted=False, weights=self.lam + self.penalty * h)
+        return d.h, d.jh, d.g, d.hit_s, d.hit_c, d.grads, d.curvature
+
+
+def _inner_method(evaluator: Evaluator, settings: Settings):
+    """The inner minimisation of one outer iteration: ``inner(run) -> (iterations, message)``.
+
+    It moves ``run.x`` and sets ``run.inner_ok``. The compiled projected
+    Newton loop where the extension is built (with the constraints
+    evaluated in it where they have a compiled form), else the Python one,
+    or L-BFGS-B.
+    """
+    s = settings
+    if s.inner == "newton" and _newton is not None and not pure_python():
+        objective = _newton.Objective(**evaluator.objective_terms())
+        constraints = (
+            evaluator.compiled_constraints(_newton) if hasattr(_newton, "Constraints") else None
+        )
+
+        def compiled(run: _Run) -> tuple[int, str]:
+            al = run.lagrangian()
+            if constraints is not None:
+                evaluator.lend(constraints)
+            try:
+                run.x, nit, run.inner_ok, message = _newton.projected_newton(
+                    objective,
+                    run.x,
+                    evaluator.lower,
+                    evaluator.upper,
+                    run.lam,
+                    run.mu,
+                    run.penalty,
+                    evaluator.sample_basis,
+                    max(evaluator.num_columns, 1),
+                    al.values,
+                    al.derivatives,
+                    s.inner_max_iterations,
+                    run.gtol,
+                    s.max_step,
+                    s.inner_rtol,
+                    INNER_WINDOW,
+                    constraints,
+                    evaluator.count,
+                )
+            finally:
+                if constraints is not None:
+                    evaluator.take_back(constraints)
+            return nit, message
+
+        return compiled
+    if s.inner == "newton":
+
+        def python(run: _Run) -> tuple[int, str]:
+            al = run.lagrangian()
+            run.x, nit, run.inner_ok, message = _projected_newton(
+                al.value_and_model,
+                al.merit,
+                run.x,
+                evaluator.lower,
+                evaluator.upper,
+                s.inner_max_iterations,
+                run.gtol,
+                s.max_step,
+                s.inner_rtol,
+            )
+            return nit, message
+
+        return python
+    bounds = list(zip(evaluator.lower, evaluator.upper, strict=True))
+
+    def lbfgsb(run: _Run) -> tuple[int, str]:
+        res = minimize(
+            run.lagrangian().value_and_model,
+            run.x,
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"maxiter": s.inner_max_iterations, "gtol": run.gtol, "ftol": 1e-12},
+        )
+        run.x, run.inner_ok = res.x, bool(res.success)
+        return int(res.nit), res.message
+
+    return lbfgsb
 
 
 def _initial_multipliers(values: np.ndarray | None, size: int, kind: str) -> np.ndarray:
@@ -393,16 +474,16 @@ def _initial_multipliers(values: np.ndarray | None, size: int, kind: str) -> np.
 
 
 def _projected_lagrangian_gradient(
-    problem: Problem, x: np.ndarray, lam: np.ndarray, mu: np.ndarray
+    evaluator: Evaluator, x: np.ndarray, lam: np.ndarray, mu: np.ndarray
 ) -> float:
     """Infinity norm of the Lagrangian gradient projected on the bounds."""
-    _, grad = problem.objective(x)
-    _, jh = problem.equalities(x, dense=True)
-    g, jg = problem.inequalities(x)
+    _, grad = evaluator.objective(x)
+    _, jh = evaluator.equalities(x)
+    g, jg = evaluator.inequalities(x)
     grad = grad + jh.T @ lam
     if g.size:
         grad = grad + jg.rmatvec(mu)
-    projected = np.clip(x - grad, problem.lower, problem.upper) - x
+    projected = np.clip(x - grad, evaluator.lower, evaluator.upper) - x
     return float(np.max(np.abs(projected), initial=0.0))
 
 
@@ -513,7 +594,7 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
     return x, max_iterations, False, "iteration limit"
 
 
-def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+def warm_start_options(previous: Evaluator, refined: Evaluator, output: SolverOutput) -> dict:
     """Augmented Lagrangian options resuming ``output`` on ``refined`` (more samples).
 
     The old samples keep their multipliers (they are the same constraints),
@@ -523,7 +604,7 @@ def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput
     the runs the defaults were measured with (docs/benchmarks.md).
     """
     extra = output.extra
-    columns = previous.num_inequality_columns
+    columns = previous.num_columns
     old = np.asarray(extra["inequality_multipliers"]).reshape(-1, columns)
     mu = np.zeros((len(refined.sample_params), columns))
     rows = np.searchsorted(refined.sample_params, previous.sample_params)

@@ -1,18 +1,20 @@
 """What a solver backend is: a ``solve`` function and a declaration of what it takes.
 
-The planner asks a backend, never a backend's name, what it supports:
+A backend solves an :class:`~varplan_pin.transcription.evaluator.Evaluator`'s
+program from a guess, with its options and a count budget. It declares:
 
 - ``options``: the keyword options it accepts and their types, checked before
   planning (a wrong key or type is an :class:`~varplan_pin.core.errors.InputError`,
   with a "did you mean" suggestion); ``option_prefixes`` are passed through
   unchecked to the underlying solver (e.g. ``ipopt.<name>``);
-- ``evaluation_budget``: the option that bounds its function evaluations, if
-  any (the planner's budgets for straight-line guesses and refinements use it);
-- ``warm_up_options``: the defaults of the obstacle-free warm-up solve;
+- ``budget_unit``: what its count budget counts (evaluations or iterations),
+  and ``budget_option``, the option that sets the same count by hand;
 - ``warm_start``: options resuming a solve on a refined problem (multipliers).
 
-The module holding ``solve`` is imported on first use, so that listing the
-backends imports no solver library.
+How much budget a solve gets, and with which options, is the planner's
+policy (:mod:`varplan_pin.planning.policy`), not the backend's. The module
+holding ``solve`` is imported on first use, so that listing the backends
+imports no solver library.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from varplan_pin.core.fields import as_finite_float, short_repr
 
 if TYPE_CHECKING:
     from varplan_pin.solvers.solution import SolverOutput
-    from varplan_pin.transcription.problem import Problem
+    from varplan_pin.transcription.evaluator import Evaluator
 
 #: Option kinds and the Python values they accept.
 KINDS: dict[str, Callable[[Any], bool]] = {
@@ -99,25 +101,20 @@ class Backend:
 
     Attributes:
         name: Name used in ``PlannerOptions.solver`` and ``--solver``.
-        module: Module defining ``solve(problem, x0, deadline, **options)``.
+        module: Module defining ``solve(evaluator, x0, deadline, *, budget, **options)``.
         description: One line for listings.
         requires: Top-level modules it imports (checked without importing them).
         install_hint: How to install what it requires.
         options: The options it accepts (see :class:`OptionSpec`).
         option_prefixes: Option keys starting with one of these are passed
             through unchecked.
-        evaluation_budget: Name of its option bounding function evaluations.
-        warm_up_options: Defaults of the obstacle-free warm-up solve.
+        budget_unit: What ``solve``'s ``budget`` counts: ``"evaluations"``
+            (counted evaluations of the evaluator) or ``"iterations"``; None
+            for a backend that takes no budget.
+        budget_option: The option that sets the same count (a caller's value
+            for it replaces the budget), or None.
         warm_starts: Whether ``module`` defines ``warm_start_options``.
         fixed_options: Options this backend is always given (e.g. a CasADi plugin name).
-        planner_defaults: Options the planner gives it unless the caller sets
-            them: the values the planner's defaults were measured with (the
-            module's own defaults stay those of a general solver).
-        budget_cap: Largest value of :attr:`evaluation_budget` the planner
-            gives any solve by default (its line and refinement budgets are
-            counted in the augmented Lagrangian's evaluations; a backend
-            whose unit costs more caps them). A value the caller's options
-            set is not capped.
         present: Optional check, run when listing, that what it needs beyond
             ``requires`` is there (e.g. that CasADi has the plugin).
         option_check: Name of a function of ``module``, ``check(options) ->
@@ -133,12 +130,10 @@ class Backend:
     install_hint: str = ""
     options: Mapping[str, OptionSpec] = field(default_factory=dict)
     option_prefixes: tuple[str, ...] = ()
-    evaluation_budget: str | None = None
-    warm_up_options: Mapping[str, Any] = field(default_factory=dict)
+    budget_unit: str | None = None
+    budget_option: str | None = None
     warm_starts: bool = False
     fixed_options: Mapping[str, Any] = field(default_factory=dict)
-    planner_defaults: Mapping[str, Any] = field(default_factory=dict)
-    budget_cap: int | None = None
     present: Callable[[], bool] | None = None
     option_check: str | None = None
 
@@ -153,12 +148,26 @@ class Backend:
         return importlib.import_module(self.module)
 
     def solve(
-        self, problem: Problem, x0: np.ndarray, deadline: float | None = None, **options: Any
+        self,
+        evaluator: Evaluator,
+        x0: np.ndarray,
+        deadline: float | None = None,
+        budget: int | None = None,
+        **options: Any,
     ) -> SolverOutput:
-        """Run the backend on ``problem`` from ``x0`` (options passed through,
-        over :attr:`planner_defaults`)."""
-        given = {**self.planner_defaults, **options}
-        return self.load().solve(problem, x0, deadline, **self.fixed_options, **given)
+        """Run the backend on ``evaluator``'s program from ``x0``.
+
+        Args:
+            evaluator: The program and its counting.
+            x0: The guess.
+            deadline: ``time.perf_counter()`` value of the safety-net clock.
+            budget: The count budget, in :attr:`budget_unit` (None: the
+                backend's own default).
+            **options: Passed through (checked by :meth:`check_options`).
+        """
+        return self.load().solve(
+            evaluator, x0, deadline, budget=budget, **self.fixed_options, **options
+        )
 
     def check_options(
         self, options: Mapping[str, Any], source: str | None = None, field: str = "solver_options"
@@ -191,7 +200,7 @@ class Backend:
                 key, why = problem
                 raise InputError(why, source, f"{field}.{key}")
 
-    def warm_start(self, previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+    def warm_start(self, previous: Evaluator, refined: Evaluator, output: SolverOutput) -> dict:
         """Options resuming ``output`` (a solve of ``previous``) on ``refined``."""
         if not self.warm_starts:
             return {}

@@ -32,7 +32,7 @@ from varplan_pin.solvers.ipopt_ import build, lbfgs_seed, nlp_solver, program
 from varplan_pin.solvers.solution import SolverOutput
 
 if TYPE_CHECKING:
-    from varplan_pin.transcription.problem import Problem
+    from varplan_pin.transcription.evaluator import Evaluator
 
 _QUIET_SQP = {
     "hessian_approximation": "limited-memory",
@@ -107,10 +107,11 @@ def plugin_present(plugin: str) -> bool:
 
 
 def solve(
-    problem: Problem,
+    evaluator: Evaluator,
     x0: np.ndarray,
     deadline: float | None = None,
     *,
+    budget: int | None = None,
     plugin: str,
     plugin_options: Mapping[str, Any] | None = None,
     nlpsol_options: Mapping[str, Any] | None = None,
@@ -118,13 +119,16 @@ def solve(
     aggregation: str = "ks",
     ks_distance: float | None = None,
 ) -> SolverOutput:
-    """Minimise ``problem`` from ``x0`` with the CasADi plugin ``plugin``.
+    """Minimise the program of ``evaluator`` from ``x0`` with the CasADi plugin ``plugin``.
 
     Args:
-        problem: The transcription.
+        evaluator: The program; each distinct point is one counted evaluation.
         x0: Initial control points (row-major); clipped to the bounds.
         deadline: ``time.perf_counter()`` value at which to stop (CasADi's
             ``max_wall_time`` where the plugin has one; else only checked before).
+        budget: Counted evaluations at most (None: the plugin's own limits); a
+            plugin stopped by it ends with status ``"max_evaluations"`` at ``x0``
+            (CasADi gives no point back from an interrupted plugin).
         plugin: One of :data:`PLUGINS`.
         plugin_options: The plugin's own options, over this module's defaults.
         nlpsol_options: CasADi's common ``nlpsol`` options.
@@ -135,9 +139,10 @@ def solve(
     t0 = time.perf_counter()
     if plugin not in PLUGINS:
         raise InputError(f"unknown CasADi plugin {plugin!r}; usable: {sorted(PLUGINS)}")
-    lo, hi = problem.lower, problem.upper
+    lo, hi = evaluator.lower, evaluator.upper
     x_start = np.clip(np.asarray(x0, dtype=float).ravel(), lo, hi)
-    evaluator, functions = build(problem, aggregation, ks_distance)
+    evaluator.set_budget(budget, None)
+    view, functions = build(evaluator, aggregation, ks_distance)
     remaining = np.inf if deadline is None else deadline - time.perf_counter()
     if remaining <= 0:
         return SolverOutput(
@@ -145,16 +150,16 @@ def solve(
             converged=False,
             status="time_limit",
             message=f"time limit reached before {plugin} started",
-            primal_residual=evaluator.primal_residual(x_start),
+            primal_residual=view.primal_residual(x_start),
             wall_time=time.perf_counter() - t0,
         )
-    nlp, lbg, ubg = program(problem, evaluator, functions)
+    nlp, lbg, ubg = program(view, functions)
     options = {
         key: (dict(value) if isinstance(value, dict) else value)
         for key, value in PLUGINS[plugin].items()
     }
     if plugin == "bonmin":
-        options["bonmin"]["limited_memory_init_val"] = lbfgs_seed(problem)
+        options["bonmin"]["limited_memory_init_val"] = lbfgs_seed(evaluator)
         if np.isfinite(remaining):
             options["bonmin"]["max_wall_time"] = float(remaining)
     for key, value in (plugin_options or {}).items():
@@ -170,15 +175,16 @@ def solve(
             sol = solver(x0=x_start, lbx=lo, ubx=hi, lbg=lbg, ubg=ubg)
     except RuntimeError as exc:  # the plugin failed inside: a failed solve, not a crash
         lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+        spent = budget is not None and evaluator.evaluations >= budget
         return SolverOutput(
             x=x_start,
             converged=False,
-            status="failed",
+            status="max_evaluations" if spent else "failed",
             message=f"{plugin} failed: {lines[-1] if lines else exc}",
             function_evaluations=evaluator.evaluations,
-            primal_residual=evaluator.primal_residual(x_start),
+            primal_residual=view.primal_residual(x_start),
             wall_time=time.perf_counter() - t0,
-            extra={"plugin": plugin, "callback_calls": dict(evaluator.calls)},
+            extra={"plugin": plugin, "callback_calls": dict(view.calls)},
         )
     stats = solver.stats()
     x_final = np.clip(np.asarray(sol["x"], dtype=float).ravel(), lo, hi)
@@ -191,7 +197,7 @@ def solve(
         message=status_text,
         iterations=int(stats.get("iter_count", 0) or 0),
         function_evaluations=evaluator.evaluations,
-        primal_residual=evaluator.primal_residual(x_final),
+        primal_residual=view.primal_residual(x_final),
         wall_time=time.perf_counter() - t0,
-        extra={"plugin": plugin, "callback_calls": dict(evaluator.calls)},
+        extra={"plugin": plugin, "callback_calls": dict(view.calls)},
     )

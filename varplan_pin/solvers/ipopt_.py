@@ -112,7 +112,7 @@ from varplan_pin.core.errors import InputError
 from varplan_pin.solvers.solution import SolverOutput
 
 if TYPE_CHECKING:
-    from varplan_pin.transcription.problem import Problem
+    from varplan_pin.transcription.evaluator import Evaluator
 
 # Ipopt return_status -> the short statuses shared by the backends.
 STATUS = {
@@ -315,26 +315,27 @@ def _pattern(rows: np.ndarray, cols: np.ndarray, shape: tuple[int, int]):
     return sparsity, perm
 
 
-class _Evaluator:
-    """Evaluates the problem once per distinct ``x`` and shapes it for CasADi.
+class _View:
+    """The program of an evaluator, evaluated once per distinct ``x`` and shaped for CasADi.
 
     Args:
-        problem: The transcription.
+        source: The transcription's evaluator (each distinct ``x`` is one
+            counted evaluation of it).
         aggregation: ``"ks"`` (one constraint per sample) or ``"none"``.
         rho: Kreisselmeier-Steinhauser sharpness, in units of the scaled ``g``.
     """
 
-    def __init__(self, problem: Problem, aggregation: str, rho: float):
-        self.problem = problem
+    def __init__(self, source: Evaluator, aggregation: str, rho: float):
+        self.source = source
         self.aggregation = aggregation
         self.rho = rho
         self.cache: OrderedDict[bytes, _Point] = OrderedDict()
         self.evaluations = 0
         self.calls = {"f": 0, "grad_f": 0, "h": 0, "jac_h": 0, "g": 0, "jac_g": 0, "hess": 0}
-        nx, n = problem.num_variables, problem.num_joints
+        nx, n = source.num_variables, source.num_joints
 
         # Equalities: the start rows depend on p_0 only, the goal rows on p_n.
-        ns, ne = problem.start.size, problem.num_equalities
+        ns, ne = source.num_start_rows, source.num_equalities
         rows = np.repeat(np.arange(ne), n)
         cols = np.concatenate([np.tile(np.arange(n), ns), np.tile(np.arange(nx - n, nx), ne - ns)])
         self.h_rows, self.h_cols = rows, cols
@@ -342,7 +343,7 @@ class _Evaluator:
 
         # Obstacles: sample s depends on the control points in the support of
         # its basis row (k consecutive ones), all joints.
-        basis = problem.sample_basis
+        basis = source.sample_basis
         num_samples, m = basis.shape
         nonzero = [np.flatnonzero(row) for row in basis]
         width = max(int(z[-1] - z[0] + 1) for z in nonzero) if num_samples else 1
@@ -354,9 +355,9 @@ class _Evaluator:
         cols_s = (self.support[:, :, None] * n + np.arange(n)[None, None, :]).reshape(
             num_samples, -1
         )  # (S, w * N)
-        self.num_columns = problem.num_inequality_columns
+        self.num_columns = source.num_columns
         if aggregation == "ks" or self.num_columns <= 1:
-            self.num_g = num_samples if problem.num_inequalities else 0
+            self.num_g = num_samples if source.num_inequalities else 0
             g_rows = np.repeat(np.arange(self.num_g), width * n)
             g_cols = cols_s[: self.num_g].ravel()
         else:
@@ -381,12 +382,13 @@ class _Evaluator:
         return point
 
     def _evaluate(self, x: np.ndarray) -> _Point:
+        source = self.source
+        source.count()
         self.evaluations += 1
-        problem = self.problem
-        f, grad = problem.objective(x)
-        h, jh = problem.equalities(x, dense=True)
+        f, grad = source.objective(x)
+        h, jh = source.equalities(x)
         h_values = jh[self.h_rows, self.h_cols][self.h_perm]
-        g_raw, jg = problem.inequalities(x, gradient=True)
+        g_raw, jg = source.inequalities(x, gradient=True)
         if self.num_g == 0:
             return _Point(float(f), grad, h, h_values, g_raw, g_raw, np.zeros(0))
         num_samples = self.support.shape[0]
@@ -406,13 +408,13 @@ class _Evaluator:
 
     def aggregate_curvature(self, x: np.ndarray, lam: np.ndarray) -> np.ndarray:
         """``sum_s lam_s`` times the known part of ``Hess G_s``: the softmax covariance."""
-        problem = self.problem
-        nx, n = problem.num_variables, problem.num_joints
+        source = self.source
+        nx, n = source.num_variables, source.num_joints
         out = np.zeros((nx, nx))
         active = np.flatnonzero(lam > 0)
         if not active.size:
             return out
-        g_raw, jg = problem.inequalities(x, gradient=True)
+        g_raw, jg = source.inequalities(x, gradient=True)
         num_samples = self.support.shape[0]
         _, w = _softmax(g_raw.reshape(num_samples, -1), self.rho)
         # The weighted first and second moments of the pair gradients, over
@@ -425,7 +427,7 @@ class _Evaluator:
         cov = second - mean[:, :, None] * mean[:, None, :]
         cov *= (self.rho * lam[active])[:, None, None]
         # sum_s B[s, i] B[s, j] Cov_s[a, b] at (i N + a, j N + b): one product.
-        basis = problem.sample_basis[active]  # (A, M)
+        basis = source.sample_basis[active]  # (A, M)
         m = basis.shape[1]
         pairs = (basis[:, :, None] * basis[:, None, :]).reshape(len(active), m * m)
         full = (pairs.T @ cov.reshape(len(active), n * n)).reshape(m, m, n, n)
@@ -529,14 +531,14 @@ class _Function(ca.Callback):
         evaluator: The shared, caching evaluator.
     """
 
-    def __init__(self, name: str, kind: str, evaluator: _Evaluator):
+    def __init__(self, name: str, kind: str, evaluator: _View):
         ca.Callback.__init__(self)
         self.kind = kind
         self.evaluator = evaluator
-        self.nx = evaluator.problem.num_variables
+        self.nx = evaluator.source.num_variables
         self.size = {
             "f": 1,
-            "h": evaluator.problem.num_equalities,
+            "h": evaluator.source.num_equalities,
             "g": evaluator.num_g,
         }[kind]
         self.jacobian_callback: _Jacobian | None = None
@@ -615,19 +617,19 @@ class _Hessian(ca.Callback):
     part enters through Ipopt's barrier terms.
     """
 
-    def __init__(self, name: str, evaluator: _Evaluator, proximal: float = 0.0):
+    def __init__(self, name: str, evaluator: _View, proximal: float = 0.0):
         ca.Callback.__init__(self)
         self.evaluator = evaluator
-        problem = evaluator.problem
+        source = evaluator.source
         # The proximal weight: starts at ``proximal`` and follows the steps
         # Ipopt took (the difference of the points of consecutive Hessian
         # calls, one an iteration), as a trust radius would.
         self.proximal_unit = proximal
         self.proximal = proximal
         self.last_x: np.ndarray | None = None
-        self.nx, self.ng = problem.num_variables, evaluator.num_g + problem.num_equalities
-        self.ne = problem.num_equalities
-        n = problem.num_joints
+        self.nx, self.ng = source.num_variables, evaluator.num_g + source.num_equalities
+        self.ne = source.num_equalities
+        n = source.num_joints
         m = self.nx // n
         # Same joint (action and slope penalty) or both in an end block.
         joint = np.tile(np.arange(n), m)
@@ -667,11 +669,11 @@ class _Hessian(ca.Callback):
     def _nonzeros(self, x: np.ndarray, lam_f: float, lam_g: np.ndarray) -> np.ndarray:
         """The upper triangle's nonzeros at ``x``, in the order of ``self.sparsity``."""
         lam_h = lam_g[: self.ne]
-        problem = self.evaluator.problem
+        source = self.evaluator.source
         self.evaluator.calls["hess"] += 1
-        hess = lam_f * problem.objective_hessian(x)
+        hess = lam_f * source.objective_hessian(x)
         if np.any(lam_h):
-            hess = hess + problem.equality_curvature(x, lam_h)
+            hess = hess + source.curvature(x, lam_h)
         if self.evaluator.aggregate:
             hess = hess + self.evaluator.aggregate_curvature(x, lam_g[self.ne :])
         if self.proximal_unit:
@@ -699,7 +701,7 @@ class _Hessian(ca.Callback):
 
 
 # --------------------------------------------------------------------- solve
-def lbfgs_seed(problem: Problem) -> float:
+def lbfgs_seed(evaluator: Evaluator) -> float:
     """Scale ``sigma`` of the L-BFGS seed matrix ``B0 = sigma I`` [1/rad^2 units of f].
 
     The largest eigenvalue of the action's Hessian ``H (x) W`` (exact and
@@ -710,8 +712,7 @@ def lbfgs_seed(problem: Problem) -> float:
     Gauss-Newton curvature is left out: it makes ``sigma`` larger and the runs
     slower.
     """
-    top = float(np.linalg.eigvalsh(problem.hessian_action)[-1])
-    return max(top * float(np.max(problem.joint_weights)), 1e-8)
+    return evaluator.action_curvature
 
 
 def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]]:
@@ -755,22 +756,21 @@ def _split_options(options: dict[str, Any]) -> tuple[dict, dict, dict, list[str]
     return backend, ipopt, nlpsol, ignored
 
 
-def program(
-    problem: Problem, evaluator: _Evaluator, functions: dict[str, _Function]
-) -> tuple[dict, np.ndarray, np.ndarray]:
+def program(view: _View, functions: dict[str, _Function]) -> tuple[dict, np.ndarray, np.ndarray]:
     """The CasADi NLP ``{x, f, g}`` of :func:`build`'s Callbacks and the bounds of ``g``.
 
     ``g`` stacks the end equalities (bounds 0, 0) and, when the problem has
     obstacles, the (aggregated) obstacle constraints (bounds -inf, 0).
     """
-    x = ca.MX.sym("x", problem.num_variables)
+    source = view.source
+    x = ca.MX.sym("x", source.num_variables)
     constraints = [functions["h"](x)]
-    lbg = [np.zeros(problem.num_equalities)]
-    ubg = [np.zeros(problem.num_equalities)]
+    lbg = [np.zeros(source.num_equalities)]
+    ubg = [np.zeros(source.num_equalities)]
     if "g" in functions:
         constraints.append(functions["g"](x))
-        lbg.append(np.full(evaluator.num_g, -np.inf))
-        ubg.append(np.zeros(evaluator.num_g))
+        lbg.append(np.full(view.num_g, -np.inf))
+        ubg.append(np.zeros(view.num_g))
     nlp = {"x": x, "f": functions["f"](x), "g": ca.vertcat(*constraints)}
     return nlp, np.concatenate(lbg), np.concatenate(ubg)
 
@@ -788,16 +788,16 @@ def nlp_solver(plugin: str, nlp: dict, options: dict) -> ca.Function:
 
 
 def build(
-    problem: Problem,
+    source: Evaluator,
     aggregation: str = "ks",
     ks_distance: float | None = None,
-) -> tuple[_Evaluator, dict[str, _Function]]:
-    """The caching evaluator and the Callbacks ``f``, ``h`` (and ``g``) of ``problem``.
+) -> tuple[_View, dict[str, _Function]]:
+    """The caching view and the Callbacks ``f``, ``h`` (and ``g``) of ``source``'s program.
 
     Exposed for tests and for users who want to build their own CasADi program.
 
     Args:
-        problem: The transcription.
+        source: The transcription's evaluator.
         aggregation: ``"ks"`` or ``"none"`` (see the module docstring).
         ks_distance: Smoothing length of the aggregate [m]; a tenth of the
             clearance by default.
@@ -805,30 +805,36 @@ def build(
     if aggregation not in ("ks", "none"):
         raise ValueError(f"aggregation must be 'ks' or 'none', got {aggregation!r}")
     if ks_distance is None:
-        ks_distance = 0.1 * problem.options.clearance
+        ks_distance = 0.1 * source.clearance
     if not ks_distance > 0:
         raise ValueError(f"ks_distance must be > 0, got {ks_distance!r}")
-    rho = problem.length_scale / ks_distance
-    evaluator = _Evaluator(problem, aggregation, rho)
-    functions = {"f": _Function("f", "f", evaluator), "h": _Function("h", "h", evaluator)}
-    if evaluator.num_g:
-        functions["g"] = _Function("g", "g", evaluator)
-    return evaluator, functions
+    rho = source.rows_per_metre / ks_distance
+    view = _View(source, aggregation, rho)
+    functions = {"f": _Function("f", "f", view), "h": _Function("h", "h", view)}
+    if view.num_g:
+        functions["g"] = _Function("g", "g", view)
+    return view, functions
 
 
 def solve(
-    problem: Problem,
+    evaluator: Evaluator,
     x0: np.ndarray,
     deadline: float | None = None,
+    *,
+    budget: int | None = None,
     **options: Any,
 ) -> SolverOutput:
-    """Minimise ``problem`` from ``x0`` with Ipopt.
+    """Minimise the program of ``evaluator`` from ``x0`` with Ipopt.
 
     Args:
-        problem: The transcription.
+        evaluator: The program (:meth:`Problem.evaluator
+            <varplan_pin.transcription.problem.Problem.evaluator>`); each
+            distinct point Ipopt asks for is one counted evaluation.
         x0: Initial control points (row-major); clipped to the bounds.
         deadline: ``time.perf_counter()`` value at which to stop (Ipopt's
             ``max_wall_time``).
+        budget: Ipopt iterations at most (its ``max_iter``; an
+            ``ipopt.max_iter`` option wins over it).
         **options: See the module docstring: ``ipopt_options`` (mapping),
             ``"ipopt.<name>"`` keys, ``nlpsol_options`` (mapping),
             ``verbose`` (bool, Ipopt's own output), ``aggregation``
@@ -844,16 +850,14 @@ def solve(
     """
     t0 = time.perf_counter()
     backend, user_ipopt, user_nlpsol, ignored = _split_options(options)
-    verbose = bool(backend.get("verbose", False))
-    lo, hi = problem.lower, problem.upper
+    lo, hi = evaluator.lower, evaluator.upper
     x_start = np.asarray(x0, dtype=float).ravel().copy()
-    if x_start.size != problem.num_variables:
-        raise ValueError(f"x0 has {x_start.size} entries, expected {problem.num_variables}")
+    if x_start.size != evaluator.num_variables:
+        raise ValueError(f"x0 has {x_start.size} entries, expected {evaluator.num_variables}")
     x_start = np.clip(x_start, lo, hi)
-    evaluator, functions = build(
-        problem, backend.get("aggregation", "ks"), backend.get("ks_distance")
-    )
-
+    # Ipopt keeps its own iteration budget and clock (max_iter, max_wall_time).
+    evaluator.set_budget(None, None)
+    view, functions = build(evaluator, backend.get("aggregation", "ks"), backend.get("ks_distance"))
     remaining = np.inf if deadline is None else deadline - time.perf_counter()
     if remaining <= 0:
         return SolverOutput(
@@ -861,17 +865,36 @@ def solve(
             converged=False,
             status="time_limit",
             message="time limit reached before Ipopt started",
-            primal_residual=evaluator.primal_residual(x_start),
+            primal_residual=view.primal_residual(x_start),
             function_evaluations=evaluator.evaluations,
             wall_time=time.perf_counter() - t0,
             extra={"ignored_options": ignored},
         )
+    if budget is not None:
+        user_ipopt.setdefault("max_iter", int(budget))
+    # CasADi does not own the Callbacks: ``callbacks`` keeps them alive through the solve.
+    solver, lbg, ubg, callbacks = _solver(
+        view, functions, backend, user_ipopt, user_nlpsol, remaining
+    )
+    start = {"x0": x_start, "lbx": lo, "ubx": hi, "lbg": lbg, "ubg": ubg}
+    for key in ("lam_g0", "lam_x0"):
+        if backend.get(key) is not None:
+            start[key] = np.asarray(backend[key], dtype=float)
+    sol = solver(**start)
+    watch = callbacks.get("watch")
+    return _output(view, solver.stats(), sol, watch, ignored, time.perf_counter() - t0)
 
-    nlp, lbg, ubg = program(problem, evaluator, functions)
 
+def _solver(view: _View, functions, backend: dict, user_ipopt: dict, user_nlpsol: dict, remaining):
+    """Ipopt's ``nlpsol`` of the view's program with this backend's options, the
+    bounds of ``g`` and the Callbacks it uses beside ``functions`` (``"hessian"``,
+    ``"watch"``), which the caller keeps alive while it solves."""
+    verbose = bool(backend.get("verbose", False))
+    nlp, lbg, ubg = program(view, functions)
+    source = view.source
     ipopt_opts = dict(DEFAULT_IPOPT)
     if backend.get("hessian", "model") == "lbfgs":
-        ipopt_opts.update(LBFGS_IPOPT, limited_memory_init_val=lbfgs_seed(problem))
+        ipopt_opts.update(LBFGS_IPOPT, limited_memory_init_val=lbfgs_seed(source))
     if verbose:
         ipopt_opts.update(print_level=5, sb="no")
     if np.isfinite(remaining):
@@ -879,39 +902,37 @@ def solve(
     ipopt_opts.update(user_ipopt)  # the user's word is final
     nlpsol_opts = {"ipopt": ipopt_opts, "print_time": verbose, "error_on_fail": False}
     nlpsol_opts.update(user_nlpsol)
-
-    hessian = backend.get("hessian", "model")
-    if hessian == "model":
+    if backend.get("hessian", "model") == "model":
         # On the obstacle-free warm-ups too: there it keeps the settled ends
         # near the guess (MotionBenchMaker pose, 10 a family: p95 2.9x the AL
         # backend's with it, 4.1-4.4x without it on the warm-ups).
-        proximal = float(backend.get("proximal", DEFAULT_PROXIMAL)) * lbfgs_seed(problem)
-        model = _Hessian("hess_lag", evaluator, proximal)
+        proximal = float(backend.get("proximal", DEFAULT_PROXIMAL)) * lbfgs_seed(source)
+        model = _Hessian("hess_lag", view, proximal)
         ipopt_opts.setdefault("hessian_approximation", "exact")
         nlpsol_opts.setdefault("hess_lag", model)
-    watch = None
+    callbacks = {}
+    if backend.get("hessian", "model") == "model":
+        callbacks["hessian"] = model
     if backend.get("abandon_above") is not None:
-        watch = _Watch("watch", problem.num_variables, len(lbg), float(backend["abandon_above"]))
+        watch = _Watch("watch", source.num_variables, len(lbg), float(backend["abandon_above"]))
         nlpsol_opts.setdefault("iteration_callback", watch)
-    solver = nlp_solver("ipopt", nlp, nlpsol_opts)
-    start = {"x0": x_start, "lbx": lo, "ubx": hi, "lbg": lbg, "ubg": ubg}
-    for key in ("lam_g0", "lam_x0"):
-        if backend.get(key) is not None:
-            start[key] = np.asarray(backend[key], dtype=float)
-    sol = solver(**start)
-    stats = solver.stats()
+        callbacks["watch"] = watch
+    return nlp_solver("ipopt", nlp, nlpsol_opts), lbg, ubg, callbacks
+
+
+def _output(view: _View, stats: dict, sol: dict, watch, ignored: list, wall_time: float):
+    """The :class:`SolverOutput` of one Ipopt run."""
+    source = view.source
     # Ipopt honours the bounds up to its bound_relax_factor; the planner checks
     # joint limits exactly, so the answer is put back inside them.
-    x_final = np.clip(_vector(sol["x"]), lo, hi)
+    x_final = np.clip(_vector(sol["x"]), source.lower, source.upper)
     return_status = str(stats.get("return_status", "unknown"))
     status = STATUS.get(return_status, "failed")
     if watch is not None and watch.tripped:
         status = "abandoned"
         return_status = f"objective above {watch.factor:g} times its start"
-    converged = bool(stats.get("success", False))
     iterations = stats.get("iterations") or {}
     inf_du = iterations.get("inf_du") or []
-    dual = float(inf_du[-1]) if len(inf_du) else float("nan")
     extra = {key: value for key, value in stats.items() if key != "iterations"}
     # CasADi's per-iteration record, the counterpart of the AL backend's history.
     extra["history"] = {
@@ -921,22 +942,21 @@ def solve(
     }
     extra["lam_g"] = _vector(sol["lam_g"])
     extra["lam_x"] = _vector(sol["lam_x"])
-    extra["callback_calls"] = dict(evaluator.calls)
+    extra["callback_calls"] = dict(view.calls)
     extra["ignored_options"] = ignored
-    extra["aggregation"] = "ks" if evaluator.aggregate else "none"
-    extra["ks_rho"] = evaluator.rho if evaluator.aggregate else None
-    extra["num_ipopt_inequalities"] = evaluator.num_g
-    primal = evaluator.primal_residual(x_final)
+    extra["aggregation"] = "ks" if view.aggregate else "none"
+    extra["ks_rho"] = view.rho if view.aggregate else None
+    extra["num_ipopt_inequalities"] = view.num_g
     return SolverOutput(
         x=x_final,
-        converged=converged,
+        converged=bool(stats.get("success", False)),
         status=status,
         message=return_status,
         iterations=int(stats.get("iter_count", 0)),
-        function_evaluations=evaluator.evaluations,
-        primal_residual=primal,
-        dual_residual=dual,
-        wall_time=time.perf_counter() - t0,
+        function_evaluations=source.evaluations,
+        primal_residual=view.primal_residual(x_final),
+        dual_residual=float(inf_du[-1]) if len(inf_du) else float("nan"),
+        wall_time=wall_time,
         extra=extra,
     )
 
@@ -985,7 +1005,7 @@ class _Watch(ca.Callback):
         return [1 if self.tripped else 0]
 
 
-def warm_start_options(previous: Problem, refined: Problem, output: SolverOutput) -> dict:
+def warm_start_options(previous: Evaluator, refined: Evaluator, output: SolverOutput) -> dict:
     """Options resuming ``output`` (a solve of ``previous``) on ``refined`` (more samples).
 
     Ipopt starts from the previous multipliers (``warm_start_init_point``):

@@ -45,6 +45,7 @@ from varplan_pin.ends import EndCondition
 from varplan_pin.geometry.world import CollisionWorld
 from varplan_pin.kinematics.kernel import kernel_for
 from varplan_pin.robots.robot import Robot
+from varplan_pin.transcription.evaluator import Evaluator
 
 MEMO_SIZE = 2  # points remembered per kind of evaluation
 # [rad] End motion over which the residual second derivatives of an end are
@@ -310,6 +311,7 @@ class Problem:
         self._last_bounds: tuple[np.ndarray, np.ndarray] | None = None
         self._inactive: tuple | None = None  # see _inactive_penalty
         self._compiled = None  # see compiled_constraints (False: none)
+        self._evaluator: Evaluator | None = None  # see evaluator
         self._compiled_batch = None
         self._action_hessian = np.kron(self.hessian_action, np.diag(self.joint_weights))
         slope_rows = self.quad_basis_d1.copy()
@@ -334,6 +336,13 @@ class Problem:
                 self.goal.residual_scale(self.length_scale),
             )
         )
+
+    def evaluator(self) -> Evaluator:
+        """The evaluator of this program, the one a solver uses (made once per problem:
+        its memo and carried bounds span the problem's solves)."""
+        if self._evaluator is None:
+            self._evaluator = Evaluator(self)
+        return self._evaluator
 
     # ----------------------------------------------------------------- helpers
     def _pairs_rigid_with_tool(self, world: CollisionWorld) -> np.ndarray:
