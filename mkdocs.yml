@@ -49,6 +49,7 @@ nav:
       - Running the benchmarks: benchmarks.md
       - "MotionBenchMaker results (generated)": bench_mbm.md
       - "MotionBenchMaker, two OMPL checkers (generated)": bench_mbm_checkers.md
+      - "MotionBenchMaker paths, checked independently (generated)": bench_independent.md
       - "Method I against Method II (generated)": compare.md
       - "NLP solvers from the same start (generated)": same_start.md
       - "This version against a base (generated)": bench_versus_base.md

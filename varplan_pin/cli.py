@@ -191,9 +191,20 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             )
     out = _writable_file(args.out, "--out")
     _writable_file(args.summary, "--summary")
+    paths = _writable_file(args.paths, "--paths") if args.paths else None
     out.write_text("")
+    if paths:
+        paths.write_text("")
     session = dask_executor(args.dask, workers=args.workers) if args.dask else None
     records: list[dict] = []
+
+    def without_paths(batch):
+        """The records without their paths; the paths go to ``--paths`` as they come."""
+        for record in batch:
+            record, line = bench.split_path(record)
+            if line is not None:
+                bench.write_records(paths, [line])
+            yield record
 
     def run(goal: str, method: str, limit: float) -> list[dict]:
         batch = plan_many(
@@ -204,7 +215,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             method=method,
             seed=args.seed,
             time_limit=limit,
+            **({"keep_path": True} if paths else {}),
         )
+        batch = without_paths(batch) if paths else batch
         return bench.write_records(out, _progress(batch, len(problems), f"{method} {goal}"))
 
     try:
@@ -224,6 +237,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     table = bench.format_summary(bench.summarize(records))
     print(table)
     print(f"wrote      {out}")
+    if paths:
+        print(f"wrote      {paths}")
     if args.summary:
         from varplan_pin.bench.provenance import header
 
@@ -504,6 +519,12 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--peer-time-limit", type=float, default=5.0, help="peer budget [s]")
     b.add_argument("--out", default="out/bench_mbm.jsonl", help="JSON lines output")
     b.add_argument("--summary", default=None, help="also write the summary table here")
+    b.add_argument(
+        "--paths",
+        default=None,
+        metavar="FILE",
+        help="also write every path (B-spline control points, peers' waypoints) as JSON lines",
+    )
     b.set_defaults(func=_cmd_bench)
 
     t = sub.add_parser("table", help="print result JSON files as a Markdown table")

@@ -10,6 +10,7 @@ import pytest
 
 from varplan_pin import InputError, plan
 from varplan_pin.bench import mbm
+from varplan_pin.bench.records import PATH_KEYS, RECORD_KEYS
 from varplan_pin.cli import main
 from varplan_pin.ends import Configuration, Pose
 from varplan_pin.geometry.world import CollisionWorld
@@ -127,10 +128,23 @@ def test_cli_plans_a_benchmark_problem(tmp_path, capsys):
 def test_cli_bench_writes_json_lines_and_a_summary(tmp_path, capsys):
     pytest.importorskip("ompl")
     out, summary = tmp_path / "bench.jsonl", tmp_path / "summary.md"
+    paths = tmp_path / "paths.jsonl"
     args = ["bench", "mbm", "--families", "table_pick", "--per-family", "1", "--goal", "both"]
     args += ["--peers", "ompl", "--workers", "1", "--out", str(out), "--summary", str(summary)]
-    assert main(args) == 0
+    assert main([*args, "--paths", str(paths)]) == 0
     lines = [json.loads(line) for line in out.read_text().splitlines()]
+    # One path line per record with a path, matching it; the records keep their keys.
+    path_lines = [json.loads(line) for line in paths.read_text().splitlines()]
+    assert all(tuple(r) == RECORD_KEYS for r in lines)
+    assert [tuple(p) for p in path_lines] == [PATH_KEYS] * len(path_lines)
+    assert [(p["method"], p["goal"]) for p in path_lines] == [
+        (r["method"], r["goal"]) for r in lines if r["position_error"] is not None
+    ]
+    problem = mbm.get_problem("table_pick", 1)
+    for p in path_lines:
+        points = np.asarray(p["control_points"] or p["waypoints"])
+        assert p["kind"] == ("bspline" if p["method"] == "al" else "polyline")
+        assert points.shape[1] == 7 and np.allclose(points[0], problem.start, atol=1e-6)
     # Ours in both modes, the peer once (it plans to the goal configuration).
     assert [(r["method"], r["goal"]) for r in lines] == [
         ("al", "pose"),

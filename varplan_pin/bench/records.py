@@ -16,6 +16,13 @@ Methods:
   joint limits, end errors).
 
 Missing values (no path, not applicable) are ``None`` (JSON ``null``), never NaN.
+
+Paths: with ``keep_path=True``, :func:`run_problem` also returns the path
+under the extra key ``"path"`` (see :func:`path_of`): our B-spline's order
+and control points, or a peer's polyline waypoints. :func:`split_path` takes
+it off again and makes it one JSON line of its own (:data:`PATH_KEYS`), for
+``varplan bench mbm --paths FILE``; the records themselves keep exactly
+:data:`RECORD_KEYS`.
 """
 
 from __future__ import annotations
@@ -73,6 +80,51 @@ RECORD_KEYS = (
     "distance_queries",  # str | None: "c++ batch" or "python loop" (None for peers)
     "reason",  # str
 )
+
+
+# A path line (``varplan bench mbm --paths``) has the record's labels, then the path:
+PATH_LABELS = ("family", "index", "goal", "method", "planner", "found", "verified")
+PATH_KEYS = (
+    *PATH_LABELS,
+    "kind",  # "bspline" (ours: clamped uniform B-spline) | "polyline" (peers)
+    "order",  # int | None: B-spline order k (degree k - 1); None for a polyline
+    "control_points",  # list of configurations [rad] | None (bspline)
+    "waypoints",  # list of configurations [rad] | None (polyline)
+)
+
+
+def path_of(kind: str, points: np.ndarray, order: int | None = None) -> dict:
+    """The ``kind``-specific part of a path line (:data:`PATH_KEYS`).
+
+    Args:
+        kind: ``"bspline"``: ``points`` are control points of the clamped
+            uniform B-spline of ``order`` (:class:`~varplan_pin.core.bspline.BSplinePath`);
+            ``"polyline"``: ``points`` are waypoints joined by straight segments.
+        points: (K, N) configurations [rad].
+        order: B-spline order (``"bspline"`` only).
+    """
+    points = np.asarray(points, dtype=float).tolist()
+    return {
+        "kind": kind,
+        "order": int(order) if kind == "bspline" else None,
+        "control_points": points if kind == "bspline" else None,
+        "waypoints": points if kind == "polyline" else None,
+    }
+
+
+def split_path(record: dict) -> tuple[dict, dict | None]:
+    """``(record without "path", path line or None)`` of a ``keep_path`` record.
+
+    The path line (:data:`PATH_KEYS`) repeats the record's labels
+    (:data:`PATH_LABELS`), so it can be matched to its record; it is None
+    when the run produced no path (it failed before any solve, or a peer
+    found none).
+    """
+    record = dict(record)
+    path = record.pop("path", None)
+    if path is None:
+        return record, None
+    return record, {**{key: record.get(key) for key in PATH_LABELS}, **path}
 
 
 def _get_peer(name: str):
@@ -167,6 +219,7 @@ def run_problem(
     method: str = "al",
     seed: int = 0,
     time_limit: float = DEFAULT_TIME_LIMIT,
+    keep_path: bool = False,
 ) -> dict:
     """Plan ``problem`` with ``method`` and measure it: one record (:data:`RECORD_KEYS`).
 
@@ -176,6 +229,9 @@ def run_problem(
         method: ``"al"`` / ``"ipopt"`` (our planner) or a peer name (``"ompl"``).
         seed: Seed of the planner.
         time_limit: Planning budget [s].
+        keep_path: Also return the path, under the extra key ``"path"``
+            (:func:`path_of`; None when there is none); :func:`split_path`
+            separates it.
 
     Returns:
         A JSON-able record. ``found`` is what the planner says; ``verified``
@@ -194,9 +250,11 @@ def run_problem(
         path returned, verified or not.
     """
     scene = problem_scene(problem, goal, solver=method if is_ours(method) else "al")
-    if is_ours(method):
-        return _run_ours(problem, scene, goal, method, seed, time_limit)
-    return _run_peer(problem, scene, goal, method, seed, time_limit)
+    run = _run_ours if is_ours(method) else _run_peer
+    record, path = run(problem, scene, goal, method, seed, time_limit)
+    if keep_path:
+        record["path"] = path
+    return record
 
 
 def _base(problem: MBMProblem, goal: str, method: str, seed: int, time_limit: float) -> dict:
@@ -205,7 +263,7 @@ def _base(problem: MBMProblem, goal: str, method: str, seed: int, time_limit: fl
     )
 
 
-def _run_ours(problem, scene, goal, method, seed, time_limit) -> dict:
+def _run_ours(problem, scene, goal, method, seed, time_limit) -> tuple[dict, dict | None]:
     record = _base(problem, goal, method, seed, time_limit)
     t0 = time.perf_counter()
     result = plan(scene, solver=method, seed=seed, time_limit=time_limit)
@@ -220,7 +278,7 @@ def _run_ours(problem, scene, goal, method, seed, time_limit) -> dict:
     )
     p = np.asarray(result.control_points, dtype=float)
     if len(p) == 0:  # failed before any solve: no path
-        return record
+        return record, None
     errors = end_errors(scene.robot, problem, goal, p[0], p[-1])
     record.update(errors)
     metrics = result.metrics
@@ -234,10 +292,10 @@ def _run_ours(problem, scene, goal, method, seed, time_limit) -> dict:
     record["verified"] = bool(result.found and ends_ok)
     if result.found and not ends_ok:
         record["reason"] = "end errors above the tolerance on recomputation"
-    return record
+    return record, path_of("bspline", p, result.order)
 
 
-def _run_peer(problem, scene, goal, method, seed, time_limit) -> dict:
+def _run_peer(problem, scene, goal, method, seed, time_limit) -> tuple[dict, dict | None]:
     peer = _get_peer(method)
     record = _base(problem, goal, method, seed, time_limit)
     robot, options = scene.robot, scene.options
@@ -254,7 +312,7 @@ def _run_peer(problem, scene, goal, method, seed, time_limit) -> dict:
     )
     waypoints = np.asarray(out.waypoints, dtype=float)
     if not out.found or waypoints.size == 0:
-        return record
+        return record, None
     waypoints = waypoints.reshape(-1, robot.num_joints)
     if len(waypoints) == 1:
         waypoints = np.vstack([waypoints, waypoints])
@@ -275,7 +333,7 @@ def _run_peer(problem, scene, goal, method, seed, time_limit) -> dict:
     record["verified"] = not reasons
     if reasons:
         record["reason"] = "; ".join(reasons)
-    return record
+    return record, path_of("polyline", waypoints)
 
 
 # ------------------------------------------------------------------ summaries
@@ -483,12 +541,15 @@ def read_records(path: str | Path) -> list[dict]:
 
 
 __all__ = [
+    "PATH_KEYS",
     "RECORD_KEYS",
     "end_errors",
     "failure_record",
     "format_summary",
+    "path_of",
     "read_records",
     "run_problem",
+    "split_path",
     "summarize",
     "write_records",
 ]
