@@ -320,6 +320,24 @@ class Obstacles:
     objects: list
     manager: object
     by_geometry: dict[int, str] = field(default_factory=dict)
+    # Per obstacle: (kind, rotation, centre, sizes): "box" with half extents,
+    # "cylinder" with (radius, half length); for the depth of points inside.
+    solids: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
+
+    def depth_inside(self, k: int, points: np.ndarray) -> float:
+        """How deep the deepest of ``points`` lies inside obstacle ``k`` [m] (0 if none does)."""
+        kind, rotation, centre, sizes = self.solids[k]
+        local = (np.asarray(points, dtype=float) - centre) @ rotation
+        if kind == "box":
+            margin = sizes - np.abs(local)
+        else:
+            radius, half_length = sizes
+            margin = np.stack(
+                [radius - np.linalg.norm(local[:, :2], axis=1), half_length - np.abs(local[:, 2])],
+                axis=1,
+            )
+        depth = np.min(margin, axis=1)
+        return float(max(0.0, depth.max())) if len(depth) else 0.0
 
 
 def _placement(position, quat_xyzw) -> fcl.Transform:
@@ -329,7 +347,13 @@ def _placement(position, quat_xyzw) -> fcl.Transform:
 
 def problem_obstacles(problem: dict) -> Obstacles:
     """The obstacles of one problem of the problem file (boxes: full sides; cylinders: z axis)."""
-    names, objects, geometries = [], [], {}
+    names, objects, geometries, solids = [], [], {}, []
+
+    def solid(kind: str, item: dict, sizes) -> tuple:
+        rotation = Rotation.from_quat(np.asarray(item["orientation_quat_xyzw"], dtype=float))
+        centre = np.asarray(item["position"], dtype=float)
+        return kind, rotation.as_matrix(), centre, np.asarray(sizes, dtype=float)
+
     for box in problem["box"]:
         shape = fcl.Box(*(float(v) for v in box["size"]))
         objects.append(
@@ -337,6 +361,7 @@ def problem_obstacles(problem: dict) -> Obstacles:
         )
         names.append(box["name"])
         geometries[id(shape)] = box["name"]
+        solids.append(solid("box", box, np.asarray(box["size"], dtype=float) / 2.0))
     for cyl in problem["cylinder"]:
         shape = fcl.Cylinder(float(cyl["radius"]), float(cyl["length"]))
         objects.append(
@@ -344,13 +369,14 @@ def problem_obstacles(problem: dict) -> Obstacles:
         )
         names.append(cyl["name"])
         geometries[id(shape)] = cyl["name"]
+        solids.append(solid("cylinder", cyl, (float(cyl["radius"]), float(cyl["length"]) / 2.0)))
     if problem.get("sphere"):
         raise ValueError("spheres are not handled (the problem file has none)")
     manager = fcl.DynamicAABBTreeCollisionManager()
     manager.registerObjects(objects)
     manager.setup()
     # Keep the shapes alive with the objects (the ids above are theirs).
-    return Obstacles(names, objects, manager, geometries)
+    return Obstacles(names, objects, manager, geometries, solids)
 
 
 def load_problems(path: Path = PROBLEMS_FILE) -> dict[tuple[str, int], dict]:
@@ -438,21 +464,34 @@ def colliding(robot: IndependentPanda, obstacles: Obstacles) -> bool:
     return False
 
 
-def contacts(robot: IndependentPanda, obstacles: Obstacles) -> list[tuple[str, str, float]]:
-    """Every colliding pair of the placed robot and its deepest penetration [m]."""
+def contacts(robot: IndependentPanda, obstacles: Obstacles) -> list[tuple]:
+    """Every colliding pair of the placed robot, with two measures of its depth [m].
+
+    Returns:
+        ``(link, other, contact_depth, vertex_depth)`` per colliding pair.
+        ``contact_depth`` is fcl's deepest contact: per triangle, how far the
+        triangle must move to leave the other body, so it bounds from above
+        how deep the link's surface reaches into an obstacle (a long triangle
+        crossing the obstacle's face overstates it). ``vertex_depth`` is how
+        deep the link's deepest mesh vertex lies inside the obstacle, a bound
+        from below (None for a self pair).
+    """
     request = fcl.CollisionRequest(num_max_contacts=MAX_CONTACTS, enable_contact=True)
-    pairs = [
-        (g.obj, g.link, o, n)
-        for g in robot.links
-        for o, n in zip(obstacles.objects, obstacles.names, strict=True)
-    ]
-    pairs += [(g.obj, g.link, o.obj, o.link) for g, others, _ in robot.partners for o in others]
     out = []
-    for a, name_a, b, name_b in pairs:
-        result = fcl.CollisionResult()
-        if fcl.collide(a, b, request, result):
-            depth = max((c.penetration_depth for c in result.contacts), default=0.0)
-            out.append((name_a, name_b, float(depth)))
+    for geom in robot.links:
+        for k, (obj, name) in enumerate(zip(obstacles.objects, obstacles.names, strict=True)):
+            result = fcl.CollisionResult()
+            if fcl.collide(geom.obj, obj, request, result):
+                depth = max((c.penetration_depth for c in result.contacts), default=0.0)
+                rotation, translation = geom.obj.getRotation(), geom.obj.getTranslation()
+                points = np.asarray(geom.mesh.vertices) @ rotation.T + translation
+                out.append((geom.link, name, float(depth), obstacles.depth_inside(k, points)))
+    for geom, others, _ in robot.partners:
+        for other in others:
+            result = fcl.CollisionResult()
+            if fcl.collide(geom.obj, other.obj, request, result):
+                depth = max((c.penetration_depth for c in result.contacts), default=0.0)
+                out.append((geom.link, other.link, float(depth), None))
     return out
 
 
@@ -558,10 +597,11 @@ def check_path(task: dict, step: float = STEP, every_distance: bool = False) -> 
             threshold = motion[i] + (d - min_distance)
             next_query = max(i + 1, int(np.searchsorted(motion, threshold, side="right")))
     deepest = max(
-        ((a, b, depth) for _, found in collisions for a, b, depth in found),
+        (contact for _, found in collisions for contact in found),
         key=lambda c: c[2],
         default=None,
     )
+    vertex_depths = [c[3] for _, found in collisions for c in found if c[3] is not None]
     ends = {
         goal: end_errors(robot, problem, goal, ours, np.asarray(q0), np.asarray(q1))
         for goal in task["goals"]
@@ -579,6 +619,7 @@ def check_path(task: dict, step: float = STEP, every_distance: bool = False) -> 
         "colliding_samples": hits,
         "first_collision_s": None if first is None else first / max(1, len(q) - 1),
         "deepest": deepest,
+        "deepest_vertex": max(vertex_depths) if vertex_depths else None,
         "collision_free": first is None,
         "sample_limit_excess": sample_excess,
         "control_limit_excess": control_excess,
@@ -662,6 +703,25 @@ def run_checks(
     return results
 
 
+def reuse_checks(path: Path, tasks: list[dict], step: float = STEP) -> list[dict]:
+    """The checks of an earlier run (``--json``), the colliding paths' checked again here.
+
+    Raises:
+        SystemExit: The file's checks are not those of ``tasks`` (another run's paths).
+    """
+    results = _read_lines(path)
+
+    def key(item: dict, goals) -> tuple:
+        return (item["family"], int(item["index"]), item["method"], tuple(goals))
+
+    by_path = {key(t, t["goals"]): t for t in tasks}
+    if sorted(by_path) != sorted(key(r, r["ends"]) for r in results):
+        raise SystemExit(f"{path}: its checks are not those of the paths given")
+    return [
+        r if r["collision_free"] else check_path(by_path[key(r, r["ends"])], step) for r in results
+    ]
+
+
 def _check_task(args: tuple[dict, float]) -> dict:
     return check_path(*args)
 
@@ -694,10 +754,13 @@ def failures_of(result: dict, goal: str) -> list[str]:
     """Why a checked path fails in ``goal`` mode (empty if it passes)."""
     reasons = []
     if not result["collision_free"]:
-        a, b, depth = result["deepest"] or ("?", "?", 0.0)
+        a, b, depth = (result["deepest"] or ("?", "?", 0.0))[:3]
+        vertex = result.get("deepest_vertex")
+        inside = "" if vertex is None else f", deepest vertex inside {vertex * 1e3:.2f} mm"
         reasons.append(
-            f"collision from s = {result['first_collision_s']:.3f}: {a} / {b}, "
-            f"depth {depth * 1e3:.2f} mm"
+            f"collision at {result['colliding_samples']} of {result['samples']} configurations "
+            f"from s = {result['first_collision_s']:.3f}: {a} / {b}, "
+            f"fcl's deepest contact {depth * 1e3:.2f} mm{inside}"
         )
     if result["sample_limit_excess"] > LIMIT_TOLERANCE:
         reasons.append(
@@ -756,7 +819,9 @@ def summarize(records: list[dict], results: list[dict]) -> dict:
                 row["false"].append((f"{record['family']}:{record['index']}", reasons))
         elif passes:
             row["found_not_verified_confirmed"] += 1
-        if result["min_distance"] is not None and record.get("verified"):
+        # fcl's distance of a colliding configuration is -1, not a depth: the
+        # clearances are those of the paths that pass the collision check.
+        if result["min_distance"] is not None and passes and record.get("verified"):
             row["clearance"].append(
                 (
                     result["min_distance"],
@@ -787,7 +852,7 @@ def write_page(
         records: The benchmark records (a peer's under every goal mode).
         results: :func:`check_path`'s results.
         table: :func:`summarize`'s output.
-        wall_s: Wall time of the checks [s].
+        wall_s: Wall time of the checks [s] (None: they were read from a file).
         workers: Worker processes used.
         inputs: A line naming the input files.
     """
@@ -796,8 +861,9 @@ def write_page(
     cpu = sum(r["time_s"] for r in results)
     lines = [
         f"_Written by `{shlex.join(command)}` on {datetime.date.today().isoformat()}; "
-        f"{versions()}; Python {platform.python_version()}; {machine()}, "
-        f"{workers} worker process(es)._",
+        f"{versions()}; Python {platform.python_version()}; {machine()}"
+        + (f", {workers} worker process(es)" if wall_s is not None else "")
+        + "._",
         "",
         "# Independent check of the MotionBenchMaker paths",
         "",
@@ -816,8 +882,13 @@ def write_page(
         " a peer's path stands under both goal modes and is checked once)",
         f"- Checked configurations: {samples}; largest joint change between consecutive ones "
         f"{largest:.5f} rad",
-        f"- Time: {wall_s:.0f} s wall on {workers} worker process(es) "
-        f"({cpu:.0f} s of checking summed over the paths)",
+        (
+            f"- Time: {wall_s:.0f} s wall on {workers} worker process(es) "
+            f"({cpu:.0f} s of checking summed over the paths)"
+            if wall_s is not None
+            else f"- Time: the checks were read from an earlier run's `--json` file; "
+            f"checking took {cpu:.0f} s there, summed over the paths"
+        ),
         f"- Robot: {len(robot.links)} collision meshes, "
         + ", ".join(f"{g.link} {len(g.mesh.faces)}" for g in robot.links)
         + f" triangles; {len(robot.self_pairs)} self pairs checked",
@@ -847,6 +918,11 @@ def write_page(
         "",
         "## False successes",
         "",
+        "Depths: fcl's deepest contact (how far a triangle must move to leave the obstacle)",
+        "bounds from above how deep the link's surface reaches into the obstacle, and a long",
+        "triangle across the obstacle's face overstates it; the link's deepest mesh vertex",
+        "inside the obstacle bounds it from below.",
+        "",
     ]
     any_false = False
     for (method, goal), row in table.items():
@@ -863,8 +939,9 @@ def write_page(
         "",
         "## Clearance of our paths",
         "",
-        "The smallest fcl distance between the robot and the obstacles over each verified path's",
-        "checked configurations [mm]: its distribution over the paths.",
+        "The smallest fcl distance between the robot and the obstacles over the checked",
+        "configurations of each path that varplan verified and that passes the independent",
+        "check [mm]: its distribution over the paths. (The false successes above collide.)",
         "",
         "| method | goal | paths | min | 1st percentile | median | smallest at |",
         "| --- | --- | ---: | ---: | ---: | ---: | --- |",
@@ -892,6 +969,12 @@ def main(argv: list[str] | None = None) -> int:
         "--step", type=float, default=STEP, help=f"largest joint step [rad] (default {STEP})"
     )
     parser.add_argument("--json", default=None, help="also write every path's check as JSON lines")
+    parser.add_argument(
+        "--checks",
+        default=None,
+        help="read the checks from this --json file instead of checking every path again "
+        "(the paths that collided are checked again, for their depths)",
+    )
     args = parser.parse_args(argv)
     for name in ("records", "paths"):
         if not Path(getattr(args, name)).is_file():
@@ -900,8 +983,12 @@ def main(argv: list[str] | None = None) -> int:
     paths = [p for p in _read_lines(Path(args.paths)) if p.get("found")]
     tasks = make_tasks(paths)
     started = time.perf_counter()
-    results = run_checks(tasks, args.workers, args.step)
-    wall = time.perf_counter() - started
+    if args.checks:
+        results = reuse_checks(Path(args.checks), tasks, args.step)
+        wall = None
+    else:
+        results = run_checks(tasks, args.workers, args.step)
+        wall = time.perf_counter() - started
     if args.json:
         Path(args.json).write_text("".join(json.dumps(r) + "\n" for r in results))
     table = summarize(records, results)
@@ -932,7 +1019,8 @@ def main(argv: list[str] | None = None) -> int:
             f"{len(row['false'])} false successes"
         )
     samples = sum(r["samples"] for r in results)
-    print(f"checked {samples} configurations in {wall:.0f} s; wrote {args.page}")
+    took = "" if wall is None else f" in {wall:.0f} s"
+    print(f"checked {samples} configurations{took}; wrote {args.page}")
     return 0
 
 

@@ -115,8 +115,11 @@ def test_hand_in_a_box_is_flagged_with_its_pair_and_a_far_box_is_not(robot):
     robot.place(frames, 0)
     inside = ic.problem_obstacles(_problem([((0.12, 0.12, 0.12), centre)]))
     assert ic.colliding(robot, inside)
-    pairs = {(a, b) for a, b, _ in ic.contacts(robot, inside)}
-    assert ("panda_hand", "box0") in pairs
+    found = {(a, b): (depth, vertex) for a, b, depth, vertex in ic.contacts(robot, inside)}
+    assert ("panda_hand", "box0") in found
+    # Some hand vertex lies inside the 6 cm half-side box, no deeper than its half side.
+    depth, vertex = found[("panda_hand", "box0")]
+    assert 0.0 < vertex <= 0.06 and depth > 0.0
     far = ic.problem_obstacles(_problem([((0.2, 0.2, 0.2), (2.0, 2.0, 2.0))]))
     assert not ic.colliding(robot, far)
     distance, _ = ic.clearance(robot, far)
