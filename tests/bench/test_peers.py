@@ -21,6 +21,10 @@ from varplan_pin.geometry.world import CollisionWorld
 # penetrations, see the module docstring of varplan_pin.bench.peers.ompl_).
 PROBLEM = ("box", 1)
 SEED = 0
+# RRT-Connect and its simplifier run on the wall clock: a generous limit keeps
+# a loaded machine (pytest -n 2) from cutting either short, so the same seed
+# gives the same path.
+TIME_LIMIT = 60.0
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +37,7 @@ def box_problem():
 @pytest.fixture(scope="module")
 def box_path(box_problem) -> PeerPath:
     world, q_start, q_goal = box_problem
-    return plan_ompl(world, q_start, q_goal, seed=SEED)
+    return plan_ompl(world, q_start, q_goal, seed=SEED, time_limit=TIME_LIMIT)
 
 
 def colliding_configuration(world: CollisionWorld, seed: int = 0) -> np.ndarray:
@@ -73,14 +77,14 @@ def test_finds_a_verified_path(box_problem, box_path):
 
 def test_same_seed_same_path(box_problem, box_path):
     world, q_start, q_goal = box_problem
-    again = plan_ompl(world, q_start, q_goal, seed=SEED)
+    again = plan_ompl(world, q_start, q_goal, seed=SEED, time_limit=TIME_LIMIT)
     assert again.found
     np.testing.assert_array_equal(again.waypoints, box_path.waypoints)
 
 
 def test_unsimplified_path_is_longer(box_problem, box_path):
     world, q_start, q_goal = box_problem
-    raw = plan_ompl(world, q_start, q_goal, seed=SEED, simplify=False)
+    raw = plan_ompl(world, q_start, q_goal, seed=SEED, simplify=False, time_limit=TIME_LIMIT)
     assert raw.found
     length = np.linalg.norm(np.diff(raw.waypoints, axis=0), axis=1).sum()
     simplified = np.linalg.norm(np.diff(box_path.waypoints, axis=0), axis=1).sum()
@@ -138,7 +142,7 @@ def test_the_broad_phase_checker_gives_the_narrow_phase_answers(box_problem):
 def test_the_broad_phase_peer_plans_the_same_path(box_problem, box_path):
     """Same validity answers, same seed: OMPL takes the same decisions."""
     world, q_start, q_goal = box_problem
-    result = get_peer("ompl_bp")(world, q_start, q_goal, seed=SEED)
+    result = get_peer("ompl_bp")(world, q_start, q_goal, seed=SEED, time_limit=TIME_LIMIT)
     assert result.found, result.reason
     assert result.planner == "ompl-rrtconnect-bp"
     np.testing.assert_array_equal(result.waypoints, box_path.waypoints)
