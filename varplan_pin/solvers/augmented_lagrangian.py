@@ -495,91 +495,25 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
     derivatives at a point that ``merit(x)`` (the value alone) has just
     valued. Returns ``(x, iterations, converged, message)``.
     """
-    damping = 1e-8
     # Trust radius [rad]: grows after full steps, shrinks to what the line
     # search accepted, so the next iteration does not backtrack from scratch.
-    radius = max_step
+    state = _NewtonState(damping=1e-8, radius=max_step, max_step=max_step)
     value, grad, hess = augmented(x, True)
-    scale = max(1.0, float(np.max(np.abs(np.diag(hess)))))
+    state.scale = max(1.0, float(np.max(np.abs(np.diag(hess)))))
     values = [value]
     for iteration in range(max_iterations):
         projected = np.clip(x - grad, lo, hi) - x
         if np.max(np.abs(projected), initial=0.0) <= gtol:
             return x, iteration, True, "projected gradient below tolerance"
-        at_bound = ((x <= lo + 1e-12) & (grad > 0)) | ((x >= hi - 1e-12) & (grad < 0))
-        free = ~at_bound
-        all_free = not at_bound.any()
-        accepted = False
-        evaluated = None
-        for _ in range(4):
-            step = np.zeros_like(x)
-            reduced = hess.copy() if all_free else hess[np.ix_(free, free)]
-            reduced.flat[:: len(reduced) + 1] += damping * scale
-            # Cholesky: the model must be positive definite for a descent step.
-            # LAPACK directly: at these sizes numpy.linalg.cholesky and
-            # scipy's cho_solve add overhead comparable to the factorisation.
-            factor, info = lapack.dpotrf(reduced, lower=1, clean=0)
-            if info != 0:
-                damping *= 10.0
-                continue
-            # Two triangular solves (O(n^2)), not two general ones (LU, O(n^3)).
-            solution, info = lapack.dpotrs(factor, grad[free], lower=1)
-            step[free] = -solution
-            # Trust region: the distance model is only local (witness features
-            # switch, obstacles lie beyond), so no joint moves more than this.
-            longest = float(np.max(np.abs(step)))
-            if longest > radius:
-                step *= radius / longest
-                longest = radius
-            predicted = -(grad @ step + 0.5 * step @ (hess @ step))
-            if predicted <= 1e-8 * max(1.0, abs(value)):
-                # Converged to the noise level of the distances: line searches
-                # from here only burn evaluations.
-                return x, iteration, True, "predicted decrease below tolerance"
-            alpha = 1.0
-            for _ in range(6):
-                candidate = np.clip(x + alpha * step, lo, hi)
-                decrease = grad @ (candidate - x)
-                if decrease >= 0:
-                    alpha *= 0.5
-                    continue
-                # The trial's value first, its derivatives only once accepted
-                # (a quarter of the trials are not): the problem keeps the
-                # trial's distance queries, so the derivatives add only the
-                # Jacobian and Hessian assembly.
-                trial_value = merit(candidate)
-                if trial_value <= value + 1e-4 * decrease:
-                    accepted = True
-                    evaluated = augmented(candidate, True, counted=False)
-                    break
-                # Backtrack to the minimiser of the quadratic through the value,
-                # the slope and the rejected value (safeguarded): a step into an
-                # obstacle costs orders of magnitude more than predicted, and
-                # halving would spend several evaluations to get back out.
-                slope = decrease / alpha
-                excess = trial_value - value - decrease
-                quadratic = -slope * alpha * alpha / (2.0 * excess) if excess > 0 else 0.5 * alpha
-                alpha = float(np.clip(quadratic, 0.1 * alpha, 0.5 * alpha))
-            if accepted:
-                taken = alpha * longest
-                radius = min(max_step, 2.0 * taken) if alpha == 1.0 else max(taken, 1e-6)
-                break
-            damping *= 10.0
-        evaluated = evaluated if accepted else None
-        if not accepted:
-            # Fallback on a nonsmooth spot: projected steepest descent.
-            alpha = min(1.0, max_step / max(float(np.max(np.abs(grad))), 1e-300))
-            for _ in range(12):
-                candidate = np.clip(x - alpha * grad, lo, hi)
-                decrease = grad @ (candidate - x)
-                if decrease < 0 and merit(candidate) <= value + 1e-4 * decrease:
-                    accepted = True
-                    break
-                alpha *= 0.25
-        if not accepted:
+        step = _newton_step(state, augmented, merit, x, lo, hi, value, grad, hess)
+        if step == "converged":
+            return x, iteration, True, "predicted decrease below tolerance"
+        if step is None:
+            step = _steepest_descent(merit, x, lo, hi, value, grad, max_step)
+        if step is None:
             return x, iteration, False, "line search failed"
-        x = candidate
-        damping = max(1e-10, damping * 0.1)
+        x, evaluated = step
+        state.damping = max(1e-10, state.damping * 0.1)
         new_value, grad, hess = evaluated if evaluated is not None else augmented(x, True)
         if value - new_value <= 1e-8 * max(1.0, abs(value)):
             return x, iteration + 1, True, "no further decrease"
@@ -592,6 +526,101 @@ def _projected_newton(augmented, merit, x, lo, hi, max_iterations, gtol, max_ste
         ):
             return x, iteration + 1, True, "relative decrease below inner_rtol"
     return x, max_iterations, False, "iteration limit"
+
+
+@dataclass
+class _NewtonState:
+    """The projected Newton method's damping, trust radius and Hessian scale."""
+
+    damping: float
+    radius: float
+    max_step: float
+    scale: float = 1.0
+
+
+def _newton_step(state: _NewtonState, augmented, merit, x, lo, hi, value, grad, hess):
+    """A damped projected Newton step with a backtracking line search.
+
+    Returns ``(x_new, (value, grad, hess) at x_new)``, ``"converged"`` when
+    the model predicts no decrease worth a line search, or None when no
+    step was accepted (the damping has grown tenfold per failed try).
+    """
+    at_bound = ((x <= lo + 1e-12) & (grad > 0)) | ((x >= hi - 1e-12) & (grad < 0))
+    free = ~at_bound
+    all_free = not at_bound.any()
+    for _ in range(4):
+        step = np.zeros_like(x)
+        reduced = hess.copy() if all_free else hess[np.ix_(free, free)]
+        reduced.flat[:: len(reduced) + 1] += state.damping * state.scale
+        # Cholesky: the model must be positive definite for a descent step.
+        # LAPACK directly: at these sizes numpy.linalg.cholesky and
+        # scipy's cho_solve add overhead comparable to the factorisation.
+        factor, info = lapack.dpotrf(reduced, lower=1, clean=0)
+        if info != 0:
+            state.damping *= 10.0
+            continue
+        # Two triangular solves (O(n^2)), not two general ones (LU, O(n^3)).
+        solution, info = lapack.dpotrs(factor, grad[free], lower=1)
+        step[free] = -solution
+        # Trust region: the distance model is only local (witness features
+        # switch, obstacles lie beyond), so no joint moves more than this.
+        longest = float(np.max(np.abs(step)))
+        if longest > state.radius:
+            step *= state.radius / longest
+            longest = state.radius
+        predicted = -(grad @ step + 0.5 * step @ (hess @ step))
+        if predicted <= 1e-8 * max(1.0, abs(value)):
+            # Converged to the noise level of the distances: line searches
+            # from here only burn evaluations.
+            return "converged"
+        accepted = _line_search(augmented, merit, x, lo, hi, value, grad, step)
+        if accepted is not None:
+            alpha, candidate, evaluated = accepted
+            taken = alpha * longest
+            state.radius = min(state.max_step, 2.0 * taken) if alpha == 1.0 else max(taken, 1e-6)
+            return candidate, evaluated
+        state.damping *= 10.0
+    return None
+
+
+def _line_search(augmented, merit, x, lo, hi, value, grad, step):
+    """Backtracking along ``step`` (projected): ``(alpha, x_new, derivatives)`` or None.
+
+    The trial's value first, its derivatives only once accepted (a quarter
+    of the trials are not): the problem keeps the trial's distance queries,
+    so the derivatives add only the Jacobian and Hessian assembly.
+    """
+    alpha = 1.0
+    for _ in range(6):
+        candidate = np.clip(x + alpha * step, lo, hi)
+        decrease = grad @ (candidate - x)
+        if decrease >= 0:
+            alpha *= 0.5
+            continue
+        trial_value = merit(candidate)
+        if trial_value <= value + 1e-4 * decrease:
+            return alpha, candidate, augmented(candidate, True, counted=False)
+        # Backtrack to the minimiser of the quadratic through the value, the
+        # slope and the rejected value (safeguarded): a step into an obstacle
+        # costs orders of magnitude more than predicted, and halving would
+        # spend several evaluations to get back out.
+        slope = decrease / alpha
+        excess = trial_value - value - decrease
+        quadratic = -slope * alpha * alpha / (2.0 * excess) if excess > 0 else 0.5 * alpha
+        alpha = float(np.clip(quadratic, 0.1 * alpha, 0.5 * alpha))
+    return None
+
+
+def _steepest_descent(merit, x, lo, hi, value, grad, max_step):
+    """The fallback on a nonsmooth spot: a projected steepest-descent step, or None."""
+    alpha = min(1.0, max_step / max(float(np.max(np.abs(grad))), 1e-300))
+    for _ in range(12):
+        candidate = np.clip(x - alpha * grad, lo, hi)
+        decrease = grad @ (candidate - x)
+        if decrease < 0 and merit(candidate) <= value + 1e-4 * decrease:
+            return candidate, None
+        alpha *= 0.25
+    return None
 
 
 def warm_start_options(previous: Evaluator, refined: Evaluator, output: SolverOutput) -> dict:

@@ -253,40 +253,8 @@ class Problem:
         self.joint_weights = np.ones(n) if w is None else np.asarray(w, dtype=float)
         if self.joint_weights.size != n:
             raise ValueError(f"joint_weights has {self.joint_weights.size} entries for {n} joints")
-        if sample_params is None:
-            # The uniform samples: their basis is computed once per size (read-only).
-            self.sample_params = np.linspace(0.0, 1.0, options.collision_samples)
-            self.sample_basis = uniform_basis(options.collision_samples, m, self.order)
-        else:
-            self.sample_params = np.unique(np.clip(np.asarray(sample_params, dtype=float), 0, 1))
-            self.sample_basis = basis_matrix(self.sample_params, m, self.order)
-        # Clearance per sample [m]: tapered to a fifth at the ends when asked,
-        # since a goal pose may lie closer to an obstacle than the margin (a
-        # grasp); not to 0, which the tolerance of the solver would let touch.
-        taper = options.clearance_taper
-        ramp = np.minimum(self.sample_params, 1.0 - self.sample_params)
-        ramp = np.clip(ramp / taper, 0.0, 1.0) if taper > 0 else np.ones_like(ramp)
-        self.sample_clearance = options.safety_margin + options.clearance * (0.2 + 0.8 * ramp)
-        # At a fixed end configuration the constraints are constants the
-        # optimiser cannot change (a given start state or goal may lie closer
-        # to an obstacle than the clearance): they are dropped (never active).
-        if start.fixed_configuration is not None:
-            self.sample_clearance[self.sample_params == 0.0] = -np.inf
-        if goal.fixed_configuration is not None:
-            self.sample_clearance[self.sample_params == 1.0] = -np.inf
-        # Per pair as well (signed-distance measure): at a pose end the links
-        # rigid with the tool have a fixed placement, so their constraints
-        # there are constants too (a grasp pose puts the fingers closer to the
-        # object than any clearance, and attempts would end "infeasible" just
-        # off the goal pose because of it).
-        self.pair_clearance = self.sample_clearance[:, None]
-        if with_obstacles and options.measure != "paper":
-            rigid = self._pairs_rigid_with_tool(world)
-            self.pair_clearance = np.repeat(self.pair_clearance, world.num_pairs, axis=1)
-            for end, s_end in ((start, 0.0), (goal, 1.0)):
-                if end.fixes_tool_placement and rigid.any():
-                    rows = np.flatnonzero(self.sample_params == s_end)
-                    self.pair_clearance[np.ix_(rows, np.flatnonzero(rigid))] = -np.inf
+        self._set_samples(sample_params)
+        self._set_clearances()
         self.lower = np.tile(robot.lower, m)
         self.upper = np.tile(robot.upper, m)
         self.num_equalities = start.size + goal.size
@@ -313,6 +281,62 @@ class Problem:
         self._compiled = None  # see compiled_constraints (False: none)
         self._evaluator: Evaluator | None = None  # see evaluator
         self._compiled_batch = None
+        self._set_objective_matrices()
+        # Obstacle constraints in units of the penalty's depth per length scale.
+        self._distance_scale = options.penalty_c2 / (options.penalty_c1 * self.length_scale)
+        # Row factors of each end's residual; None for an end left unscaled.
+        self._end_scales = tuple(
+            None if np.all(scale == 1.0) else scale
+            for scale in (
+                self.start.residual_scale(self.length_scale),
+                self.goal.residual_scale(self.length_scale),
+            )
+        )
+
+    def _set_samples(self, sample_params: np.ndarray | None) -> None:
+        """The collision samples and their basis (the uniform ones computed once per size)."""
+        options, m = self.options, self.num_control_points
+        if sample_params is None:
+            self.sample_params = np.linspace(0.0, 1.0, options.collision_samples)
+            self.sample_basis = uniform_basis(options.collision_samples, m, self.order)
+        else:
+            self.sample_params = np.unique(np.clip(np.asarray(sample_params, dtype=float), 0, 1))
+            self.sample_basis = basis_matrix(self.sample_params, m, self.order)
+
+    def _set_clearances(self) -> None:
+        """The clearance each sample (``sample_clearance``, (S,)) and pair
+        (``pair_clearance``, (S, P)) keeps [m]; -inf where a constraint is a constant."""
+        options, start, goal, world = self.options, self.start, self.goal, self.world
+        # Clearance per sample [m]: tapered to a fifth at the ends when asked,
+        # since a goal pose may lie closer to an obstacle than the margin (a
+        # grasp); not to 0, which the tolerance of the solver would let touch.
+        taper = options.clearance_taper
+        ramp = np.minimum(self.sample_params, 1.0 - self.sample_params)
+        ramp = np.clip(ramp / taper, 0.0, 1.0) if taper > 0 else np.ones_like(ramp)
+        self.sample_clearance = options.safety_margin + options.clearance * (0.2 + 0.8 * ramp)
+        # At a fixed end configuration the constraints are constants the
+        # optimiser cannot change (a given start state or goal may lie closer
+        # to an obstacle than the clearance): they are dropped (never active).
+        if start.fixed_configuration is not None:
+            self.sample_clearance[self.sample_params == 0.0] = -np.inf
+        if goal.fixed_configuration is not None:
+            self.sample_clearance[self.sample_params == 1.0] = -np.inf
+        # Per pair as well (signed-distance measure): at a pose end the links
+        # rigid with the tool have a fixed placement, so their constraints
+        # there are constants too (a grasp pose puts the fingers closer to the
+        # object than any clearance, and attempts would end "infeasible" just
+        # off the goal pose because of it).
+        self.pair_clearance = self.sample_clearance[:, None]
+        if self.with_obstacles and options.measure != "paper":
+            rigid = self._pairs_rigid_with_tool(world)
+            self.pair_clearance = np.repeat(self.pair_clearance, world.num_pairs, axis=1)
+            for end, s_end in ((start, 0.0), (goal, 1.0)):
+                if end.fixes_tool_placement and rigid.any():
+                    rows = np.flatnonzero(self.sample_params == s_end)
+                    self.pair_clearance[np.ix_(rows, np.flatnonzero(rigid))] = -np.inf
+
+    def _set_objective_matrices(self) -> None:
+        """The action's Hessian and the slope penalty's rows, outer products and block indices."""
         self._action_hessian = np.kron(self.hessian_action, np.diag(self.joint_weights))
         slope_rows = self.quad_basis_d1.copy()
         slope_rows[:, -1] -= 1.0
@@ -326,16 +350,6 @@ class Problem:
         m, n = self.num_control_points, self.num_joints
         j, a, b = np.meshgrid(np.arange(n), np.arange(m), np.arange(m), indexing="ij")
         self._slope_block_index = ((a * n + j) * m * n + b * n + j).ravel()
-        # Obstacle constraints in units of the penalty's depth per length scale.
-        self._distance_scale = options.penalty_c2 / (options.penalty_c1 * self.length_scale)
-        # Row factors of each end's residual; None for an end left unscaled.
-        self._end_scales = tuple(
-            None if np.all(scale == 1.0) else scale
-            for scale in (
-                self.start.residual_scale(self.length_scale),
-                self.goal.residual_scale(self.length_scale),
-            )
-        )
 
     def evaluator(self) -> Evaluator:
         """The evaluator of this program, the one a solver uses (made once per problem:
